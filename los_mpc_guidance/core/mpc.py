@@ -1,0 +1,486 @@
+"""Anytime MPC of the lookahead rate mu = Delta_dot, paper eqs. (18)-(23).
+
+Discrete problem (23) over ``w = [mu_0, ..., mu_{H-1}]`` (piecewise constant, period T_s)::
+
+    min  sum_{j=0}^{H-1} (y_dot[j] + K_y y[j])^2 + K_Delta Delta[j]^2 + K_mu mu[j]^2      (23)
+    s.t. s[j+1] = Fbar(s[j], mu[j]),  Delta[j+1] = Delta[j] + T_s mu[j]                     (22)
+         Delta1 <= Delta[j] <= Delta2                  (11, j = 1..H; linear in w)
+         alpha lambda1(y[j], Delta[j]) <= mu[j] <= alpha lambda2(y[j], Delta[j])   (12, j = 0..H-1)
+         |mu[j]| <= Delta_bar                          (12)
+
+``Fbar`` integrates the cascade closed loop (``closed_loop.py``) over one sample with a fixed-step
+integrator (the paper: Euler, 0.005 s; the default here: RK4, 0.2 s), and applies the xi_r jump
+at each switch of mu. The cost is a sum of squares, so the solver is a Gauss-Newton SQP:
+CasADi builds the residuals, constraints and their Jacobians once (SX, expanded); each
+iteration solves a convex QP with OSQP (set up once, updated in place, warm-started) and takes
+a step accepted by an l1 merit function.
+
+Anytime: :meth:`LosMpc.solve` returns within its wall-clock budget (checked between iterations)
+a :class:`MpcResult`. The status is ``optimal`` (converged), ``best_feasible`` (the lowest-cost
+iterate that satisfied every constraint) or ``fallback_zero`` (mu = 0, always admissible while
+Delta is in [Delta1, Delta2]). Before a mu leaves, it passes
+:meth:`StabilitySet.check_mu`, float code independent of the solver; a candidate that fails is
+replaced by 0, so an infeasible mu is never returned.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import enum
+import math
+import os
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Iterator
+
+import casadi as ca
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from ..errors import ParameterError, SolverError
+from .closed_loop import (ClosedLoopConstants, cascade_rhs, cascade_state, cross_track_rate,
+                          exp_rk4_step, xi_r_jump)
+from .guidance import GuidanceParams
+from .integrators import STEPPERS
+from .model import VesselModel
+from .stability import StabilityParams, StabilitySet, lambda_roots
+
+FloatArray = np.ndarray
+
+#: prediction integrators: the paper's Euler, RK4 on the whole cascade, or exponential RK4
+#: (exact xi and Delta, RK4 on y and v; the default)
+INTEGRATORS = ('euler', 'rk4', 'exp_rk4')
+
+
+class MpcStatus(str, enum.Enum):
+    """Outcome of one solve."""
+
+    OPTIMAL = 'optimal'
+    BEST_FEASIBLE = 'best_feasible'
+    FALLBACK_ZERO = 'fallback_zero'
+
+
+@dataclass(frozen=True)
+class MpcParams:
+    """MPC settings. Defaults: the paper's T_s, H_p and weights; RK4 with 0.2-s substeps.
+
+    :meth:`paper` gives the paper's own discretisation (Euler, 0.005 s).
+    """
+
+    sample_time: float = 1.0  # T_s, s
+    horizon: int = 13  # H_p, samples
+    k_y: float = 0.06  # 1/s
+    k_delta: float = 5e-7  # 1/s^2
+    k_mu: float = 1e-5
+    integrator: str = 'rk4'  # 'euler' | 'rk4'
+    substep: float = 0.2  # s, integration step inside a sample
+    max_iter: int = 30  # SQP iterations
+    step_tol: float = 1e-6  # m/s: converged when the full step is this small, or when the
+    cost_tol: float = 1e-6  # QP predicts a relative decrease below this and mu_0 moves < step_tol
+    constraint_margin: float = 1e-7  # m/s: the solver's (12) is this much tighter than the check
+    qp_solver: str = 'qpoases'  # 'qpoases' (casadi's dense active set) | 'osqp'
+
+    def __post_init__(self) -> None:
+        def bad(name: str, rule: str) -> ParameterError:
+            return ParameterError(f'mpc.{name} = {getattr(self, name)!r} must be {rule}')
+
+        for name in ('sample_time', 'substep', 'k_y', 'k_delta', 'k_mu', 'step_tol', 'cost_tol'):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
+                raise bad(name, 'a finite number > 0')
+        if not (isinstance(self.horizon, int) and self.horizon >= 1):
+            raise bad('horizon', 'an integer >= 1')
+        if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
+            raise bad('max_iter', 'an integer >= 1')
+        if self.integrator not in INTEGRATORS:
+            raise bad('integrator', f'one of {list(INTEGRATORS)}')
+        n = self.sample_time / self.substep
+        if abs(n - round(n)) > 1e-9 or round(n) < 1:
+            raise ParameterError(
+                f'mpc.substep = {self.substep} must divide mpc.sample_time = {self.sample_time} '
+                'into a whole number of steps')
+        if self.qp_solver not in ('qpoases', 'osqp'):
+            raise bad('qp_solver', "'qpoases' or 'osqp'")
+        if not (math.isfinite(self.constraint_margin) and 0.0 <= self.constraint_margin < 1e-3):
+            raise bad('constraint_margin', 'in [0, 1e-3)')
+
+    @property
+    def substeps(self) -> int:
+        return int(round(self.sample_time / self.substep))
+
+    @staticmethod
+    def paper(**changes: object) -> 'MpcParams':
+        """The paper's discretisation: Euler with 0.005-s steps inside each 1-s sample."""
+        args: dict[str, object] = {'integrator': 'euler', 'substep': 0.005}
+        args.update(changes)
+        return MpcParams(**args)  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class MpcState:
+    """What a solve starts from: the measured state in the path frame, Delta and the mu in force.
+
+    ``cross_track`` y (m), ``psi_rel`` = psi - chi_p (rad), ``u, v, r`` (m/s, m/s, rad/s, FRD),
+    ``delta`` (m), ``mu_prev`` (m/s, the mu applied until now).
+    """
+
+    cross_track: float
+    psi_rel: float
+    u: float
+    v: float
+    r: float
+    delta: float
+    mu_prev: float = 0.0
+
+    def finite(self) -> bool:
+        return all(math.isfinite(x) for x in (self.cross_track, self.psi_rel, self.u, self.v,
+                                              self.r, self.delta, self.mu_prev))
+
+
+@dataclass(frozen=True)
+class MpcResult:
+    """One solve's outcome. A failed solve is data: the status says what mu is."""
+
+    mu: float
+    status: MpcStatus
+    cost: float | None  # value of (23) for mu_sequence, None for the zero fallback
+    iterations: int
+    solve_time_s: float
+    mu_sequence: FloatArray = field(repr=False)
+    predicted_delta: FloatArray = field(repr=False)  # Delta[0..H]
+    predicted_y: FloatArray = field(repr=False)  # y[0..H]
+    max_violation: float = 0.0  # of the returned sequence, in the solver's own constraints
+    deadline_hit: bool = False
+    message: str = ''
+
+
+@dataclass
+class _Eval:
+    w: FloatArray
+    r: FloatArray
+    g: FloatArray
+    delta: FloatArray
+    y: FloatArray
+    jr: FloatArray | None
+    jg: FloatArray | None
+    cost: float
+    violation: float
+
+
+class LosMpc:
+    """The MPC of the paper, built once for a model, guidance, stability set and settings.
+
+    Call :meth:`solve` once per sample; it warm-starts from the shifted previous solution.
+    Not re-entrant: one solve at a time (the planner node runs it on one worker thread).
+    """
+
+    def __init__(self, model: VesselModel, guidance: GuidanceParams,
+                 stability: StabilityParams, params: MpcParams | None = None) -> None:
+        self.params = params if params is not None else MpcParams()
+        self.guidance = guidance
+        self.stability = StabilitySet(model, guidance.u_d, stability)
+        self.constants = ClosedLoopConstants.from_model(model, guidance)
+        self._lock = threading.Lock()
+        self._incumbent: tuple[float, float] | None = None
+        self._w_prev: FloatArray | None = None
+        try:
+            self._build_functions()
+            self._build_qp()
+        except (RuntimeError, ValueError) as err:  # casadi and osqp raise these
+            raise SolverError(f'could not build the MPC: {err}') from err
+
+    # --- construction ------------------------------------------------------------------------
+    def _build_functions(self) -> None:
+        p, c, st = self.params, self.constants, self.stability
+        n_h = p.horizon
+        w = ca.SX.sym('w', n_h)
+        s0 = ca.SX.sym('s0', 6)
+        mu_prev = ca.SX.sym('mu_prev')
+        alpha = st.params.alpha
+        sq_kd, sq_km = math.sqrt(p.k_delta), math.sqrt(p.k_mu)
+
+        s = s0
+        mu_old = mu_prev
+        res, cons, deltas, ys = [], [], [s0[5]], [s0[0]]
+        for j in range(n_h):
+            mu = w[j]
+            s = ca.vertcat(s[0], s[1], s[2], s[3], s[4] + xi_r_jump(s[0], s[5], mu_old, mu), s[5])
+            y_dot = cross_track_rate(ca.vertsplit(s), c, ca)
+            res += [y_dot + p.k_y * s[0], sq_kd * s[5], sq_km * mu]
+            lam1, lam2 = lambda_roots(s[0], s[5], st.x_d, st.y_d, st.u_d, ca.sqrt, ca.if_else)
+            cons += [mu - alpha * lam1 - p.constraint_margin,
+                     alpha * lam2 - mu - p.constraint_margin]
+
+            def f(x: ca.SX, mu: ca.SX = mu) -> ca.SX:
+                return ca.vertcat(*cascade_rhs(ca.vertsplit(x), mu, c, ca))
+
+            for _ in range(p.substeps):
+                if p.integrator == 'exp_rk4':
+                    s = ca.vertcat(*exp_rk4_step(ca.vertsplit(s), mu, p.substep, c, ca))
+                else:
+                    s = STEPPERS[p.integrator](f, s, p.substep)
+            # Delta is integrated exactly (22b), whatever the integrator
+            s = ca.vertcat(s[0], s[1], s[2], s[3], s[4], deltas[-1] + p.sample_time * mu)
+            deltas.append(s[5])
+            ys.append(s[0])
+            mu_old = mu
+        r_vec = ca.vertcat(*res)
+        g_vec = ca.vertcat(*cons)
+        par = ca.vertcat(s0, mu_prev)
+        values = [r_vec, g_vec, ca.vertcat(*deltas), ca.vertcat(*ys)]
+        # values alone (line-search trials) and values with Jacobians (accepted iterates)
+        self._f_val = ca.Function('mpc_val', [w, par], values)
+        self._f_jac = ca.Function('mpc_jac', [w, par],
+                                  values + [ca.jacobian(r_vec, w), ca.jacobian(g_vec, w)])
+
+    def _build_qp(self) -> None:
+        p, st = self.params, self.stability.params
+        n = p.horizon
+        self._lower_sum = np.tril(np.ones((n, n))) * p.sample_time  # Delta[j+1] - Delta[0]
+        self._a_lin = np.vstack([np.tril(np.ones((n, n))), np.eye(n)])
+        backend = {'qpoases': _QpoasesBackend, 'osqp': _OsqpBackend}[p.qp_solver]
+        self._qp = backend(n, 4 * n)
+        self._delta_lo = st.delta1 + p.constraint_margin
+        self._delta_hi = st.delta2 - p.constraint_margin
+        self._mu_max = st.delta_bar - p.constraint_margin
+
+    # --- evaluation --------------------------------------------------------------------------
+    def _evaluate(self, w: FloatArray, par: FloatArray, jacobians: bool) -> _Eval:
+        out = (self._f_jac if jacobians else self._f_val)(w, par)
+        r = np.asarray(out[0]).ravel()
+        g = np.asarray(out[1]).ravel()
+        delta = np.asarray(out[2]).ravel()
+        viol = max(0.0, float(-g.min()),
+                   float(np.max(delta[1:] - self._delta_hi)), float(np.max(self._delta_lo - delta[1:])),
+                   float(np.max(np.abs(w)) - self._mu_max))
+        return _Eval(w=w, r=r, g=g, delta=delta, y=np.asarray(out[3]).ravel(),
+                     jr=np.asarray(out[4]) if jacobians else None,
+                     jg=np.asarray(out[5]) if jacobians else None,
+                     cost=float(r @ r), violation=viol)
+
+    def _with_jacobians(self, e: _Eval, par: FloatArray) -> _Eval:
+        return e if e.jr is not None else self._evaluate(e.w, par, True)
+
+    def _qp_step(self, e: _Eval, delta0: float) -> tuple[FloatArray, FloatArray] | None:
+        """The Gauss-Newton QP of one SQP iteration, in the step d:
+        ``min 1/2 d'J'J d + (J'r)'d`` s.t. ``g + J_g d >= 0`` and (11), |mu| <= Delta_bar on
+        ``w + d``. Returns ``(d, multipliers of the nonlinear rows)`` or None if it failed."""
+        n = self.params.horizon
+        assert e.jr is not None and e.jg is not None
+        hess = e.jr.T @ e.jr + 1e-12 * np.eye(n)
+        grad = e.jr.T @ e.r
+        cum = self._lower_sum @ e.w
+        ts = self.params.sample_time
+        lo = np.concatenate([-e.g, (self._delta_lo - delta0 - cum) / ts, -self._mu_max - e.w])
+        hi = np.concatenate([np.full(2 * n, np.inf), (self._delta_hi - delta0 - cum) / ts,
+                             self._mu_max - e.w])
+        return self._qp.solve(hess, grad, np.vstack([e.jg, self._a_lin]), lo, hi, 2 * n)
+
+    # --- the anytime solve -------------------------------------------------------------------
+    @property
+    def incumbent(self) -> tuple[float, float] | None:
+        """``(mu, cost)`` of the best feasible iterate of the solve under way (or of the last one),
+        already through the independent check; safe to read from another thread."""
+        return self._incumbent
+
+    def reset(self) -> None:
+        """Forget the warm start (e.g. after a jump in the state)."""
+        self._w_prev = None
+
+    def cascade_of(self, state: MpcState) -> list[float]:
+        return cascade_state(state.cross_track, state.psi_rel, state.u, state.v, state.r,
+                             state.delta, state.mu_prev, self.guidance.u_d)
+
+    def solve(self, state: MpcState, budget_s: float | None = None,
+              clock: Callable[[], float] = time.perf_counter,
+              iteration_hook: Callable[[int], None] | None = None) -> MpcResult:
+        """Solve (23) from ``state``; return within ``budget_s`` seconds of ``clock`` (None: no
+        limit, deterministic). ``iteration_hook(k)`` runs before iteration k (tests inject
+        slowness through it)."""
+        t0 = clock()
+        p = self.params
+        n = p.horizon
+        st = self.stability
+        self._incumbent = None
+        if not state.finite() or not st.delta_in_bounds(state.delta, 0.0):
+            return self._zero_result(state, t0, clock, 0, 'state not finite or Delta outside '
+                                     '[Delta1, Delta2]; mu = 0')
+        par = np.array(self.cascade_of(state) + [state.mu_prev])
+        w0 = np.zeros(n)
+        if self._w_prev is not None:
+            w0 = np.clip(np.concatenate([self._w_prev[1:], self._w_prev[-1:]]),
+                         -self._mu_max, self._mu_max)
+        best: _Eval | None = None
+
+        def consider(e: _Eval) -> None:
+            nonlocal best
+            if e.violation <= 0.5 * p.constraint_margin and (best is None or e.cost < best.cost):
+                if st.check_mu(state.cross_track, state.delta, float(e.w[0]), p.sample_time):
+                    best = e
+                    self._incumbent = (float(e.w[0]), e.cost)
+
+        def out_of_time() -> bool:
+            return budget_s is not None and clock() - t0 >= budget_s
+
+        e = self._evaluate(w0, par, True)
+        consider(e)
+        if best is None and np.any(w0 != 0.0):  # infeasible warm start: start from mu = 0
+            e = self._evaluate(np.zeros(n), par, True)
+            consider(e)
+        nu = 1.0  # l1 penalty of the merit function
+        converged = False
+        deadline_hit = False
+        it = 0
+        while it < p.max_iter:
+            if out_of_time():
+                deadline_hit = True
+                break
+            if iteration_hook is not None:
+                iteration_hook(it)
+                if out_of_time():
+                    deadline_hit = True
+                    break
+            it += 1
+            e = self._with_jacobians(e, par)
+            step = self._qp_step(e, state.delta)
+            if step is None:
+                break
+            d, duals = step
+            predicted = -float(grad_dot(e, d))
+            if (e.violation <= 0.5 * p.constraint_margin and abs(float(d[0])) <= p.step_tol
+                    and predicted <= p.cost_tol * e.cost):
+                converged = True  # the QP predicts no worthwhile decrease and mu_0 is settled
+                break
+            nu = max(nu, 2.0 * float(np.max(np.abs(duals), initial=0.0)) + 1e-6)
+            merit0 = e.cost + nu * e.violation
+            d_max = float(np.max(np.abs(d)))
+            t = 1.0
+            accepted = None
+            slope = 2.0 * float(e.r @ (e.jr @ d))  # exact d(cost)/dt at t = 0 along d
+            while t * d_max > p.step_tol:
+                trial = self._evaluate(e.w + t * d, par, False)
+                if trial.cost + nu * trial.violation < merit0:
+                    accepted = trial
+                    # Gauss-Newton ignores the residuals' curvature, so full steps can
+                    # overshoot (iterates that alternate about the optimum): go to the
+                    # minimum of the quadratic through cost(0), slope(0) and cost(t)
+                    curv = trial.cost - e.cost - slope * t
+                    if curv > 0.0:
+                        t_star = -slope * t * t / (2.0 * curv)
+                        if 0.05 * t < t_star < 0.95 * t:
+                            better = self._evaluate(e.w + t_star * d, par, False)
+                            if better.cost + nu * better.violation < \
+                                    trial.cost + nu * trial.violation:
+                                accepted, t = better, t_star
+                    break
+                t *= 0.5
+            if accepted is None:  # no descent along a step longer than step_tol: stationary
+                converged = e.violation <= 0.5 * p.constraint_margin
+                break
+            e = accepted
+            consider(e)
+            if t * d_max <= 10.0 * p.step_tol:
+                converged = e.violation <= 0.5 * p.constraint_margin
+                break
+
+        if best is None:
+            return self._zero_result(state, t0, clock, it, 'no feasible iterate'
+                                     + (' before the deadline' if deadline_hit else ''),
+                                     deadline_hit)
+        self._w_prev = best.w.copy()
+        status = (MpcStatus.OPTIMAL if converged and np.array_equal(best.w, e.w)
+                  else MpcStatus.BEST_FEASIBLE)
+        if deadline_hit:
+            msg = f'deadline after {it} iterations: best feasible iterate'
+        elif status is MpcStatus.OPTIMAL:
+            msg = f'converged in {it} iterations'
+        else:
+            msg = f'stopped after {it} iterations: best feasible iterate'
+        return MpcResult(mu=float(best.w[0]), status=status, cost=best.cost, iterations=it,
+                         solve_time_s=clock() - t0, mu_sequence=best.w.copy(),
+                         predicted_delta=best.delta, predicted_y=best.y,
+                         max_violation=best.violation, deadline_hit=deadline_hit, message=msg)
+
+    def _zero_result(self, state: MpcState, t0: float, clock: Callable[[], float], it: int,
+                     message: str, deadline_hit: bool = False) -> MpcResult:
+        n = self.params.horizon
+        self._incumbent = (0.0, math.inf)
+        return MpcResult(mu=0.0, status=MpcStatus.FALLBACK_ZERO, cost=None, iterations=it,
+                         solve_time_s=clock() - t0, mu_sequence=np.zeros(n),
+                         predicted_delta=np.full(n + 1, state.delta),
+                         predicted_y=np.full(n + 1, np.nan), deadline_hit=deadline_hit,
+                         message=message)
+
+
+def grad_dot(e: _Eval, d: FloatArray) -> float:
+    """Gauss-Newton model of the cost change along d: ``2 r'J d + d'J'J d`` (negative = descent)."""
+    jd = e.jr @ d
+    return float(2.0 * e.r @ jd + jd @ jd)
+
+
+class _QpoasesBackend:
+    """Dense QPs through CasADi's qpOASES interface (active set: exact, fast for 13 variables)."""
+
+    def __init__(self, n: int, m: int) -> None:
+        with _quiet_stdout():  # qpOASES prints its licence banner when it is created
+            self._solver = ca.conic('mpc_qp', 'qpoases',
+                                    {'h': ca.Sparsity.dense(n, n), 'a': ca.Sparsity.dense(m, n)},
+                                    {'printLevel': 'none', 'error_on_fail': False})
+
+    def solve(self, h: FloatArray, g: FloatArray, a: FloatArray, lo: FloatArray, hi: FloatArray,
+              n_dual: int) -> tuple[FloatArray, FloatArray] | None:
+        out = self._solver(h=h, g=g, a=a, lba=lo, uba=np.minimum(hi, 1e20))
+        if not self._solver.stats().get('success', False):
+            return None
+        return np.asarray(out['x']).ravel(), np.asarray(out['lam_a']).ravel()[:n_dual]
+
+
+class _OsqpBackend:
+    """The same QPs through OSQP (set up once with a dense pattern, updated in place, warm
+    started). Kept as the alternative backend; on these ill-conditioned Gauss-Newton QPs it is
+    slower and less accurate than qpOASES (see the README's benchmark)."""
+
+    def __init__(self, n: int, m: int) -> None:
+        self._p_rows, self._p_cols = _csc_pattern(np.triu(np.ones((n, n))))
+        self._a_rows, self._a_cols = _csc_pattern(np.ones((m, n)))
+        p_mat = sp.csc_matrix((np.ones(len(self._p_rows)), (self._p_rows, self._p_cols)),
+                              shape=(n, n))
+        a_mat = sp.csc_matrix((np.ones(len(self._a_rows)), (self._a_rows, self._a_cols)),
+                              shape=(m, n))
+        self._qp = osqp.OSQP()
+        self._qp.setup(p_mat, np.zeros(n), a_mat, -np.ones(m), np.ones(m), verbose=False,
+                       polishing=True, eps_abs=1e-9, eps_rel=1e-9, max_iter=4000,
+                       warm_starting=True)
+
+    def solve(self, h: FloatArray, g: FloatArray, a: FloatArray, lo: FloatArray, hi: FloatArray,
+              n_dual: int) -> tuple[FloatArray, FloatArray] | None:
+        self._qp.update(Px=h[self._p_rows, self._p_cols], Ax=a[self._a_rows, self._a_cols],
+                        q=g, l=lo, u=hi)
+        res = self._qp.solve()
+        if res.info.status_val not in (osqp.SolverStatus.OSQP_SOLVED,
+                                       osqp.SolverStatus.OSQP_SOLVED_INACCURATE):
+            return None
+        return np.asarray(res.x), np.asarray(res.y)[:n_dual]
+
+
+@contextlib.contextmanager
+def _quiet_stdout() -> Iterator[None]:
+    """Silence file descriptor 1 (C libraries print there) for the duration of the block."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, 'w') as devnull:
+            os.dup2(devnull.fileno(), 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def _csc_pattern(mask: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Row and column indices of the nonzeros of ``mask`` in CSC (column-major) order."""
+    cols, rows = np.nonzero(mask.T)
+    return rows, cols

@@ -1,0 +1,32 @@
+"""The package's exceptions, in one place.
+
+Library code raises these; boundaries (nodes, command-line tools) translate them into a clear
+message and an exit code. Each names what is wrong and, for parameters, the rule it breaks.
+"""
+
+from __future__ import annotations
+
+
+class GuidanceError(Exception):
+    """Base class of every error raised on purpose by los_mpc_guidance."""
+
+
+class ParameterError(GuidanceError, ValueError):
+    """A parameter value breaks a rule (a range, Assumption 1, Theorem 1, ...).
+
+    The message names the parameter, the value and the rule, e.g.
+    ``stability.delta1 = 3.0 breaks Theorem 1: Delta1 must exceed 2 X_d / Y_d = 3.0968``.
+    """
+
+
+class InputError(GuidanceError, ValueError):
+    """A measurement or command cannot be used (NaN/inf, bad quaternion, wrong frame, ...)."""
+
+
+class SolverError(GuidanceError, RuntimeError):
+    """The MPC solver could not be built or called (not raised for an unsuccessful solve:
+    a failed solve is a result with a status, and the caller picks the fallback)."""
+
+
+class BagError(GuidanceError, OSError):
+    """A bag is missing, empty, corrupt or truncated, or cannot be written."""

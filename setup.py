@@ -1,0 +1,38 @@
+"""ament_python build script for los_mpc_guidance (colcon build, or pip install .)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'los_mpc_guidance'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='los_mpc_guidance maintainers',
+    maintainer_email='maintainers@los-mpc-guidance.invalid',
+    description='MPC-based optimal LOS path following for underactuated vessels (ROS 2 Jazzy).',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            # ROS 2 nodes (ros2 run los_mpc_guidance <name>)
+            'vessel_plant = los_mpc_guidance.nodes.vessel_plant:main',
+            'autopilot = los_mpc_guidance.nodes.autopilot:main',
+            'mpc_planner = los_mpc_guidance.nodes.mpc_planner:main',
+            'mcap_recorder = los_mpc_guidance.nodes.mcap_recorder:main',
+            # tools for people
+            'los_mpc_paper = los_mpc_guidance.tools.paper_experiment:main',
+            'los_mpc_benchmark = los_mpc_guidance.tools.benchmark:main',
+            'los_mpc_bag = los_mpc_guidance.tools.bag_cli:main',
+        ],
+    },
+)
