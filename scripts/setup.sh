@@ -21,12 +21,12 @@ newest_src=$(find setup.py setup.cfg package.xml resource config los_mpc_guidanc
   -newer install/los_mpc_guidance/share/los_mpc_guidance/package.xml 2>/dev/null | head -n 1 || true)
 if [ ! -f install/los_mpc_guidance/share/los_mpc_guidance/package.xml ] || [ -n "$newest_src" ]; then
   echo "[setup] colcon build"
+  mkdir -p log
   (
     export PATH="$here/.venv/bin:$PATH"
     export AMENT_PREFIX_PATH="$here/.venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
-    colcon --log-base log build --base-paths "$here" --build-base build --install-base install \
-      --packages-select los_mpc_guidance --event-handlers console_cohesion- >/dev/null \
-      || { echo "[setup] colcon build failed; see log/latest_build" >&2; exit 1; }
+    colcon --log-base log build --symlink-install --base-paths "$here" --build-base build --install-base install >"$here/log/colcon_build.txt" 2>&1 \
+      || { echo "[setup] colcon build failed; see log/colcon_build.txt" >&2; cat "$here/log/colcon_build.txt" >&2; exit 1; }
   )
   touch install/los_mpc_guidance/share/los_mpc_guidance/package.xml
 fi
