@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from ..errors import ParameterError
 from .model import VesselModel
@@ -65,8 +66,7 @@ class GuidanceParams:
                                      + (' (the desired surge speed u_d)' if name == 'u_d' else ''))
 
 
-@dataclass(frozen=True)
-class LosReference:
+class LosReference(NamedTuple):
     """LOS heading (6) and its derivatives, in the path frame (add ``chi_p`` for NED)."""
 
     psi_d: float  # rad
@@ -93,8 +93,7 @@ def los_reference(y: float, delta: float, y_dot: float, mu: float,
     )
 
 
-@dataclass(frozen=True)
-class AutopilotOutput:
+class AutopilotOutput(NamedTuple):
     """One evaluation of (4)-(5)."""
 
     tau_u: float  # m/s^2, surge acceleration of (3a)
@@ -129,15 +128,15 @@ class Autopilot:
         y = cross_track
         s, c = math.sin(psi_rel), math.cos(psi_rel)
         y_dot = u * s + v * c  # (1b)
-        tau_u = -m.F_u(u, v, r) - p.k_u * (u - p.u_d)  # (4)
-        u_dot = -p.k_u * (u - p.u_d)  # (3a) with (4)
+        u_err = u - p.u_d
+        tau_u = -m.F_u(u, v, r) - p.k_u * u_err  # (4)
+        u_dot = -p.k_u * u_err  # (3a) with (4)
         v_dot = m.Y(u) * v + m.X(u) * r  # (3b)
         y_ddot = u_dot * s + u * c * r + v_dot * c - v * s * r
-        ref = los_reference(y, delta, y_dot, mu, y_ddot)
-        err = wrap_angle(psi_rel - ref.psi_d)
-        tau_r = (-m.F_r(u, v, r) + ref.psi_d_ddot - p.k_psi * err
-                 - p.k_r * (r - ref.psi_d_dot))  # (5)
+        psi_d, psi_d_dot, psi_d_ddot = los_reference(y, delta, y_dot, mu, y_ddot)  # (6)
+        err = wrap_angle(psi_rel - psi_d)
+        tau_r = (-m.F_r(u, v, r) + psi_d_ddot - p.k_psi * err
+                 - p.k_r * (r - psi_d_dot))  # (5)
         t_u, t_r = m.thrust_from_tau(tau_u, tau_r)
-        return AutopilotOutput(tau_u=tau_u, tau_r=tau_r, thrust_u=t_u, thrust_r=t_r,
-                               psi_d=wrap_angle(ref.psi_d + path_course),
-                               psi_d_dot=ref.psi_d_dot, heading_error=err)
+        return AutopilotOutput(tau_u, tau_r, t_u, t_r, wrap_angle(psi_d + path_course),
+                               psi_d_dot, err)

@@ -65,7 +65,7 @@ class MpcStatus(str, enum.Enum):
 
 @dataclass(frozen=True)
 class MpcParams:
-    """MPC settings. Defaults: the paper's T_s, H_p and weights; RK4 with 0.2-s substeps.
+    """MPC settings. Defaults: the paper's T_s, H_p and weights; exponential RK4 with 0.5-s steps.
 
     :meth:`paper` gives the paper's own discretisation (Euler, 0.005 s).
     """
@@ -75,8 +75,8 @@ class MpcParams:
     k_y: float = 0.06  # 1/s
     k_delta: float = 5e-7  # 1/s^2
     k_mu: float = 1e-5
-    integrator: str = 'rk4'  # 'euler' | 'rk4'
-    substep: float = 0.2  # s, integration step inside a sample
+    integrator: str = 'exp_rk4'  # 'euler' | 'rk4' | 'exp_rk4'
+    substep: float = 0.5  # s, integration step inside a sample
     max_iter: int = 30  # SQP iterations
     step_tol: float = 1e-6  # m/s: converged when the full step is this small, or when the
     cost_tol: float = 1e-6  # QP predicts a relative decrease below this and mu_0 moves < step_tol

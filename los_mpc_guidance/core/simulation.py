@@ -20,7 +20,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from .guidance import Autopilot, GuidanceParams, StraightPath
-from .integrators import STEPPERS
+from .integrators import LIST_STEPPERS, STEPPERS
 from .metrics import run_metrics
 from .model import VesselModel, VesselParams, plant_rhs
 from .mpc import LosMpc, MpcParams, MpcResult, MpcState, MpcStatus
@@ -118,7 +118,7 @@ def simulate(config: SimConfig | None = None, progress: Progress | None = None,
     nominal = VesselModel(cfg.vessel)
     plant = nominal if cfg.plant_vessel is None else VesselModel(cfg.plant_vessel)
     autopilot = Autopilot(nominal, cfg.guidance)
-    step = STEPPERS[cfg.plant_integrator]
+    step = LIST_STEPPERS[cfg.plant_integrator]
     use_mpc = cfg.delta_mode == 'mpc'
     stability: StabilitySet | None = None
     integ: DeltaIntegrator | None = None
@@ -137,7 +137,7 @@ def simulate(config: SimConfig | None = None, progress: Progress | None = None,
     x0 = path.x0 + cfg.along0 * c - cfg.y0 * s
     y0 = path.y0 + cfg.along0 * s + cfg.y0 * c
     u0 = cfg.guidance.u_d if cfg.u0 is None else cfg.u0
-    state = np.array([x0, y0, path.course + cfg.psi_rel0, u0, cfg.v0, cfg.r0])
+    state = [float(x0), float(y0), path.course + cfg.psi_rel0, float(u0), cfg.v0, cfg.r0]
     current = cfg.current_ned
 
     rec = np.empty((n_steps + 1, 12))
@@ -180,7 +180,7 @@ def simulate(config: SimConfig | None = None, progress: Progress | None = None,
         if k == n_steps:
             break
         thrust = (t_u, t_r)
-        state = step(lambda xv: np.asarray(plant_rhs(plant, xv, thrust, current)), state, cfg.dt)
+        state = step(lambda xv: plant_rhs(plant, xv, thrust, current), state, cfg.dt)
         if progress is not None and t >= next_progress:
             progress(t, cfg.duration)
             next_progress += 1.0

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 from ..errors import ParameterError
 from .model import VesselModel
@@ -95,8 +95,7 @@ def lambda_roots(y: Any, delta: Any, x_d: float, y_d: float, u_d: float,
     return lam1, lam2
 
 
-@dataclass(frozen=True)
-class MuInterval:
+class MuInterval(NamedTuple):
     """The admissible interval of mu = Delta_dot at one state, and where each end comes from."""
 
     low: float
@@ -152,8 +151,29 @@ class StabilitySet:
                 f'stability.alpha = {p.alpha} breaks Theorem 1: alpha must be in (0, 1)')
 
     def lambdas(self, y: float, delta: float) -> tuple[float, float]:
-        """``(lambda1, lambda2)`` at (y, Delta), float math."""
-        return lambda_roots(y, delta, self.x_d, self.y_d, self.u_d)
+        """``(lambda1, lambda2)`` at (y, Delta).
+
+        Plain float code written out on its own (the same (7)-(8) as :func:`lambda_roots`, which
+        the MPC turns into CasADi expressions), so the gate every mu passes does not share
+        code with the solver's constraints; a test checks that the two agree. It also runs at
+        every control step, so it avoids calls.
+        """
+        xd, yd, ud = self.x_d, self.y_d, self.u_d
+        p2 = delta * delta + y * y
+        p = math.sqrt(p2)
+        k = delta * delta * (2.0 * delta * yd - 3.0 * xd) / (xd * xd * ud)  # (8)
+        kp = 6.0 * delta * (delta * yd - xd) / (xd * xd * ud)
+        a0 = 4.0 * ud * k * (p * yd - xd * delta * delta / p2)
+        a1 = -2.0 * ud * p * kp
+        a2 = delta - k * xd * ud * delta / p2
+        a3 = -k * xd / p
+        qa = -a3 * a3
+        qb = a1 - 2.0 * a2 * a3
+        qc = a0 - a2 * a2
+        sq = math.sqrt(qb * qb - 4.0 * qa * qc)
+        if qb <= 0.0:
+            return (-qb + sq) / (2.0 * qa), 2.0 * qc / (-qb + sq)
+        return 2.0 * qc / (-qb - sq), (-qb - sq) / (2.0 * qa)
 
     def admissible_mu(self, y: float, delta: float, dt: float | None = None) -> MuInterval:
         """The interval of mu that (11)-(12) admit at (y, Delta).
@@ -165,8 +185,12 @@ class StabilitySet:
         """
         p = self.params
         l1, l2 = self.lambdas(y, delta)
-        low = max(p.alpha * l1, -p.delta_bar)
-        high = min(p.alpha * l2, p.delta_bar)
+        low = p.alpha * l1
+        high = p.alpha * l2
+        if low < -p.delta_bar:
+            low = -p.delta_bar
+        if high > p.delta_bar:
+            high = p.delta_bar
         if dt is not None:
             low = max(low, (p.delta1 - delta) / dt)
             high = min(high, (p.delta2 - delta) / dt)
@@ -175,7 +199,7 @@ class StabilitySet:
                 low = max(low, 0.0)
             if delta >= p.delta2:
                 high = min(high, 0.0)
-        return MuInterval(low=low, high=high, lambda1=l1, lambda2=l2)
+        return MuInterval(low, high, l1, l2)
 
     def delta_in_bounds(self, delta: float, tol: float = 1e-9) -> bool:
         return self.params.delta1 - tol <= delta <= self.params.delta2 + tol

@@ -1,0 +1,220 @@
+"""``los_mpc_paper``: the paper's experiment (Section 5, Figs. 2-3), headless.
+
+y(0) = 4 m, 100 s, three runs: MPC-chosen Delta(t) from Delta(0) = 6 m, constant Delta = 3 m and
+constant Delta = 6 m. Writes to ``--out``:
+
+- ``y.png`` (cf. Fig. 2), ``delta.png`` (cf. Fig. 3), ``mu.png`` (mu against alpha lambda1 and
+  alpha lambda2 of (12));
+- ``metrics.json``: ``{"runs": {"mpc": M, "constant_3": M, "constant_6": M}}`` with the keys of
+  :data:`los_mpc_guidance.core.metrics.METRIC_KEYS`;
+- ``traces.csv``: t, y and Delta of each run at 0.1-s intervals.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+from typing import Callable, Sequence
+
+from ..core.mpc import MpcParams
+from ..core.simulation import SimConfig, SimResult, simulate, status_counts
+from ..errors import GuidanceError
+
+RUN_LABELS = {'mpc': 'MPC Delta(t)', 'constant_3': 'Delta = 3 m', 'constant_6': 'Delta = 6 m'}
+
+
+def paper_configs(duration: float = 100.0, paper_discretisation: bool = False,
+                  faithful: bool = False) -> dict[str, SimConfig]:
+    """The three runs of the experiment."""
+    mpc = MpcParams.paper() if paper_discretisation else MpcParams()
+    return {
+        'mpc': SimConfig(duration=duration, delta_mode='mpc', delta0=6.0, mpc=mpc,
+                         clamp_per_step=not faithful),
+        'constant_3': SimConfig(duration=duration, delta_mode='constant', delta0=3.0),
+        'constant_6': SimConfig(duration=duration, delta_mode='constant', delta0=6.0),
+    }
+
+
+def _progress(name: str) -> Callable[[float, float], None]:
+    """A progress bar on a terminal; a line per quarter of the run otherwise (logs, CI)."""
+    tty = sys.stderr.isatty()
+    quarters: set[int] = set()
+
+    def show(t: float, total: float) -> None:
+        if tty:
+            width = 30
+            done = int(width * t / total)
+            sys.stderr.write(f'\r  {name:<11} [{"#" * done}{"." * (width - done)}] '
+                             f'{t:5.0f}/{total:.0f} s' + ('\n' if t >= total else ''))
+        else:
+            q = int(4 * t / total)
+            if q in quarters:
+                return
+            quarters.add(q)
+            sys.stderr.write(f'  {name}: {t:.0f}/{total:.0f} s simulated\n')
+        sys.stderr.flush()
+    return show
+
+
+def write_plots(results: dict[str, SimResult], out: Path) -> list[Path]:
+    """y.png, delta.png and mu.png; returns their paths."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    colours = {'mpc': 'tab:blue', 'constant_3': 'tab:red', 'constant_6': 'tab:green'}
+    paths = []
+
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for name, res in results.items():
+        ax.plot(res.t, res.cross_track, label=RUN_LABELS.get(name, name), color=colours.get(name))
+    ax.axhline(0.0, color='k', lw=0.6)
+    ax.set_xlabel('t [s]')
+    ax.set_ylabel('cross-track error y [m]')
+    ax.set_title('Cross-track error, y(0) = 4 m (cf. Pavlov et al. 2009, Fig. 2)')
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    inset = ax.inset_axes((0.45, 0.38, 0.5, 0.35))
+    for name, res in results.items():
+        inset.plot(res.t, res.cross_track, color=colours.get(name))
+    inset.axhline(0.0, color='k', lw=0.6)
+    inset.set_xlim(30.0, results['mpc'].t[-1])
+    inset.set_ylim(-0.2, 0.3)
+    inset.set_title('zoom: overshoot', fontsize=8)
+    inset.tick_params(labelsize=7)
+    inset.grid(True, alpha=0.3)
+    paths.append(out / 'y.png')
+    fig.tight_layout()
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for name, res in results.items():
+        ax.plot(res.t, res.delta, label=RUN_LABELS.get(name, name), color=colours.get(name))
+    st = results['mpc'].config.stability
+    ax.axhline(st.delta1, color='gray', ls='--', lw=0.8, label=f'Delta1 = {st.delta1} m')
+    ax.set_xlabel('t [s]')
+    ax.set_ylabel('lookahead distance Delta [m]')
+    ax.set_title('Lookahead distance (cf. Fig. 3)')
+    ax.set_ylim(0.0, max(8.0, float(results['mpc'].delta.max()) + 1.0))
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    paths.append(out / 'delta.png')
+    fig.tight_layout()
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    res = results['mpc']
+    alpha = res.config.stability.alpha
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for ax in (ax1, ax2):
+        ax.fill_between(res.sample_t, alpha * res.sample_lambda1, alpha * res.sample_lambda2,
+                        step='post', color='tab:green', alpha=0.15, label='admissible (12)')
+        ax.step(res.sample_t, alpha * res.sample_lambda2, where='post', color='tab:green',
+                lw=1.0, label='alpha lambda2')
+        ax.step(res.sample_t, alpha * res.sample_lambda1, where='post', color='tab:olive',
+                lw=1.0, label='alpha lambda1')
+        ax.plot(res.t, res.mu, color='tab:blue', lw=1.0, label='mu applied')
+        ax.plot(res.sample_t, res.sample_mu, 'o', ms=3, color='tab:blue', label='mu from MPC')
+        ax.axhline(0.0, color='k', lw=0.6)
+        ax.grid(True, alpha=0.3)
+    ax1.set_yscale('symlog', linthresh=0.05)
+    ax1.set_ylabel('mu [m/s] (symlog)')
+    ax1.set_title('mu = dDelta/dt against the bounds of Theorem 1')
+    ax1.legend(fontsize=7, ncol=3, loc='lower right')
+    lo = min(float(res.mu.min()), 0.0)
+    ax2.set_ylim(max(lo * 1.1, -0.5), 0.5)
+    ax2.set_ylabel('mu [m/s] (linear, zoom)')
+    ax2.set_xlabel('t [s]')
+    paths.append(out / 'mu.png')
+    fig.tight_layout()
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    return paths
+
+
+def write_traces(results: dict[str, SimResult], out: Path, every_s: float = 0.1) -> Path:
+    path = out / 'traces.csv'
+    ref = results['mpc']
+    stride = max(1, int(round(every_s / ref.config.dt)))
+    with path.open('w', newline='') as f:
+        w = csv.writer(f)
+        w.writerow(['t_s'] + [f'{n}_{q}' for n in results for q in ('y_m', 'delta_m')])
+        for i in range(0, len(ref.t), stride):
+            row = [f'{ref.t[i]:.3f}']
+            for res in results.values():
+                row += [f'{res.cross_track[i]:.6f}', f'{res.delta[i]:.6f}']
+            w.writerow(row)
+    return path
+
+
+def format_summary(metrics: dict[str, dict[str, object]]) -> str:
+    """A table a person can read."""
+    def fmt(v: object, unit: str = '') -> str:
+        if v is None:
+            return '-'
+        if isinstance(v, float):
+            return f'{v:.3f}{unit}'
+        return f'{v}{unit}'
+
+    rows = [('run', 'settle 0.05 m [s]', 'overshoot [m]', 'IAE [m s]', 'Delta range [m]',
+             'viol. samples/steps', 'solve ms med/p99')]
+    for name, m in metrics.items():
+        rows.append((
+            name, fmt(m['settling_time_0.05_s']), fmt(m['overshoot_m']), fmt(m['iae_m_s']),
+            f"{fmt(m['delta_min_m'])}..{fmt(m['delta_max_m'])}",
+            f"{fmt(m['constraint_violations_at_samples'])}/{fmt(m['constraint_violations_at_steps'])}",
+            f"{fmt(m['mpc_solve_ms_median'])}/{fmt(m['mpc_solve_ms_p99'])}"))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    return '\n'.join('  '.join(c.ljust(w) for c, w in zip(r, widths)) for r in rows)
+
+
+def run_experiment(out: Path, duration: float = 100.0, paper_discretisation: bool = False,
+                   faithful: bool = False, progress: bool = True) -> dict[str, object]:
+    """Run the three configurations, write everything to ``out``, return the metrics document."""
+    out.mkdir(parents=True, exist_ok=True)
+    results: dict[str, SimResult] = {}
+    for name, cfg in paper_configs(duration, paper_discretisation, faithful).items():
+        results[name] = simulate(cfg, progress=_progress(name) if progress else None)
+    doc: dict[str, object] = {'runs': {name: res.metrics() for name, res in results.items()}}
+    (out / 'metrics.json').write_text(json.dumps(doc, indent=2) + '\n')
+    write_plots(results, out)
+    write_traces(results, out)
+    counts = status_counts(results['mpc'])
+    doc['_mpc_status_counts'] = counts
+    return doc
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog='los_mpc_paper',
+        description="Reproduce the paper's experiment headless (y(0) = 4 m, MPC against "
+                    'constant Delta = 3 and 6 m) and write plots and metrics.json.')
+    parser.add_argument('--out', type=Path, required=True, help='output folder (created)')
+    parser.add_argument('--duration', type=float, default=100.0, help='simulated seconds')
+    parser.add_argument('--paper-discretisation', action='store_true',
+                        help="predict with the paper's Euler 0.005-s steps (default: exp. RK4 0.5 s)")
+    parser.add_argument('--faithful', action='store_true',
+                        help='check mu at the 1-Hz samples only, as the paper (default: clamp '
+                             'mu to the admissible interval at every control step)')
+    parser.add_argument('--quiet', action='store_true', help='no progress bars')
+    args = parser.parse_args(argv)
+    try:
+        doc = run_experiment(args.out, args.duration, args.paper_discretisation, args.faithful,
+                             progress=not args.quiet)
+    except (GuidanceError, OSError) as err:
+        print(f'los_mpc_paper: {err}', file=sys.stderr)
+        return 2
+    runs = doc['runs']
+    assert isinstance(runs, dict)
+    print(format_summary(runs))
+    print(f"MPC samples by status: {doc['_mpc_status_counts']}")
+    print(f'wrote {args.out}/y.png, delta.png, mu.png, metrics.json, traces.csv')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
