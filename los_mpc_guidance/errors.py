@@ -30,3 +30,21 @@ class SolverError(GuidanceError, RuntimeError):
 
 class BagError(GuidanceError, OSError):
     """A bag is missing, empty, corrupt or truncated, or cannot be written."""
+
+
+class BagNotFoundError(BagError, FileNotFoundError):
+    """The bag path does not exist, or a bag directory holds no MCAP file."""
+
+
+class BagEmptyError(BagError):
+    """The bag (or MCAP file) holds no readable message at all (zero bytes, header only, ...)."""
+
+
+class BagCorruptError(BagError):
+    """The data is not MCAP, or a record cannot be decoded (bad magic, CRC mismatch, ...)."""
+
+
+class BagTruncatedError(BagError):
+    """An MCAP file ends early (no footer/summary: a recorder killed with ``kill -9``, a copy
+    cut short). What comes before the damage can still be read; ``los_mpc_bag recover``
+    rebuilds the summary and ``metadata.yaml``."""

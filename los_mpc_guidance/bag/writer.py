@@ -1,0 +1,263 @@
+"""Write rosbag2 Jazzy bag directories: ``metadata.yaml`` (v9) + MCAP files (profile ros2).
+
+Every MCAP file has the ``ros2`` profile, one ``ros2msg`` schema per type (the full definition
+text with its dependencies), one ``cdr`` channel per topic whose metadata holds
+``offered_qos_profiles`` and ``topic_type_hash`` (RIHS01), zstd chunks, message indexes, a
+summary with Statistics and a ``rosbag2`` metadata record - what rosbag2's MCAP storage writes.
+
+Crash safety: chunks are small (``chunk_size`` bytes) and :meth:`BagWriter.flush_if_older`
+closes the open chunk once it is older than ``chunk_interval_s``; a closed chunk is handed to
+the operating system at once, so after ``kill -9`` every closed chunk is on disk and readable
+(the summary and metadata.yaml are missing until ``los_mpc_bag recover``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+from typing import IO, Sequence
+
+from mcap.writer import CompressionType, Writer as McapWriter
+
+from los_mpc_guidance import __version__
+from los_mpc_guidance.bag import types as bagtypes
+from los_mpc_guidance.bag.metadata import (
+    FileRecord, QosDict, TopicRecord, build_metadata, dump_metadata, qos_to_yaml,
+    write_metadata)
+from los_mpc_guidance.errors import BagError
+
+LIBRARY = f'los_mpc_guidance/{__version__} (mcap-python)'
+
+
+@dataclass
+class _Topic:
+    record: TopicRecord
+    msgdef: str
+
+
+@dataclass
+class _OpenFile:
+    path: Path
+    stream: IO[bytes]
+    mcap: McapWriter
+    channel_ids: dict[str, int] = field(default_factory=dict)
+    schema_ids: dict[str, int] = field(default_factory=dict)
+    start_ns: int | None = None
+    end_ns: int = 0
+    count: int = 0
+    counts: dict[str, int] = field(default_factory=dict)
+
+
+class BagWriter:
+    """A rosbag2 bag directory being written (use as a context manager, or open()/close()).
+
+    Args:
+        path: the bag directory; it must not exist yet.
+        chunk_size: close a chunk once its uncompressed size exceeds this many bytes.
+        chunk_interval_s: :meth:`flush_if_older` closes a chunk older than this (0 = never).
+        compression: ``'zstd'`` or ``'none'``.
+        split_size: start a new MCAP file once the current one exceeds this many bytes (0 = off).
+        split_duration_ns: start a new file once the current one spans this much log time
+            (0 = off).
+        custom_data: string pairs stored in metadata.yaml ``custom_data``.
+    """
+
+    def __init__(self, path: Path | str, *, chunk_size: int = 64 * 1024,
+                 chunk_interval_s: float = 1.0, compression: str = 'zstd',
+                 split_size: int = 0, split_duration_ns: int = 0,
+                 custom_data: dict[str, str] | None = None) -> None:
+        if compression not in ('zstd', 'none'):
+            raise BagError(f"compression must be 'zstd' or 'none', not {compression!r}")
+        if chunk_size <= 0 or chunk_interval_s < 0 or split_size < 0 or split_duration_ns < 0:
+            raise BagError('chunk_size must be > 0; chunk_interval_s, split_size and '
+                           'split_duration_ns must be >= 0')
+        self.path = Path(path)
+        self.chunk_size = chunk_size
+        self.chunk_interval_s = chunk_interval_s
+        self.compression = CompressionType.ZSTD if compression == 'zstd' else CompressionType.NONE
+        self.split_size = split_size
+        self.split_duration_ns = split_duration_ns
+        self.custom_data = dict(custom_data or {})
+        self._topics: dict[str, _Topic] = {}
+        self._files: list[FileRecord] = []
+        self._file: _OpenFile | None = None
+        self._chunk_opened_at: float | None = None
+        self._closed = False
+
+    # -- life cycle -----------------------------------------------------------------------
+    def open(self) -> None:
+        """Create the bag directory and its first MCAP file.
+
+        Raises:
+            BagError: the directory exists already or cannot be created.
+        """
+        if self.path.exists():
+            raise BagError(f'{self.path}: exists already, not overwriting')
+        try:
+            self.path.mkdir(parents=True)
+        except OSError as err:
+            raise BagError(f'{self.path}: cannot create the bag directory: {err}') from err
+        self._open_file()
+
+    def close(self) -> None:
+        """Finish the open MCAP file (summary, Statistics) and write metadata.yaml."""
+        if self._closed or self._file is None:
+            return
+        self._finish_file()
+        self._closed = True
+        write_metadata(self.path, self._metadata())
+
+    def __enter__(self) -> 'BagWriter':
+        self.open()
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+    # -- topics and messages --------------------------------------------------------------
+    @property
+    def topics(self) -> dict[str, TopicRecord]:
+        """The topics added so far (message counts included)."""
+        return {k: v.record for k, v in self._topics.items()}
+
+    @property
+    def message_count(self) -> int:
+        """Messages written so far (all files)."""
+        return sum(t.record.message_count for t in self._topics.values())
+
+    @property
+    def files(self) -> list[Path]:
+        """The MCAP files of the bag so far (the open one last)."""
+        done = [self.path / f.path for f in self._files]
+        return done + ([self._file.path] if self._file is not None and not self._closed else [])
+
+    def add_topic(self, name: str, typename: str, offered_qos: Sequence[QosDict] = (),
+                  msgdef: str | None = None, type_hash: str | None = None) -> None:
+        """Add a topic (a channel in every MCAP file). Adding it again with the same type is a
+        no-op (the offered QoS list is updated).
+
+        Raises:
+            BagError: the topic exists with another type, or the type is unknown and no
+                ``msgdef``/``type_hash`` are given.
+        """
+        typename = bagtypes.normalise_type(typename)
+        if name in self._topics:
+            known = self._topics[name]
+            if known.record.typename != typename:
+                raise BagError(f'{self.path}: topic {name} is recorded as '
+                               f'{known.record.typename}, cannot add it as {typename}')
+            if offered_qos:
+                known.record.offered_qos_profiles = list(offered_qos)
+            return
+        if msgdef is None:
+            msgdef = bagtypes.msgdef(typename)
+        if type_hash is None:
+            type_hash = bagtypes.rihs01(typename)
+        self._topics[name] = _Topic(TopicRecord(name, typename, 0, 'cdr', list(offered_qos),
+                                                type_hash), msgdef)
+        if self._file is not None:
+            self._register(self._file, name)
+
+    def write(self, topic: str, log_time_ns: int, data: bytes | memoryview,
+              publish_time_ns: int | None = None) -> None:
+        """Append one serialized (CDR) message; may close a chunk or start a new file.
+
+        Raises:
+            BagError: the bag is not open or the topic was not added.
+        """
+        f = self._file
+        if f is None or self._closed:
+            raise BagError(f'{self.path}: bag is not open for writing')
+        t = self._topics.get(topic)
+        if t is None:
+            raise BagError(f'{self.path}: topic {topic} was not added')
+        if f.count and self._should_split(f, log_time_ns):
+            self._finish_file()
+            f = self._open_file()
+        if self._chunk_opened_at is None:
+            self._chunk_opened_at = time.monotonic()
+        f.mcap.add_message(channel_id=f.channel_ids[topic], log_time=int(log_time_ns),
+                           data=bytes(data),
+                           publish_time=int(log_time_ns if publish_time_ns is None
+                                            else publish_time_ns),
+                           sequence=t.record.message_count)
+        t.record.message_count += 1
+        f.count += 1
+        f.counts[topic] = f.counts.get(topic, 0) + 1
+        f.start_ns = log_time_ns if f.start_ns is None else min(f.start_ns, log_time_ns)
+        f.end_ns = max(f.end_ns, log_time_ns)
+
+    def flush(self) -> None:
+        """Close the open chunk and hand everything written so far to the operating system."""
+        if self._file is not None and not self._closed:
+            self._file.mcap.flush()
+            self._chunk_opened_at = None
+
+    def flush_if_older(self, max_age_s: float | None = None) -> bool:
+        """Flush if the open chunk holds a message older than ``max_age_s`` (default
+        ``chunk_interval_s``). Returns True if it flushed."""
+        age = self.chunk_interval_s if max_age_s is None else max_age_s
+        if self._chunk_opened_at is None or age <= 0:
+            return False
+        if time.monotonic() - self._chunk_opened_at >= age:
+            self.flush()
+            return True
+        return False
+
+    # -- internals ------------------------------------------------------------------------
+    def _should_split(self, f: _OpenFile, log_time_ns: int) -> bool:
+        if self.split_size and f.stream.tell() >= self.split_size:
+            return True
+        return bool(self.split_duration_ns and f.start_ns is not None
+                    and log_time_ns - f.start_ns >= self.split_duration_ns)
+
+    def _open_file(self) -> _OpenFile:
+        index = len(self._files)
+        path = self.path / f'{self.path.name}_{index}.mcap'
+        try:
+            stream = open(path, 'wb')  # noqa: SIM115 - closed in _finish_file
+        except OSError as err:
+            raise BagError(f'{path}: cannot create: {err}') from err
+        writer = McapWriter(stream, chunk_size=self.chunk_size, compression=self.compression)
+        writer.start(profile='ros2', library=LIBRARY)
+        f = _OpenFile(path, stream, writer)
+        self._file = f
+        for name in self._topics:
+            self._register(f, name)
+        writer.flush()
+        return f
+
+    def _register(self, f: _OpenFile, name: str) -> None:
+        t = self._topics[name]
+        typename = t.record.typename
+        if typename not in f.schema_ids:
+            f.schema_ids[typename] = f.mcap.register_schema(
+                name=typename, encoding='ros2msg', data=t.msgdef.encode('utf8'))
+        f.channel_ids[name] = f.mcap.register_channel(
+            topic=name, message_encoding='cdr', schema_id=f.schema_ids[typename],
+            metadata={'offered_qos_profiles': qos_to_yaml(t.record.offered_qos_profiles),
+                      'topic_type_hash': t.record.type_description_hash})
+
+    def _finish_file(self) -> None:
+        f = self._file
+        assert f is not None
+        start = f.start_ns or 0
+        rec = FileRecord(f.path.name, start, max(0, f.end_ns - start), f.count)
+        per_file_topics = [TopicRecord(t.record.name, t.record.typename, f.counts.get(n, 0),
+                                       'cdr', t.record.offered_qos_profiles,
+                                       t.record.type_description_hash)
+                           for n, t in self._topics.items()]
+        f.mcap.add_metadata('rosbag2', {'serialized_metadata': dump_metadata(
+            build_metadata(per_file_topics, [rec], self.custom_data)).strip()})
+        f.mcap.finish()
+        f.stream.close()
+        self._files.append(rec)
+        self._file = None
+        self._chunk_opened_at = None
+
+    def _metadata(self) -> dict[str, object]:
+        return build_metadata([t.record for t in self._topics.values()], self._files,
+                              self.custom_data)
