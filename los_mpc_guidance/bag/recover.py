@@ -1,0 +1,153 @@
+"""Rebuild a damaged bag: a complete MCAP file (summary, Statistics, indexes) from every
+readable chunk, and a fresh ``metadata.yaml``.
+
+Typical input: the bag of a recorder killed with ``kill -9`` (MCAP without footer, no
+metadata.yaml). Each damaged file is rewritten in place; the original is kept beside it as
+``<name>.mcap.orig`` (never deleted) unless ``backup=False``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mcap.records import Channel, Message, Schema
+from mcap.writer import CompressionType, Writer as McapWriter
+
+from los_mpc_guidance.bag.metadata import (
+    FileRecord, TopicRecord, build_metadata, dump_metadata, qos_from_yaml, write_metadata)
+from los_mpc_guidance.bag.reader import FileScan, _Damage, _scan_records, bag_files
+from los_mpc_guidance.bag.types import normalise_type
+from los_mpc_guidance.bag.writer import LIBRARY
+from los_mpc_guidance.errors import BagEmptyError, BagError
+
+
+@dataclass
+class RecoveredFile:
+    """What recovery did to one MCAP file."""
+
+    path: Path
+    messages: int
+    rewritten: bool
+    bytes_before: int
+    bytes_dropped: int
+    backup: Path | None
+    problem: str = ''
+
+
+@dataclass
+class RecoverReport:
+    """Result of :func:`recover`."""
+
+    bag_dir: Path | None
+    metadata: Path | None
+    files: list[RecoveredFile] = field(default_factory=list)
+
+    @property
+    def messages(self) -> int:
+        """Messages in the recovered bag."""
+        return sum(f.messages for f in self.files)
+
+
+def _recover_file(path: Path, backup: bool, topics: dict[str, TopicRecord],
+                  chunk_size: int = 256 * 1024) -> tuple[RecoveredFile, FileRecord]:
+    """Rewrite one MCAP file from its readable records if it is damaged."""
+    scan = FileScan(path, size=path.stat().st_size)
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    messages: list[Message] = []
+    problem = ''
+    try:
+        for rec in _scan_records(path, scan):
+            if isinstance(rec, Schema):
+                schemas.setdefault(rec.id, rec)
+            elif isinstance(rec, Channel):
+                channels.setdefault(rec.id, rec)
+            elif isinstance(rec, Message):
+                messages.append(rec)
+                scan.messages += 1
+    except _Damage as dmg:
+        problem = str(dmg.error)
+    if not problem and not scan.complete:
+        problem = f'{path}: truncated at byte {scan.good_bytes} of {scan.size} (no footer)'
+    for ch in channels.values():
+        schema = schemas.get(ch.schema_id)
+        typename = normalise_type(schema.name) if schema else ''
+        t = topics.setdefault(ch.topic, TopicRecord(
+            ch.topic, typename, 0, ch.message_encoding,
+            qos_from_yaml(ch.metadata.get('offered_qos_profiles', '')),
+            ch.metadata.get('topic_type_hash', '')))
+        t.message_count += sum(1 for m in messages if m.channel_id == ch.id)
+    start = min((m.log_time for m in messages), default=0)
+    end = max((m.log_time for m in messages), default=0)
+    frec = FileRecord(path.name, start, end - start, len(messages))
+    if not problem:
+        return RecoveredFile(path, len(messages), False, scan.size, 0, None), frec
+    if not messages and not channels:
+        raise BagEmptyError(f'{problem}; nothing is readable, nothing to recover')
+    tmp = path.with_name(path.name + '.recovering')
+    with open(tmp, 'wb') as out:
+        w = McapWriter(out, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        w.start(profile='ros2', library=LIBRARY)
+        sid = {old: w.register_schema(s.name, s.encoding, s.data) for old, s in schemas.items()}
+        cid = {old: w.register_channel(c.topic, c.message_encoding, sid.get(c.schema_id, 0),
+                                       dict(c.metadata)) for old, c in channels.items()}
+        for m in messages:
+            if m.channel_id in cid:
+                w.add_message(cid[m.channel_id], m.log_time, m.data, m.publish_time,
+                              m.sequence)
+        file_topics = [TopicRecord(topics[c.topic].name, topics[c.topic].typename,
+                                   sum(1 for m in messages if m.channel_id == old),
+                                   c.message_encoding, topics[c.topic].offered_qos_profiles,
+                                   topics[c.topic].type_description_hash)
+                       for old, c in channels.items()]
+        w.add_metadata('rosbag2', {'serialized_metadata': dump_metadata(
+            build_metadata(file_topics, [frec])).strip()})
+        w.finish()
+    bak: Path | None = None
+    if backup:
+        bak = path.with_name(path.name + '.orig')
+        n = 1
+        while bak.exists():
+            bak = path.with_name(f'{path.name}.orig{n}')
+            n += 1
+        path.replace(bak)
+    tmp.replace(path)
+    return (RecoveredFile(path, len(messages), True, scan.size, scan.size - scan.good_bytes,
+                          bak, problem), frec)
+
+
+def recover(bag_or_mcap: Path | str, backup: bool = True) -> RecoverReport:
+    """Recover a bag directory (every MCAP file, then metadata.yaml) or a single MCAP file.
+
+    For a single file inside a rosbag2 directory (the directory name is the file's prefix,
+    as the recorder writes ``NAME/NAME_0.mcap``) the directory's metadata.yaml is rebuilt too.
+
+    Raises:
+        BagNotFoundError: nothing at that path / no MCAP file.
+        BagEmptyError: a file holds nothing readable.
+        BagCorruptError: metadata.yaml or the MCAP magic are unreadable.
+    """
+    p = Path(bag_or_mcap)
+    if p.is_file():
+        bag_dir: Path | None = p.parent if p.name.startswith(p.parent.name + '_') else None
+        files = [p] if bag_dir is None else bag_files(bag_dir)[0]
+    else:
+        files, _ = bag_files(p)
+        bag_dir = p
+    topics: dict[str, TopicRecord] = {}
+    report = RecoverReport(bag_dir, None)
+    frecs: list[FileRecord] = []
+    for f in files:
+        if f.stat().st_size == 0:
+            raise BagEmptyError(f'{f}: file is empty (0 bytes), nothing to recover')
+        rf, frec = _recover_file(f, backup, topics)
+        report.files.append(rf)
+        frecs.append(frec)
+    if bag_dir is not None:
+        try:
+            report.metadata = write_metadata(bag_dir, build_metadata(list(topics.values()),
+                                                                     frecs))
+        except OSError as err:
+            raise BagError(f'{bag_dir}: cannot write metadata.yaml: {err}') from err
+    return report
