@@ -26,7 +26,9 @@ replaced by 0, so an infeasible mu is never returned.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import enum
+import io
 import math
 import os
 import sys
@@ -470,12 +472,16 @@ class _OsqpBackend:
 def _quiet_stdout() -> Iterator[None]:
     """Silence file descriptor 1 (C libraries print there) for the duration of the block."""
     sys.stdout.flush()
+    libc = ctypes.CDLL(None)
+    libc.fflush(None)
     saved = os.dup(1)
     try:
         with open(os.devnull, 'w') as devnull:
             os.dup2(devnull.fileno(), 1)
-        yield
+        with contextlib.redirect_stdout(io.StringIO()):  # CasADi prints through sys.stdout
+            yield
     finally:
+        libc.fflush(None)  # C stdio buffers what it printed: drop it into /dev/null first
         os.dup2(saved, 1)
         os.close(saved)
 

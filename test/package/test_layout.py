@@ -1,0 +1,51 @@
+"""The colcon install has the real ROS 2 layout that `ros2 run los_mpc_guidance <exe>` uses."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+PREFIX = REPO / 'install' / 'los_mpc_guidance'
+EXECUTABLES = ('vessel_plant', 'autopilot', 'mpc_planner', 'mcap_recorder', 'los_mpc_paper',
+               'los_mpc_benchmark', 'los_mpc_bag')
+
+
+def test_package_xml_is_format_3_ament_python() -> None:
+    root = ET.parse(REPO / 'package.xml').getroot()
+    assert root.get('format') == '3'
+    assert root.findtext('name') == 'los_mpc_guidance'
+    assert root.find('export/build_type').text == 'ament_python'  # type: ignore[union-attr]
+    deps = {e.text for e in root.iter('exec_depend')}
+    assert {'rclpy', 'std_msgs', 'nav_msgs', 'diagnostic_msgs', 'rosgraph_msgs'} <= deps
+
+
+def test_install_has_the_ament_marker_package_xml_config_and_executables() -> None:
+    if not PREFIX.is_dir():
+        pytest.fail('no colcon install: run scripts/setup.sh (scripts/test.sh does)')
+    assert (PREFIX / 'share/ament_index/resource_index/packages/los_mpc_guidance').is_file()
+    assert (PREFIX / 'share/los_mpc_guidance/package.xml').is_file()
+    configs = sorted(p.name for p in (PREFIX / 'share/los_mpc_guidance/config').glob('*.yaml'))
+    assert configs == sorted(p.name for p in (REPO / 'config').glob('*.yaml'))
+    for exe in EXECUTABLES:
+        path = PREFIX / 'lib' / 'los_mpc_guidance' / exe
+        assert path.is_file() and os.access(path, os.X_OK), exe
+
+
+def test_an_installed_executable_runs_like_ros2_run(tmp_path: Path) -> None:
+    """What `ros2 run los_mpc_guidance los_mpc_paper` does: find the prefix through the ament
+    index on AMENT_PREFIX_PATH, run <prefix>/lib/<pkg>/<exe>."""
+    env = dict(os.environ)
+    prefixes = [p for p in env.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
+    found = [Path(p) for p in prefixes
+             if (Path(p) / 'share/ament_index/resource_index/packages/los_mpc_guidance').is_file()]
+    assert found, 'los_mpc_guidance is not on AMENT_PREFIX_PATH (source scripts/env.sh)'
+    exe = found[0] / 'lib' / 'los_mpc_guidance' / 'los_mpc_paper'
+    out = subprocess.run([str(exe), '--help'], capture_output=True, text=True, env=env,
+                         cwd=tmp_path, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert '--out' in out.stdout
