@@ -12,7 +12,7 @@ def _stamp(ns: int | None) -> str:
     if ns is None:
         return '-'
     t = _dt.datetime.fromtimestamp(ns * 1e-9, tz=_dt.timezone.utc)
-    return f'{t:%b %d %Y %H:%M:%S}.{ns % 1_000_000_000:09d} UTC ({ns * 1e-9:.9f})'
+    return f'{t:%b %d %Y %H:%M:%S}.{ns % 1_000_000_000:09d} UTC ({ns // 10**9}.{ns % 10**9:09d})'
 
 
 def _size(n: int) -> str:

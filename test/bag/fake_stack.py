@@ -1,0 +1,193 @@
+"""A stand-in for the guidance stack in bag tests: publishes the contract's topics and types.
+
+Run as a child process: ``python fake_stack.py --duration 3 --out counts.json``. It waits
+(bounded) until every publisher has a subscriber, then publishes for ``--duration`` seconds
+(``0``: until SIGINT/SIGTERM), and finally writes the number of messages published per topic
+to ``--out``. Odometry carries its sequence number in ``pose.pose.position.x`` and the wall
+publish time in ``header.stamp`` so a test can tell exactly which messages a bag must hold.
+
+Signals (values along the run, t in s since the first message):
+    y(t) = 10 exp(-t / tau) (cross_track_error), Delta(t) = 20 + 5 exp(-t / tau),
+    mu at 1 Hz = -0.5 clamped to [low, high] = [-1, 1], mu_bounds = [-1, 1, 0.2, 0.9].
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+import sys
+import time
+from pathlib import Path
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Float64, Float64MultiArray
+
+RELIABLE = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
+                      history=HistoryPolicy.KEEP_LAST, depth=50)
+BEST_EFFORT = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
+                         durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST,
+                         depth=50)
+FAST = ['odom', 'cmd/surge', 'cmd/rudder', 'guidance/delta', 'guidance/cross_track_error']
+SLOW = ['guidance/mu', 'guidance/mu_bounds', 'guidance/predicted_delta', '/diagnostics']
+
+
+class FakeStack(Node):
+    """Publishes the guidance topics at ``rate`` Hz (fast ones) and 1 Hz (planner ones)."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        super().__init__('fake_stack')
+        self.args = args
+        be = set(args.best_effort)
+        q = {t: (BEST_EFFORT if t in be else RELIABLE) for t in FAST + SLOW + ['late/topic']}
+        self.pubs = {
+            'odom': self.create_publisher(Odometry, 'odom', q['odom']),
+            'cmd/surge': self.create_publisher(Float64, 'cmd/surge', q['cmd/surge']),
+            'cmd/rudder': self.create_publisher(Float64, 'cmd/rudder', q['cmd/rudder']),
+            'guidance/delta': self.create_publisher(Float64, 'guidance/delta',
+                                                    q['guidance/delta']),
+            'guidance/cross_track_error': self.create_publisher(
+                Float64, 'guidance/cross_track_error', q['guidance/cross_track_error']),
+            'guidance/mu': self.create_publisher(Float64, 'guidance/mu', q['guidance/mu']),
+            'guidance/mu_bounds': self.create_publisher(Float64MultiArray, 'guidance/mu_bounds',
+                                                        q['guidance/mu_bounds']),
+            'guidance/predicted_delta': self.create_publisher(
+                Float64MultiArray, 'guidance/predicted_delta', q['guidance/predicted_delta']),
+            '/diagnostics': self.create_publisher(DiagnosticArray, '/diagnostics',
+                                                  q['/diagnostics']),
+        }
+        if args.clock:
+            self.pubs['/clock'] = self.create_publisher(ClockMsg, '/clock', RELIABLE)
+        self.counts = {t: 0 for t in self.pubs}
+        self.started: float | None = None
+        self.tick = 0
+        self.done = False
+        self.late_pub = None
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.wait_deadline = time.monotonic() + args.wait_subscribers
+        self.timer = self.create_timer(1.0 / args.rate, self.step, clock=steady)
+
+    def _ready(self) -> bool:
+        if self.args.wait_subscribers <= 0:
+            return True
+        if all(p.get_subscription_count() > 0 for p in self.pubs.values()):
+            return True
+        return time.monotonic() > self.wait_deadline
+
+    def step(self) -> None:
+        if self.done:
+            return
+        if self.started is None:
+            if not self._ready():
+                return
+            self.started = time.monotonic()
+        t = time.monotonic() - self.started
+        if self.args.duration > 0 and t >= self.args.duration:
+            self.done = True
+            return
+        tau = 2.0
+        y = 10.0 * math.exp(-t / tau)
+        delta = 20.0 + 5.0 * math.exp(-t / tau)
+        if '/clock' in self.pubs:
+            c = ClockMsg()
+            sim = self.args.sim_start + t
+            c.clock.sec, c.clock.nanosec = int(sim), int((sim % 1.0) * 1e9)
+            self._pub('/clock', c)
+        o = Odometry()
+        wall = time.time_ns()
+        o.header.stamp.sec, o.header.stamp.nanosec = wall // 10**9, wall % 10**9
+        o.header.frame_id, o.child_frame_id = 'odom', 'base_link'
+        o.pose.pose.position.x = float(self.counts['odom'])
+        o.pose.pose.position.y = y
+        o.pose.pose.orientation.w = 1.0
+        o.twist.twist.linear.x = 2.0
+        self._pub('odom', o)
+        self._pub('cmd/surge', Float64(data=100.0 + y))
+        self._pub('cmd/rudder', Float64(data=-0.1 * y))
+        self._pub('guidance/delta', Float64(data=delta))
+        self._pub('guidance/cross_track_error', Float64(data=y))
+        if self.tick % int(round(self.args.rate)) == 0:
+            self._pub('guidance/mu', Float64(data=max(-1.0, min(1.0, -0.5))))
+            self._pub('guidance/mu_bounds', Float64MultiArray(data=[-1.0, 1.0, 0.2, 0.9]))
+            self._pub('guidance/predicted_delta',
+                      Float64MultiArray(data=[delta - 0.5 * k for k in range(5)]))
+            arr = DiagnosticArray()
+            arr.header.stamp = self.get_clock().now().to_msg()
+            st = DiagnosticStatus(name='mpc_planner: status', hardware_id='los_mpc')
+            n = self.counts['guidance/mu']
+            st.values = [KeyValue(key='status', value='optimal'),
+                         KeyValue(key='solve_time_ms', value=f'{5.0 + n:.3f}'),
+                         KeyValue(key='iterations', value='4'),
+                         KeyValue(key='deadline_misses', value='0'),
+                         KeyValue(key='fallbacks', value='0'),
+                         KeyValue(key='ticks', value=str(n))]
+            ap = DiagnosticStatus(name='autopilot: status', hardware_id='los_mpc')
+            ap.values = [KeyValue(key='violations_at_steps', value='0')]
+            arr.status = [st, ap]
+            self._pub('/diagnostics', arr)
+        if self.args.late_after > 0 and t >= self.args.late_after and self.late_pub is None:
+            self.late_pub = self.create_publisher(Float64, 'late/topic', RELIABLE)
+            self.pubs['late/topic'] = self.late_pub
+            self.counts['late/topic'] = 0
+        if self.late_pub is not None:
+            self._pub('late/topic', Float64(data=t))
+        self.tick += 1
+
+    def _pub(self, topic: str, msg: object) -> None:
+        self.pubs[topic].publish(msg)
+        self.counts[topic] += 1
+
+
+def main() -> int:
+    """Parse arguments, publish, write the counts."""
+    ap = argparse.ArgumentParser()
+    ap.add_argument('--rate', type=float, default=50.0)
+    ap.add_argument('--duration', type=float, default=3.0, help='0: until a signal')
+    ap.add_argument('--out', type=Path, required=True)
+    ap.add_argument('--best-effort', nargs='*', default=[])
+    ap.add_argument('--clock', action='store_true', help='publish /clock (sim time)')
+    ap.add_argument('--sim-start', type=float, default=1000.0)
+    ap.add_argument('--late-after', type=float, default=0.0,
+                    help='start publishing late/topic after this many seconds')
+    ap.add_argument('--wait-subscribers', type=float, default=10.0)
+    ap.add_argument('--linger', type=float, default=0.5,
+                    help='seconds to keep spinning after the last message (reliable delivery)')
+    args = ap.parse_args()
+    rclpy.init()
+    node = FakeStack(args)
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    stop = {'flag': False}
+
+    def on_signal(_sig: int, _frm: object) -> None:
+        stop['flag'] = True
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    try:
+        while not node.done and not stop['flag']:
+            ex.spin_once(timeout_sec=0.05)
+            if node.started is not None and not args.out.with_suffix('.started').exists():
+                args.out.with_suffix('.started').write_text('1')
+        end = time.monotonic() + args.linger
+        while time.monotonic() < end and not stop['flag']:
+            ex.spin_once(timeout_sec=0.05)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        args.out.write_text(json.dumps(node.counts))
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
