@@ -10,6 +10,8 @@ export AMENT_PREFIX_PATH="$_lmg_here/.venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PA
 COLCON_CURRENT_PREFIX="$_lmg_here/install" . "$_lmg_here/install/setup.sh"
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}"
-#: where the executables are, for systems without ros2cli (`ros2 run` finds them there)
+#: where the executables are, for systems without ros2cli (`ros2 run` finds them there);
+#: also put on PATH so the tools (los_mpc_paper, los_mpc_bag, ...) can be called by name
 export LMG_LIB="$_lmg_here/install/los_mpc_guidance/lib/los_mpc_guidance"
+export PATH="$LMG_LIB:$PATH"
 unset _lmg_here

@@ -82,6 +82,7 @@ class MpcParams:
     max_iter: int = 30  # SQP iterations
     step_tol: float = 1e-6  # m/s: converged when the full step is this small, or when the
     cost_tol: float = 1e-6  # QP predicts a relative decrease below this and mu_0 moves < step_tol
+    accept_tol: float = 1e-4  # m/s: an accepted step this small ends the solve (no new Jacobian)
     constraint_margin: float = 1e-7  # m/s: the solver's (12) is this much tighter than the check
     qp_solver: str = 'qpoases'  # 'qpoases' (casadi's dense active set) | 'osqp'
 
@@ -89,7 +90,8 @@ class MpcParams:
         def bad(name: str, rule: str) -> ParameterError:
             return ParameterError(f'mpc.{name} = {getattr(self, name)!r} must be {rule}')
 
-        for name in ('sample_time', 'substep', 'k_y', 'k_delta', 'k_mu', 'step_tol', 'cost_tol'):
+        for name in ('sample_time', 'substep', 'k_y', 'k_delta', 'k_mu', 'step_tol', 'cost_tol',
+                     'accept_tol'):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
                 raise bad(name, 'a finite number > 0')
@@ -384,7 +386,7 @@ class LosMpc:
                 break
             e = accepted
             consider(e)
-            if t * d_max <= 10.0 * p.step_tol:
+            if t * d_max <= p.accept_tol:
                 converged = e.violation <= 0.5 * p.constraint_margin
                 break
 
