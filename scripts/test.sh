@@ -8,7 +8,7 @@ cd "$here"
 . scripts/env.sh
 export ROS_HOME="${ROS_HOME:-$(mktemp -d -t lmg-ros-home.XXXXXX)}"
 set +e
-python -m pytest test "$@"
+python -m pytest "$@"
 rc=$?
 set -e
 if [ "$rc" -eq 5 ]; then
