@@ -85,6 +85,7 @@ class MpcParams:
     accept_tol: float = 1e-4  # m/s: an accepted step this small ends the solve (no new Jacobian)
     constraint_margin: float = 1e-7  # m/s: the solver's (12) is this much tighter than the check
     qp_solver: str = 'qpoases'  # 'qpoases' (casadi's dense active set) | 'osqp'
+    cse: bool = False  # CasADi common-subexpression elimination: faster Jacobians, slow build
 
     def __post_init__(self) -> None:
         def bad(name: str, rule: str) -> ParameterError:
@@ -106,6 +107,8 @@ class MpcParams:
             raise ParameterError(
                 f'mpc.substep = {self.substep} must divide mpc.sample_time = {self.sample_time} '
                 'into a whole number of steps')
+        if not isinstance(self.cse, bool):
+            raise bad('cse', 'true or false')
         if self.qp_solver not in ('qpoases', 'osqp'):
             raise bad('qp_solver', "'qpoases' or 'osqp'")
         if not (math.isfinite(self.constraint_margin) and 0.0 <= self.constraint_margin < 1e-3):
@@ -236,9 +239,10 @@ class LosMpc:
         par = ca.vertcat(s0, mu_prev)
         values = [r_vec, g_vec, ca.vertcat(*deltas), ca.vertcat(*ys)]
         # values alone (line-search trials) and values with Jacobians (accepted iterates)
-        self._f_val = ca.Function('mpc_val', [w, par], values)
+        opts = {'cse': True} if p.cse else {}
+        self._f_val = ca.Function('mpc_val', [w, par], values, opts)
         self._f_jac = ca.Function('mpc_jac', [w, par],
-                                  values + [ca.jacobian(r_vec, w), ca.jacobian(g_vec, w)])
+                                  values + [ca.jacobian(r_vec, w), ca.jacobian(g_vec, w)], opts)
 
     def _build_qp(self) -> None:
         p, st = self.params, self.stability.params

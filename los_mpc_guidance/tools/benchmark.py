@@ -1,7 +1,7 @@
 """``los_mpc_benchmark``: MPC step time and closed-loop wall time over the paper experiment.
 
-For each configuration (the default discretisation, the paper's Euler 0.005 s, and the OSQP
-backend) it builds the solver once, then runs the 100-s MPC experiment ``--repeat`` times and
+For each configuration (the default discretisation, the paper's Euler 0.005 s without and with
+CasADi's common-subexpression elimination, and the OSQP backend) it builds the solver once, then runs the 100-s MPC experiment ``--repeat`` times and
 reports the MPC step time (median, p99, max over all samples of all repeats), the wall time of
 the whole 100-s run (median over repeats; plant, autopilot and MPC, solver build excluded) and
 the build time. A benchmark prints figures; it asserts nothing.
@@ -27,6 +27,7 @@ from ..core.simulation import SimConfig, simulate
 CONFIGS: dict[str, MpcParams] = {
     'default (exp. RK4 0.5 s, qpOASES)': MpcParams(),
     'paper (Euler 0.005 s, qpOASES)': MpcParams.paper(),
+    'paper, with CasADi cse': MpcParams.paper(cse=True),
     'default, OSQP backend': MpcParams(qp_solver='osqp'),
 }
 
@@ -55,12 +56,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='los_mpc_benchmark', description=__doc__.split('\n')[0])
     parser.add_argument('--repeat', type=int, default=5, help='runs per configuration')
     parser.add_argument('--duration', type=float, default=100.0, help='simulated seconds')
-    parser.add_argument('--only', choices=['default', 'paper', 'osqp'], help='one configuration')
+    parser.add_argument('--only', choices=['default', 'paper', 'paper-cse', 'osqp'],
+                        help='one configuration')
     parser.add_argument('--json', type=Path, help='also write the figures to this file')
     args = parser.parse_args(argv)
     if args.repeat < 1:
         parser.error('--repeat must be >= 1')
-    keys = {'default': 0, 'paper': 1, 'osqp': 2}
+    keys = {'default': 0, 'paper': 1, 'paper-cse': 2, 'osqp': 3}
     chosen = list(CONFIGS.items())
     if args.only:
         chosen = [chosen[keys[args.only]]]
