@@ -1,0 +1,74 @@
+# los_mpc_guidance: the default deployment. One block per node name, plus `/**` for what all
+# nodes share (vessel model, guidance, stability constraints, path). Node blocks come after the
+# shared one. Units SI, angles in rad; positions and courses in the REP-105 odom frame (ENU).
+#
+# The scenario: the paper's experiment (Section 5) rotated into ENU - the path runs through the
+# origin along odom +x (course 0), the vessel starts at x = 0, y = -4 (4 m to starboard of the
+# path direction, so the paper's y(0) = +4), yaw 0, u = u_d, Delta(0) = 6.
+# Floating-point parameters must be written with a decimal point (10.0, not 10).
+/**:
+  ros__parameters:
+    vessel:            # Cybership II, calibrated to X(u_d) = -0.144, Y(u_d) = -0.093 (core/model.py)
+      m11: 25.8
+      m22: 33.8
+      m23: 1.0115
+      m33: 2.76
+      d11: 0.72
+      d22: 2.8359539
+      d23: -0.5387233
+      d32: 0.0313
+      d33: 1.9
+      y_delta: -0.2
+      n_delta: 1.0
+    guidance:
+      u_d: 0.2         # m/s
+      k_u: 5.0         # 1/s
+      k_psi: 10.0      # 1/s^2
+      k_r: 6.3         # 1/s
+    stability:         # Theorem 1: 2 X_d/Y_d = 3.097 < delta1 < delta2
+      delta1: 3.2      # m
+      delta2: 10.0     # m
+      delta_bar: 10.0  # m/s
+      alpha: 0.9999
+    path:              # odom frame (ENU)
+      x0: 0.0          # m
+      y0: 0.0          # m
+      course: 0.0      # rad, CCW from odom +x
+
+vessel_plant:
+  ros__parameters:
+    dt: 0.005          # s, the paper's step
+    integrator: euler
+    odom_rate: 50.0    # Hz
+    cmd_timeout: 0.5   # s
+    publish_clock: false
+    real_time_factor: 1.0
+    initial:
+      x: 0.0           # m (east)
+      y: -4.0          # m (north): 4 m to starboard of the path
+      yaw: 0.0         # rad
+      u: 0.2           # m/s (= u_d)
+      v: 0.0
+      r: 0.0
+    current:
+      x: 0.0           # m/s
+      y: 0.0
+
+autopilot:
+  ros__parameters:
+    control_rate: 50.0   # Hz
+    delta0: 6.0          # m
+    clamp_per_step: true
+    mu_timeout: 2.5      # s (2.5 planner periods)
+    odom_timeout: 0.5    # s
+
+mpc_planner:
+  ros__parameters:
+    deadline: 0.25       # s after each tick
+    mpc:
+      sample_time: 1.0   # s, T_s = the planner period
+      horizon: 13        # H_p
+      k_y: 0.06
+      k_delta: 5.0e-07
+      k_mu: 1.0e-05
+      # integrator, substep, max_iter, tolerances, qp_solver: the core's defaults (MpcParams)

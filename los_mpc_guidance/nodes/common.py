@@ -1,0 +1,144 @@
+"""What the nodes share: QoS profiles, odometry checks, diagnostics, the Jazzy ``main()``.
+
+QoS (documented in the README's node table):
+
+- every publisher: reliable, volatile, keep-last 10 (:data:`PUB_QOS`) - a default subscriber
+  (reliable, depth 10) and a sensor-data one (best effort) both connect;
+- odometry and command subscribers: best effort, volatile, keep-last 1 (:data:`LATEST_QOS`) -
+  any publisher connects (reliable or best effort) and only the newest sample matters;
+- the ``guidance/mu`` subscriber: reliable, keep-last 10 (:data:`RELIABLE_QOS`) - the planner's
+  1 Hz decision should not be lost.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from nav_msgs.msg import Odometry
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
+
+from ..core.frames import NedState, enu_odometry_to_ned
+from ..errors import InputError, ParameterError
+
+PUB_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
+                     history=HistoryPolicy.KEEP_LAST, depth=10)
+LATEST_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
+                        durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST,
+                        depth=1)
+RELIABLE_QOS = PUB_QOS
+
+#: exit code of a node that refuses to start (bad parameter, unreadable parameter file)
+EXIT_BAD_PARAMETERS = 2
+
+
+def stamp_seconds(stamp: object) -> float:
+    """A ``builtin_interfaces/Time`` in seconds."""
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)  # type: ignore[attr-defined]
+
+
+@dataclass(frozen=True)
+class OdomCheck:
+    """What makes an odometry message usable: its frames and how far its stamp may lie in the
+    past or the future of the receiving node's clock (s)."""
+
+    frame_id: str = 'odom'
+    child_frame_id: str = 'base_link'
+    max_age: float = 1.0
+    max_future: float = 0.5
+
+
+def odometry_state(msg: Odometry, now_s: float, check: OdomCheck) -> tuple[NedState, float]:
+    """``(state in NED/FRD, stamp in s)`` of an Odometry, or :class:`InputError` saying why it
+    cannot be used (wrong frame, stamp too old or in the future, NaN/inf, bad quaternion)."""
+    if msg.header.frame_id != check.frame_id:
+        raise InputError(f'frame_id {msg.header.frame_id!r}, expected {check.frame_id!r}')
+    if check.child_frame_id and msg.child_frame_id != check.child_frame_id:
+        raise InputError(
+            f'child_frame_id {msg.child_frame_id!r}, expected {check.child_frame_id!r}')
+    t = stamp_seconds(msg.header.stamp)
+    if t < now_s - check.max_age:
+        raise InputError(f'stamp {t:.3f} s is {now_s - t:.3f} s old (limit {check.max_age} s)')
+    if t > now_s + check.max_future:
+        raise InputError(
+            f'stamp {t:.3f} s is {t - now_s:.3f} s in the future (limit {check.max_future} s)')
+    p, q, tw = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
+    state = enu_odometry_to_ned(p.x, p.y, q.x, q.y, q.z, q.w, tw.linear.x, tw.linear.y,
+                                tw.angular.z)
+    return state, t
+
+
+def now_seconds(node: Node) -> float:
+    """The node clock (ROS time: simulated under ``use_sim_time``) in seconds."""
+    return node.get_clock().now().nanoseconds * 1e-9
+
+
+def time_msg(seconds: float) -> object:
+    """A ``builtin_interfaces/Time`` for ``seconds``."""
+    return Time(nanoseconds=int(round(seconds * 1e9))).to_msg()
+
+
+def diagnostic_array(node: Node, stamp_s: float, level: int, message: str,
+                     values: Sequence[tuple[str, object]], name_suffix: str = '') -> DiagnosticArray:
+    """A one-status DiagnosticArray named after the node's fully qualified name."""
+    st = DiagnosticStatus(level=bytes([level]) if isinstance(level, int) else level,
+                          name=node.get_fully_qualified_name() + name_suffix,
+                          message=message, hardware_id=node.get_fully_qualified_name())
+    st.values = [KeyValue(key=k, value=_fmt(v)) for k, v in values]
+    arr = DiagnosticArray()
+    arr.header.stamp = time_msg(stamp_s)  # type: ignore[assignment]
+    arr.status = [st]
+    return arr
+
+
+def _fmt(v: object) -> str:
+    if isinstance(v, float):
+        return f'{v:.6g}' if math.isfinite(v) else str(v)
+    return str(v)
+
+
+OK = DiagnosticStatus.OK
+WARN = DiagnosticStatus.WARN
+ERROR = DiagnosticStatus.ERROR
+
+
+class NodeFinished(Exception):
+    """Raised from a callback when a node has done its job (e.g. the plant simulated its
+    ``duration``); :func:`run_node` then exits with code 0."""
+
+
+def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = None) -> int:
+    """The Jazzy ``main()``: init, construct, spin until Ctrl-C/SIGTERM, destroy, shut down.
+
+    A node that refuses its parameters (:class:`ParameterError`, or a parameter file rcl cannot
+    parse) logs one clear error line and returns :data:`EXIT_BAD_PARAMETERS`, no traceback.
+    """
+    try:
+        rclpy.init(args=args)
+    except RCLError as err:
+        print(f'[ERROR] [{name}]: cannot start: {err}', file=sys.stderr)
+        return EXIT_BAD_PARAMETERS
+    try:
+        node = factory()
+    except (ParameterError, RCLError) as err:
+        rclpy.logging.get_logger(name).error(f'refusing to start: {err}')
+        rclpy.try_shutdown()
+        return EXIT_BAD_PARAMETERS
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except NodeFinished as done:
+        node.get_logger().info(str(done))
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,265 @@
+"""Declare ROS parameters from the core's frozen dataclasses, build and validate them.
+
+One place for defaults: every parameter's default is the dataclass field's default
+(``dataclasses.fields``); the names are dotted, ``<group>.<field>`` (``vessel.m11``,
+``guidance.u_d``, ``stability.delta1``, ``mpc.horizon``, ``path.course``), or bare for a node's
+own settings (``control_rate``). Each gets a ``ParameterDescriptor`` with a description that
+states the units, a ``FloatingPointRange``/``IntegerRange`` where a plain range applies (rclpy
+enforces it) and ``read_only`` where a live change makes no sense (rates, initial state, ...).
+
+The dataclasses validate themselves (and :class:`StabilitySet` checks Assumption 1 and
+Theorem 1, e.g. ``Delta1 > 2 X_d / Y_d``); a failure is a :class:`ParameterError` that names the
+parameter and the rule. :class:`NodeParameters` turns that into a refusal to start (the node's
+``main`` logs the message and exits with code 2) and validates live changes the same way
+(``SetParametersResult(successful=False, reason=...)``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, Callable, Generic, Mapping, Sequence, TypeVar
+
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterException)
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from ..core.frames import EnuPath
+from ..core.guidance import GuidanceParams
+from ..core.model import VesselModel, VesselParams
+from ..core.mpc import MpcParams
+from ..core.stability import StabilityParams, StabilitySet
+from ..errors import ParameterError
+
+
+@dataclass(frozen=True)
+class Meta:
+    """How one field is exposed as a parameter: description (incl. units), optional inclusive
+    range (strict rules stay in the dataclass), read_only for values that cannot change live."""
+
+    description: str
+    low: float | None = None
+    high: float | None = None
+    read_only: bool = False
+
+
+@dataclass(frozen=True)
+class Group:
+    """A dataclass exposed as parameters ``<prefix>.<field>`` (``prefix=''``: bare names)."""
+
+    prefix: str
+    cls: type
+    meta: Mapping[str, Meta]
+
+    def name(self, field: str) -> str:
+        return f'{self.prefix}.{field}' if self.prefix else field
+
+
+_M = Meta
+VESSEL = Group('vessel', VesselParams, {
+    'm11': _M('M[0,0] surge mass incl. added mass, kg (original body frame, eq. 2)', read_only=True),
+    'm22': _M('M[1,1] sway mass incl. added mass, kg', read_only=True),
+    'm23': _M('M[1,2] = M[2,1] sway-yaw coupling, kg m', read_only=True),
+    'm33': _M('M[2,2] yaw inertia incl. added inertia, kg m^2', read_only=True),
+    'd11': _M('D[0,0] linear surge damping, kg/s', read_only=True),
+    'd22': _M('D[1,1] linear sway damping, kg/s (calibrated to the paper: X(u_d), Y(u_d))',
+              read_only=True),
+    'd23': _M('D[1,2] sway damping due to yaw rate, kg m/s (calibrated)', read_only=True),
+    'd32': _M('D[2,1] yaw damping due to sway, kg m/s', read_only=True),
+    'd33': _M('D[2,2] linear yaw damping, kg m^2/s', read_only=True),
+    'y_delta': _M('B[1,1] Y_delta, sway force per unit rudder input, 1/m (paper: -0.2)',
+                  read_only=True),
+    'n_delta': _M('B[2,1] N_delta, yaw moment per unit rudder input, 1 (paper: 1)',
+                  read_only=True),
+})
+GUIDANCE = Group('guidance', GuidanceParams, {
+    'u_d': _M('desired surge speed u_d, m/s (> 0; Assumption 1 is checked at u_d)', 0.0, 10.0),
+    'k_u': _M('surge gain k_u of (4), 1/s (> 0)', 0.0, 1000.0),
+    'k_psi': _M('heading gain k_psi of (5), 1/s^2 (> 0)', 0.0, 1000.0),
+    'k_r': _M('yaw-rate gain k_r of (5), 1/s (> 0)', 0.0, 1000.0),
+})
+STABILITY = Group('stability', StabilityParams, {
+    'delta1': _M('Delta1, lower bound on the lookahead Delta (11), m; Theorem 1: '
+                 '2 X_d/Y_d < Delta1 < Delta2', 0.0, 1000.0),
+    'delta2': _M('Delta2, upper bound on Delta (11), m', 0.0, 1000.0),
+    'delta_bar': _M('Delta_bar, bound on |mu| = |dDelta/dt| (12), m/s (> 0)', 0.0, 1000.0),
+    'alpha': _M('alpha of (12), shrinks [lambda1, lambda2]; must be in (0, 1)', 0.0, 1.0),
+})
+MPC = Group('mpc', MpcParams, {
+    'sample_time': _M('T_s, MPC sample time = the planner period, s', 0.01, 100.0,
+                      read_only=True),
+    'horizon': _M('H_p, prediction horizon, samples', 1, 200),
+    'k_y': _M('K_y of the cost (21), 1/s', 0.0, 1e6),
+    'k_delta': _M('K_Delta of the cost (21), 1/s^2', 0.0, 1e6),
+    'k_mu': _M('K_mu of the cost (21), 1', 0.0, 1e6),
+    'integrator': _M("prediction integrator: 'euler' (paper), 'rk4' or 'exp_rk4'"),
+    'substep': _M('integration step inside one sample, s (must divide T_s)', 0.0, 100.0),
+    'max_iter': _M('SQP iterations per solve', 1, 10000),
+    'step_tol': _M('convergence tolerance on the step, m/s', 0.0, 1.0),
+    'cost_tol': _M('convergence tolerance on the relative cost decrease, 1', 0.0, 1.0),
+    'constraint_margin': _M('tightening of (12) inside the solver, m/s, in [0, 1e-3)', 0.0, 1e-3),
+    'qp_solver': _M("QP solver of the SQP: 'qpoases' or 'osqp'"),
+})
+PATH = Group('path', EnuPath, {
+    'x0': _M('a point of the straight path, odom x (east), m'),
+    'y0': _M('a point of the straight path, odom y (north), m'),
+    'course': _M('path direction, rad, ENU yaw (counter-clockwise from odom +x); '
+                 'NED course = pi/2 - course'),
+})
+
+
+def _param_type(value: Any) -> Parameter.Type:
+    if isinstance(value, bool):
+        return Parameter.Type.BOOL
+    if isinstance(value, int):
+        return Parameter.Type.INTEGER
+    if isinstance(value, float):
+        return Parameter.Type.DOUBLE
+    if isinstance(value, str):
+        return Parameter.Type.STRING
+    raise TypeError(f'no ROS parameter type for {value!r}')
+
+
+def _descriptor(name: str, default: Any, meta: Meta) -> ParameterDescriptor:
+    ptype = _param_type(default)
+    desc = ParameterDescriptor(name=name, type=ptype.value, description=meta.description,
+                               read_only=meta.read_only)
+    if meta.low is not None and meta.high is not None:
+        if ptype is Parameter.Type.DOUBLE:
+            desc.floating_point_range = [FloatingPointRange(
+                from_value=float(meta.low), to_value=float(meta.high), step=0.0)]
+        elif ptype is Parameter.Type.INTEGER:
+            desc.integer_range = [IntegerRange(from_value=int(meta.low), to_value=int(meta.high),
+                                               step=1)]
+    return desc
+
+
+def _field_default(f: dataclasses.Field[Any]) -> Any:
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    raise TypeError(f'field {f.name} has no default')
+
+
+def declare_group(node: Node, group: Group) -> None:
+    """Declare every field of ``group.cls`` on ``node`` (defaults from the dataclass).
+
+    Raises :class:`ParameterError` naming the parameter when an override (``--params-file``,
+    ``-p``) has the wrong type or lies outside the declared range.
+    """
+    for f in dataclasses.fields(group.cls):
+        meta = group.meta.get(f.name)
+        if meta is None:  # a field the core added since: still declared, with its own default
+            meta = Meta(f'{group.cls.__name__}.{f.name} (see the core docstring)')
+        name = group.name(f.name)
+        default = _field_default(f)
+        desc = _descriptor(name, default, meta)
+        try:
+            node.declare_parameter(name, default, desc)
+        except InvalidParameterTypeException as err:
+            raise ParameterError(
+                f'{name} must be of type {_param_type(default).name.lower()} '
+                f'(e.g. {default!r}; write 10.0, not 10, for a floating-point number): {err}'
+            ) from err
+        except InvalidParameterValueException as err:
+            raise ParameterError(
+                f'{name} is outside its range [{meta.low}, {meta.high}] ({meta.description}): '
+                f'{err}') from err
+
+
+def build_group(group: Group, values: Mapping[str, Any]) -> Any:
+    """The dataclass of ``group`` from ``values`` (keyed by parameter name); validates."""
+    kwargs = {f.name: values[group.name(f.name)] for f in dataclasses.fields(group.cls)}
+    try:
+        return group.cls(**kwargs)
+    except (TypeError, ValueError) as err:
+        if isinstance(err, ParameterError):
+            raise
+        raise ParameterError(f'{group.prefix or group.cls.__name__}: {err}') from err
+
+
+def check_theorem1(vessel: VesselParams, guidance: GuidanceParams,
+                   stability: StabilityParams) -> StabilitySet:
+    """Assumption 1 (X(u_d) < 0, Y(u_d) < 0) and Theorem 1's conditions on Delta1, Delta2,
+    Delta_bar, alpha, as the core states them; returns the validated set."""
+    return StabilitySet(VesselModel(vessel), guidance.u_d, stability)
+
+
+T = TypeVar('T')
+Builder = Callable[[Callable[[Group], Any]], T]
+
+
+class NodeParameters(Generic[T]):
+    """Declares a node's parameter groups, builds its configuration and keeps it valid.
+
+    ``build(get)`` makes the node's configuration object from ``get(group) -> dataclass`` and
+    raises :class:`ParameterError` for any broken rule. Live changes go through the same
+    ``build`` (plus ``live_check(config)``, for rules that depend on the running state); a
+    failure is rejected with its message as the reason. After an accepted change
+    :attr:`config` is the new configuration and :attr:`generation` increases; the node applies
+    it at its next tick.
+    """
+
+    def __init__(self, node: Node, groups: Sequence[Group], build: Builder[T],
+                 live_check: Callable[[T], None] | None = None) -> None:
+        self._node = node
+        self._groups = list(groups)
+        self._build = build
+        self._live_check = live_check
+        for g in self._groups:
+            declare_group(node, g)
+        self._names = [g.name(f.name) for g in self._groups for f in dataclasses.fields(g.cls)]
+        self.config: T = self._make({n: node.get_parameter(n).value for n in self._names})
+        self.generation = 0
+        self._pending: T | None = None
+        node.add_on_set_parameters_callback(self._on_set)
+        node.add_post_set_parameters_callback(self._post_set)
+
+    def _make(self, values: Mapping[str, Any]) -> T:
+        def get(group: Group) -> Any:
+            return build_group(group, values)
+        return self._build(get)
+
+    def _on_set(self, params: list[Parameter]) -> SetParametersResult:
+        values = {n: self._node.get_parameter(n).value for n in self._names}
+        ours = False
+        for p in params:
+            if p.name in values:
+                ours = True
+                values[p.name] = p.value
+        if not ours:
+            return SetParametersResult(successful=True)
+        try:
+            cfg = self._make(values)
+            if self._live_check is not None:
+                self._live_check(cfg)
+        except ParameterError as err:
+            self._node.get_logger().warning(f'rejected parameter change: {err}')
+            return SetParametersResult(successful=False, reason=str(err))
+        self._pending = cfg
+        return SetParametersResult(successful=True)
+
+    def _post_set(self, params: list[Parameter]) -> None:
+        if self._pending is not None and any(p.name in self._names for p in params):
+            self.config = self._pending
+            self._pending = None
+            self.generation += 1
+            self._node.get_logger().info(
+                'parameters changed: ' + ', '.join(f'{p.name}={p.value!r}' for p in params))
+
+
+def finite_positive(name: str, value: float, rule: str = 'a finite number > 0') -> None:
+    """Raise :class:`ParameterError` unless ``value`` is finite and > 0."""
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
+        raise ParameterError(f'{name} = {value!r} must be {rule}')
+
+
+def finite_nonneg(name: str, value: float) -> None:
+    """Raise :class:`ParameterError` unless ``value`` is finite and >= 0."""
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
+        raise ParameterError(f'{name} = {value!r} must be a finite number >= 0')

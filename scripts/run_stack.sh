@@ -1,0 +1,167 @@
+#!/usr/bin/env bash
+# Run the whole guidance stack (the README's main job): vessel_plant, autopilot, mpc_planner and,
+# if installed, the MCAP recorder, each its own process, all from config/guidance.yaml.
+#
+#   scripts/run_stack.sh [--duration SIM_SECONDS] [--rtf FACTOR] [--out DIR] [--no-record]
+#
+#   --duration S   simulated seconds to run (default 100, the paper's experiment)
+#   --rtf F        real-time factor: the plant publishes /clock F times faster than real time and
+#                  the other nodes use use_sim_time (default 10; 1 runs in real time)
+#   --out DIR      output directory (default runs/<UTC timestamp>): logs/<node>.log, bag/, report/
+#   --no-record    do not start the recorder
+#
+# Uses `ros2 run los_mpc_guidance <node>` when ros2 is on PATH (a real ROS 2 Jazzy install with
+# this package built and sourced), otherwise the same executables from the project's colcon
+# install ($LMG_LIB, after scripts/setup.sh and scripts/env.sh, which this script runs itself).
+# DDS discovery stays on this machine (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) unless you set
+# it. Stops when the plant has simulated the given time (it then exits by itself) or on Ctrl-C;
+# the children are stopped by PID: SIGINT, then SIGTERM and SIGKILL after bounded waits; the
+# recorder is started first and stopped last.
+set -euo pipefail
+here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+duration=100
+rtf=10
+out=""
+record=1
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --duration) duration="$2"; shift 2 ;;
+    --rtf) rtf="$2"; shift 2 ;;
+    --out) out="$2"; shift 2 ;;
+    --no-record) record=0; shift ;;
+    -h|--help) sed -n '2,22p' "$0"; exit 0 ;;
+    *) echo "run_stack.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
+  esac
+done
+is_number() { [[ "$1" =~ ^[0-9]+([.][0-9]+)?$ ]]; }
+is_number "$duration" || { echo "run_stack.sh: --duration must be a positive number" >&2; exit 2; }
+is_number "$rtf" || { echo "run_stack.sh: --rtf must be a positive number" >&2; exit 2; }
+awk "BEGIN{exit !($rtf > 0 && $duration > 0)}" || { echo "run_stack.sh: --rtf and --duration must be > 0" >&2; exit 2; }
+# floats for ROS parameters ("10" would be an integer parameter)
+rtf_f=$(awk "BEGIN{printf \"%.6f\", $rtf}")
+
+export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+if command -v ros2 >/dev/null 2>&1 && ros2 pkg prefix los_mpc_guidance >/dev/null 2>&1; then
+  launcher=(ros2 run los_mpc_guidance)
+  config="$(ros2 pkg prefix los_mpc_guidance)/share/los_mpc_guidance/config/guidance.yaml"
+  [ -f "$config" ] || config="$here/config/guidance.yaml"
+  bag_tool=$(command -v los_mpc_bag || true)
+else
+  "$here/scripts/setup.sh"
+  set +u  # install/setup.sh reads unset variables
+  # shellcheck disable=SC1091
+  . "$here/scripts/env.sh"
+  set -u
+  launcher=()
+  config="$here/config/guidance.yaml"
+  bag_tool=""
+  [ -x "$LMG_LIB/los_mpc_bag" ] && bag_tool="$LMG_LIB/los_mpc_bag"
+  [ -z "$bag_tool" ] && bag_tool=$(command -v los_mpc_bag || true)
+fi
+exe() {  # the command line that runs node $1
+  if [ ${#launcher[@]} -gt 0 ]; then echo "${launcher[@]} $1"; else echo "$LMG_LIB/$1"; fi
+}
+have_exe() {
+  if [ ${#launcher[@]} -gt 0 ]; then ros2 pkg executables los_mpc_guidance 2>/dev/null | grep -qw "$1"
+  else [ -x "$LMG_LIB/$1" ]; fi
+}
+
+out=${out:-"$here/runs/$(date -u +%Y%m%dT%H%M%SZ)"}
+mkdir -p "$out/logs"
+out=$(cd "$out" && pwd)
+export ROS_LOG_DIR="${ROS_LOG_DIR:-$out/logs/ros}"
+
+# the plant is the clock (also at --rtf 1, so that every node starts from the same t = 0); it
+# holds simulated time until autopilot and planner subscribe, and exits after --duration.
+# These go in an overlay parameter file given after config/guidance.yaml: with rcl, a value from
+# a --params-file wins over the same parameter given with -p.
+sim_args=(-p use_sim_time:=true)
+overlay="$out/run_params.yaml"
+{
+  echo "# written by scripts/run_stack.sh, applied on top of $config"
+  echo "vessel_plant:"
+  echo "  ros__parameters:"
+  echo "    publish_clock: true"
+  echo "    real_time_factor: $rtf_f"
+  echo "    wait_for_subscribers: 2"
+  echo "    duration: $(awk "BEGIN{printf \"%.6f\", $duration}")"
+} >"$overlay"
+plant_args=(--params-file "$overlay")
+
+pids=()
+names=()
+start() {  # start NAME ARGS...: one node, its own process group, log in $out/logs/NAME.log
+  local name=$1; shift
+  # shellcheck disable=SC2046
+  setsid $(exe "$name") --ros-args --params-file "$config" "$@" >"$out/logs/$name.log" 2>&1 &
+  pids+=("$!")
+  names+=("$name")
+  echo "[run_stack] started $name (pid $!)"
+}
+alive() { kill -0 "$1" 2>/dev/null; }
+stop_pid() {  # SIGINT, then SIGTERM after 5 s, then SIGKILL after 3 s more
+  local pid=$1 name=$2 i
+  alive "$pid" || return 0
+  kill -INT "$pid" 2>/dev/null || true
+  for i in $(seq 50); do alive "$pid" || return 0; sleep 0.1; done
+  echo "[run_stack] $name did not stop on SIGINT: SIGTERM" >&2
+  kill -TERM "$pid" 2>/dev/null || true
+  for i in $(seq 30); do alive "$pid" || return 0; sleep 0.1; done
+  echo "[run_stack] $name did not stop on SIGTERM: SIGKILL" >&2
+  kill -KILL "$pid" 2>/dev/null || true
+}
+stopped=0
+stop_all() {
+  [ "$stopped" = 1 ] && return 0
+  stopped=1
+  local i
+  # reverse start order: the recorder (started first) stops last
+  for ((i=${#pids[@]}-1; i>=0; i--)); do stop_pid "${pids[$i]}" "${names[$i]}"; done
+  for pid in "${pids[@]}"; do wait "$pid" 2>/dev/null || true; done
+}
+trap 'echo "[run_stack] interrupted"; stop_all; exit 130' INT TERM
+trap 'stop_all' EXIT
+
+recording=0
+if [ "$record" = 1 ] && have_exe mcap_recorder; then
+  start mcap_recorder "${sim_args[@]}" -p "output_dir:=$out/bag"
+  recording=1
+  sleep 1  # let the recorder discover the graph before the stack starts (not a sync point:
+           # the plant holds simulated time until its subscribers are there)
+elif [ "$record" = 1 ]; then
+  echo "[run_stack] no mcap_recorder executable: not recording"
+fi
+start vessel_plant "${plant_args[@]}"
+start autopilot "${sim_args[@]}"
+start mpc_planner "${sim_args[@]}"
+
+# run until the plant has simulated --duration seconds (it exits then), a node exits early, or
+# Ctrl-C; bounded by 3 x the expected wall time + 60 s
+wall=$(awk "BEGIN{printf \"%.1f\", $duration / $rtf}")
+echo "[run_stack] running ${duration} s of simulated time at x${rtf} (about ${wall} s of wall time); Ctrl-C stops"
+end=$(awk "BEGIN{printf \"%d\", $(date +%s) + 3 * $wall + 60}")
+plant_pid=${pids[$((${#pids[@]}-3))]}
+while [ "$(date +%s)" -lt "$end" ]; do
+  if ! alive "$plant_pid"; then
+    wait "$plant_pid" && rc=0 || rc=$?
+    [ "$rc" = 0 ] && echo "[run_stack] simulated ${duration} s" || echo "[run_stack] vessel_plant failed (exit $rc); see $out/logs/vessel_plant.log" >&2
+    break
+  fi
+  for i in "${!pids[@]}"; do
+    if [ "${pids[$i]}" != "$plant_pid" ] && ! alive "${pids[$i]}"; then
+      echo "[run_stack] ${names[$i]} exited early; see $out/logs/${names[$i]}.log" >&2
+      end=0
+    fi
+  done
+  sleep 0.2
+done
+stop_all
+echo "[run_stack] logs: $out/logs"
+if [ "$recording" = 1 ]; then
+  echo "[run_stack] bag: $out/bag"
+  if [ -n "$bag_tool" ]; then
+    "$bag_tool" report "$out/bag" --out "$out/report" || echo "[run_stack] bag report failed" >&2
+    echo "[run_stack] report: $out/report"
+  fi
+fi
+echo "[run_stack] output: $out"
