@@ -362,8 +362,8 @@ class Progress:
         self.label = label
         self.every_s = every_s
         self.stream = stream if stream is not None else sys.stderr
-        self._last = 0.0
         self._t0 = time.monotonic()
+        self._last = self._t0
 
     def __call__(self, done: int, total: int) -> None:
         now = time.monotonic()

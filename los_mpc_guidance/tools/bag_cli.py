@@ -1,0 +1,185 @@
+"""``los_mpc_bag``: inspect, report, compare, replay and recover rosbag2 (MCAP) bags.
+
+Subcommands::
+
+    los_mpc_bag info BAG [--json]
+    los_mpc_bag report BAG --out DIR [--name NAME] [--ns NS]       (alias: plot)
+    los_mpc_bag compare BAG BAG... --out DIR [--names N...] [--ns NS]
+    los_mpc_bag replay BAG [--rate R] [--topics T...] [--loop] [--clock [HZ]] [--delay S]
+                           [--wait-for-subscribers S]
+    los_mpc_bag recover BAG_OR_MCAP [--no-backup]
+
+BAG is a bag directory (metadata.yaml + .mcap) or a single .mcap file. Exit codes: 0 done;
+2 the bag is missing, empty, corrupt or truncated (one ``los_mpc_bag: error: FILE: what``
+line on stderr, after printing whatever could be read); 1 bad usage.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Sequence
+
+from los_mpc_guidance.bag.info import format_info, info_dict
+from los_mpc_guidance.bag.reader import Bag, Progress, open_bag
+from los_mpc_guidance.errors import BagError, BagTruncatedError
+
+EXIT_OK = 0
+EXIT_USAGE = 1
+EXIT_BAG = 2
+
+
+def _error(err: BagError | str) -> int:
+    print(f'los_mpc_bag: error: {err}', file=sys.stderr, flush=True)
+    return EXIT_BAG
+
+
+def _finish(bag: Bag) -> int:
+    """Exit code after a tool has used what it could: 2 (and one line) if the bag is damaged."""
+    if not bag.problems:
+        return EXIT_OK
+    first = bag.problems[0]
+    hint = (' (run: los_mpc_bag recover ' + str(bag.path) + ')'
+            if isinstance(first, BagTruncatedError) else '')
+    return _error(f'{first}{hint}')
+
+
+def _open(path: Path) -> Bag:
+    bag = open_bag(path)
+    return bag
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    """``info``: topics, types, counts, rates, start, end, duration."""
+    bag = _open(args.bag)
+    if args.json:
+        print(json.dumps(info_dict(bag), indent=2))
+    else:
+        print(format_info(bag))
+    return _finish(bag)
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """``report``/``plot``: PNG plots, metrics.json and a summary of one run."""
+    from los_mpc_guidance.tools.bag_report import load_run, plot_run, summary_text, write_metrics
+    bag = _open(args.bag)
+    run = load_run(bag, name=args.name, ns=args.ns, progress=Progress(f'reading {args.bag}'))
+    plots = plot_run(run, args.out)
+    metrics = write_metrics([run], args.out / 'metrics.json')
+    print(summary_text(run, plots, metrics))
+    return _finish(bag)
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """``compare``: several runs overlaid in one figure, plus a table and metrics.json."""
+    from los_mpc_guidance.tools.bag_report import compare_runs, load_run, unique_names
+    if args.names and len(args.names) != len(args.bags):
+        print('los_mpc_bag compare: --names needs one name per bag', file=sys.stderr)
+        return EXIT_USAGE
+    bags = [_open(p) for p in args.bags]
+    names = unique_names(args.names or [b.path.name.removesuffix('.mcap') for b in bags])
+    runs = [load_run(b, name=n, ns=args.ns, progress=Progress(f'reading {b.path}'))
+            for b, n in zip(bags, names)]
+    fig, table_path, metrics, table = compare_runs(runs, args.out)
+    print(table, end='')
+    print(f'figure:  {fig}\ntable:   {table_path}\nmetrics: {metrics}')
+    code = EXIT_OK
+    for b in bags:
+        code = max(code, _finish(b))
+    return code
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """``replay``: publish the messages with their original timing (like ros2 bag play)."""
+    from los_mpc_guidance.tools.bag_replay import init_and_replay
+    bag = _open(args.bag)
+    topics = None
+    if args.topics:
+        topics = ['/' + t.lstrip('/') for t in args.topics]
+
+    def show(done: float, total: float) -> None:
+        print(f'replay: {done:7.1f} / {total:.1f} s of bag time', file=sys.stderr, flush=True)
+    stats = init_and_replay(bag, rate=args.rate, topics=topics, loop=args.loop,
+                            clock_hz=args.clock or 0.0, delay_s=args.delay,
+                            wait_for_subscribers_s=args.wait_for_subscribers,
+                            progress=show)
+    print(f'replayed {stats.messages} messages ({stats.loops} loops, {stats.clock_ticks} '
+          f'/clock ticks) in {stats.wall_s:.2f} s')
+    return _finish(bag)
+
+
+def cmd_recover(args: argparse.Namespace) -> int:
+    """``recover``: rebuild summary and metadata.yaml from every readable chunk."""
+    from los_mpc_guidance.bag.recover import recover
+    report = recover(args.bag, backup=not args.no_backup)
+    for f in report.files:
+        if f.rewritten:
+            print(f'{f.path}: rewritten with {f.messages} messages ({f.bytes_dropped} bytes '
+                  f'of {f.bytes_before} dropped: {f.problem})'
+                  + (f'; original kept as {f.backup}' if f.backup else ''))
+        else:
+            print(f'{f.path}: intact ({f.messages} messages)')
+    if report.metadata is not None:
+        print(f'{report.metadata}: rebuilt')
+    print(f'recovered bag: {report.bag_dir or args.bag} ({report.messages} messages)')
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser (documented in the README)."""
+    p = argparse.ArgumentParser(prog='los_mpc_bag', description=__doc__.split('\n\n')[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest='command', required=True)
+    s = sub.add_parser('info', help='topics, types, counts, rates, start, end, duration')
+    s.add_argument('bag', type=Path)
+    s.add_argument('--json', action='store_true', help='machine-readable output')
+    s.set_defaults(func=cmd_info)
+    for name in ('report', 'plot'):
+        s = sub.add_parser(name, help='plots, metrics.json and a summary of one run'
+                           + (' (alias of report)' if name == 'plot' else ''))
+        s.add_argument('bag', type=Path)
+        s.add_argument('--out', type=Path, required=True, help='directory for PNGs + metrics')
+        s.add_argument('--name', help='run name in metrics.json (default: bag name)')
+        s.add_argument('--ns', help='namespace of the guidance topics (default: any)')
+        s.set_defaults(func=cmd_report)
+    s = sub.add_parser('compare', help='several runs overlaid in one figure and a table')
+    s.add_argument('bags', type=Path, nargs='+')
+    s.add_argument('--out', type=Path, required=True)
+    s.add_argument('--names', nargs='+', help='one run name per bag')
+    s.add_argument('--ns', help='namespace of the guidance topics (default: any)')
+    s.set_defaults(func=cmd_compare)
+    s = sub.add_parser('replay', help='publish the messages with their timing (ros2 bag play)')
+    s.add_argument('bag', type=Path)
+    s.add_argument('--rate', type=float, default=1.0, help='time scale (default 1.0)')
+    s.add_argument('--topics', nargs='+', help='only these topics')
+    s.add_argument('--loop', action='store_true', help='start again at the end')
+    s.add_argument('--clock', type=float, nargs='?', const=100.0, default=0.0, metavar='HZ',
+                   help='publish /clock with the bag time (default 100 Hz when given)')
+    s.add_argument('--delay', type=float, default=0.0, help='seconds to wait before playing')
+    s.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='S',
+                   help='wait at most S seconds for a subscriber on every topic')
+    s.set_defaults(func=cmd_replay)
+    s = sub.add_parser('recover', help='rebuild summary + metadata.yaml of a damaged bag')
+    s.add_argument('bag', type=Path)
+    s.add_argument('--no-backup', action='store_true', help='do not keep <file>.mcap.orig')
+    s.set_defaults(func=cmd_recover)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``los_mpc_bag`` console script."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except BagError as err:
+        return _error(err)
+    except BrokenPipeError:
+        return EXIT_OK
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,436 @@
+"""Runs read back from bags: time series, the paper's metrics, PNG plots, comparisons.
+
+Topics used (relative names of the topic contract; found in the bag under any namespace, or
+under ``ns`` if given): ``guidance/cross_track_error`` (y), ``guidance/delta`` (Delta),
+``guidance/mu`` and ``guidance/mu_bounds`` (``[low, high, alpha*lambda1, alpha*lambda2]``, the
+same planner tick as mu), ``cmd/surge``, ``cmd/rudder``, ``odom`` and ``/diagnostics`` (planner
+keys ``status``, ``solve_time_ms``, ``deadline_misses``, ``fallbacks``; autopilot key
+``violations_at_steps``).
+
+``metrics.json`` = ``{"runs": {name: M}}`` with M computed by
+:func:`los_mpc_guidance.core.metrics.run_metrics` (the headless experiment's function):
+``wall_time_s`` is the bag's duration (log time), the constraint violations at samples are the
+mu outside ``[low, high]`` of their tick (tolerance :data:`BOUND_TOL`), those at steps the
+autopilot's last ``violations_at_steps``.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from los_mpc_guidance.bag.reader import Bag, ProgressFn
+from los_mpc_guidance.core.metrics import SETTLE_BAND_M, run_metrics
+from los_mpc_guidance.errors import BagError
+
+#: a mu is a violation if it lies further than this outside [low, high] (m/s)
+BOUND_TOL = 1e-6
+#: a mu and a mu_bounds message belong to the same tick if logged within this time (s)
+PAIR_WINDOW_S = 0.25
+
+SUFFIXES = {
+    'y': 'guidance/cross_track_error', 'delta': 'guidance/delta', 'mu': 'guidance/mu',
+    'bounds': 'guidance/mu_bounds', 'predicted': 'guidance/predicted_delta',
+    'surge': 'cmd/surge', 'rudder': 'cmd/rudder', 'odom': 'odom', 'diag': 'diagnostics',
+    'clock': 'clock',
+}
+
+
+class ReportError(BagError):
+    """The bag cannot give a report (none of the guidance topics in it, ambiguous names)."""
+
+
+Series = tuple[np.ndarray, np.ndarray]
+
+
+def _empty() -> Series:
+    return np.zeros(0), np.zeros(0)
+
+
+@dataclass
+class Run:
+    """One run's series (t in s since the bag's first message) and counters."""
+
+    name: str
+    path: Path
+    duration_s: float
+    message_count: int
+    topics: dict[str, str] = field(default_factory=dict)   # key -> topic used
+    y: Series = field(default_factory=_empty)
+    delta: Series = field(default_factory=_empty)
+    mu: Series = field(default_factory=_empty)
+    bounds_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    bounds: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+    surge: Series = field(default_factory=_empty)
+    rudder: Series = field(default_factory=_empty)
+    odom_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    solve_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    solve_ms: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    statuses: Counter[str] = field(default_factory=Counter)
+    deadline_misses: int | None = None
+    fallbacks: int | None = None
+    violations_at_steps: int | None = None
+    violations_at_samples: int | None = None
+    unpaired_mu: int = 0
+    problems: list[str] = field(default_factory=list)
+
+    def metrics(self) -> dict[str, Any]:
+        """The METRIC_KEYS of this run (``core.metrics.run_metrics``)."""
+        return run_metrics(self.y[0], self.y[1], self.delta[1], self.violations_at_samples,
+                           self.violations_at_steps, self.solve_ms, self.duration_s)
+
+
+def find_topics(bag: Bag, ns: str | None = None) -> dict[str, str]:
+    """key -> bag topic for each known suffix (``ns``: namespace prefix, e.g. ``/vessel1``).
+
+    Raises:
+        ReportError: a suffix matches several topics and no ``ns`` says which.
+    """
+    out: dict[str, str] = {}
+    for key, suffix in SUFFIXES.items():
+        if key in ('diag', 'clock'):
+            cands = [t for t in bag.topics if t == '/' + suffix]
+        elif ns is not None:
+            want = '/' + '/'.join(p for p in (ns.strip('/'), suffix) if p)
+            cands = [t for t in bag.topics if t == want]
+        else:
+            cands = [t for t in bag.topics if t == '/' + suffix or t.endswith('/' + suffix)]
+        if len(cands) > 1:
+            raise ReportError(f'{bag.path}: several topics end in {suffix} ({", ".join(cands)});'
+                              ' choose one with --ns')
+        if cands:
+            out[key] = cands[0]
+    return out
+
+
+def _int(value: str) -> int | None:
+    try:
+        return int(float(value))
+    except ValueError:
+        return None
+
+
+def load_run(bag: Bag, name: str | None = None, ns: str | None = None,
+             progress: ProgressFn | None = None) -> Run:
+    """Read the guidance series of one bag.
+
+    Raises:
+        ReportError: the bag holds none of the guidance topics.
+    """
+    topics = find_topics(bag, ns)
+    if not any(k in topics for k in ('y', 'delta', 'mu')):
+        raise ReportError(f'{bag.path}: holds none of the guidance topics '
+                          f'({SUFFIXES["y"]}, {SUFFIXES["delta"]}, {SUFFIXES["mu"]})')
+    run = Run(name or bag.path.name.removesuffix('.mcap'), bag.path, bag.duration_ns * 1e-9,
+              bag.message_count, topics, problems=[str(p) for p in bag.problems])
+    t0 = bag.start_ns or 0
+    by_topic = {v: k for k, v in topics.items()}
+    acc: dict[str, list[tuple[float, Any]]] = {k: [] for k in topics}
+    bad = 0
+    for raw in bag.messages(topics=list(by_topic), progress=progress):
+        key = by_topic[raw.topic]
+        try:
+            msg = bag.decode(raw)
+        except BagError:
+            bad += 1
+            continue
+        t = (raw.log_time - t0) * 1e-9
+        if key == 'odom':
+            p = msg.pose.pose.position
+            acc[key].append((t, (p.x, p.y)))
+        elif key in ('bounds', 'predicted'):
+            acc[key].append((t, list(msg.data)))
+        elif key == 'diag':
+            acc[key].append((t, [{kv.key: kv.value for kv in s.values} for s in msg.status]))
+        elif key == 'clock':
+            continue
+        else:
+            acc[key].append((t, float(msg.data)))
+    if bad:
+        run.problems.append(f'{bag.path}: {bad} messages did not decode and were skipped')
+
+    def series(key: str) -> Series:
+        rows = acc.get(key, [])
+        return (np.array([r[0] for r in rows], dtype=float),
+                np.array([r[1] for r in rows], dtype=float))
+    run.y, run.delta, run.mu = series('y'), series('delta'), series('mu')
+    run.surge, run.rudder = series('surge'), series('rudder')
+    rows = [r for r in acc.get('bounds', []) if len(r[1]) >= 4]
+    if len(rows) != len(acc.get('bounds', [])):
+        run.problems.append(f'{bag.path}: mu_bounds messages with fewer than 4 values skipped')
+    run.bounds_t = np.array([r[0] for r in rows], dtype=float)
+    run.bounds = np.array([r[1][:4] for r in rows], dtype=float).reshape(-1, 4)
+    run.odom_xy = np.array([r[1] for r in acc.get('odom', [])], dtype=float).reshape(-1, 2)
+    solve_t: list[float] = []
+    solve_ms: list[float] = []
+    for t, statuses in acc.get('diag', []):
+        for kv in statuses:
+            if 'solve_time_ms' in kv:
+                try:
+                    solve_ms.append(float(kv['solve_time_ms']))
+                    solve_t.append(t)
+                except ValueError:
+                    pass
+                if 'status' in kv:
+                    run.statuses[kv['status']] += 1
+                for attr in ('deadline_misses', 'fallbacks'):
+                    v = _int(kv[attr]) if attr in kv else None
+                    if v is not None:
+                        setattr(run, attr, max(v, getattr(run, attr) or 0))
+            if 'violations_at_steps' in kv:
+                v = _int(kv['violations_at_steps'])
+                if v is not None:
+                    run.violations_at_steps = max(v, run.violations_at_steps or 0)
+    run.solve_t, run.solve_ms = np.array(solve_t), np.array(solve_ms)
+    run.violations_at_samples, run.unpaired_mu = sample_violations(run.mu, run.bounds_t,
+                                                                   run.bounds)
+    return run
+
+
+def _pair(mu: Series, bounds_t: np.ndarray, window_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(index of the nearest bounds message, paired mask) for each mu sample."""
+    t = mu[0]
+    idx = np.searchsorted(bounds_t, t)
+    lo = np.clip(idx - 1, 0, bounds_t.size - 1)
+    hi = np.clip(idx, 0, bounds_t.size - 1)
+    nearest = np.where(np.abs(bounds_t[lo] - t) <= np.abs(bounds_t[hi] - t), lo, hi)
+    return nearest, np.abs(bounds_t[nearest] - t) <= window_s
+
+
+def _violating(mu: Series, bounds_t: np.ndarray, bounds: np.ndarray,
+               window_s: float = PAIR_WINDOW_S, tol: float = BOUND_TOL) -> np.ndarray:
+    """Mask of the mu samples outside [low, high] of their paired bounds."""
+    if mu[0].size == 0 or bounds_t.size == 0:
+        return np.zeros(mu[0].size, dtype=bool)
+    nearest, paired = _pair(mu, bounds_t, window_s)
+    b = bounds[nearest]
+    return paired & ((mu[1] < b[:, 0] - tol) | (mu[1] > b[:, 1] + tol))
+
+
+def sample_violations(mu: Series, bounds_t: np.ndarray, bounds: np.ndarray,
+                      window_s: float = PAIR_WINDOW_S,
+                      tol: float = BOUND_TOL) -> tuple[int | None, int]:
+    """``(violations, unpaired)``: mu samples outside ``[low, high]`` of the mu_bounds logged
+    nearest in time (within ``window_s``), and mu samples without such bounds.
+    ``violations`` is None when no mu could be paired."""
+    t = mu[0]
+    if t.size == 0 or bounds_t.size == 0:
+        return None, int(t.size)
+    _, paired = _pair(mu, bounds_t, window_s)
+    if not paired.any():
+        return None, int(t.size)
+    bad = _violating(mu, bounds_t, bounds, window_s, tol)
+    return int(np.count_nonzero(bad)), int(np.count_nonzero(~paired))
+
+
+# -- plots -------------------------------------------------------------------------------
+def _plt() -> Any:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def plot_run(run: Run, out: Path) -> list[Path]:
+    """Write the run's PNG figures into ``out``; returns their paths."""
+    plt = _plt()
+    out.mkdir(parents=True, exist_ok=True)
+    paths: list[Path] = []
+    m = run.metrics()
+
+    def save(fig: Any, name: str) -> None:
+        p = out / name
+        fig.tight_layout()
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        paths.append(p)
+
+    if run.y[0].size:
+        fig, (ax, lg) = plt.subplots(2, 1, figsize=(8, 6), sharex=True,
+                                     gridspec_kw={'height_ratios': [3, 2]})
+        ax.plot(run.y[0], run.y[1], label='y (cross-track error)')
+        ts = m['settling_time_0.05_s']
+        ax.axhline(0.0, color='k', lw=0.5)
+        ax.set(ylabel='y [m]', title=f'{run.name}: cross-track error y(t)')
+        lg.semilogy(run.y[0], np.maximum(np.abs(run.y[1]), 1e-6), color='tab:blue',
+                    label='|y|')
+        lg.axhline(SETTLE_BAND_M, color='tab:green', ls=':', label=f'{SETTLE_BAND_M} m band')
+        lg.set(xlabel='t [s]', ylabel='|y| [m] (log)')
+        for a in (ax, lg):
+            if ts is not None:
+                a.axvline(ts, color='tab:green', ls='--', label=f'settled at {ts:.1f} s')
+            a.grid(True, alpha=0.3)
+            a.legend(loc='best', fontsize='small')
+        save(fig, 'cross_track_error.png')
+    if run.delta[0].size:
+        fig, ax = plt.subplots(figsize=(8, 4))
+        ax.plot(run.delta[0], run.delta[1], color='tab:orange', label='Delta')
+        ax.set(xlabel='t [s]', ylabel='Delta [m]', title=f'{run.name}: lookahead Delta(t)')
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc='best')
+        save(fig, 'delta.png')
+    if run.mu[0].size or run.bounds_t.size:
+        fig, ax = plt.subplots(figsize=(8, 4))
+        if run.bounds_t.size:
+            bt, b = run.bounds_t, run.bounds
+            ax.fill_between(bt, b[:, 0], b[:, 1], step='post', color='tab:blue', alpha=0.15,
+                            label='admissible [low, high]')
+            ax.step(bt, b[:, 2], where='post', color='tab:red', ls='--',
+                    label='alpha lambda1')
+            ax.step(bt, b[:, 3], where='post', color='tab:purple', ls='--',
+                    label='alpha lambda2')
+        if run.mu[0].size:
+            ax.step(run.mu[0], run.mu[1], where='post', color='k', label='mu')
+            ax.plot(run.mu[0], run.mu[1], 'k.', ms=4)
+            if run.bounds_t.size:
+                bad = _violating(run.mu, run.bounds_t, run.bounds)
+                if bad.any():
+                    ax.plot(run.mu[0][bad], run.mu[1][bad], 'rx', ms=10, mew=2,
+                            label='outside [low, high]')
+        v = run.violations_at_samples
+        ax.set(xlabel='t [s]', ylabel='mu [m/s]',
+               title=f'{run.name}: mu and its bounds (violations at samples: '
+                     f'{"-" if v is None else v})')
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc='best', fontsize='small')
+        save(fig, 'mu.png')
+    if run.surge[0].size or run.rudder[0].size:
+        fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+        a1.plot(run.surge[0], run.surge[1], color='tab:blue')
+        a1.set(ylabel='surge force [N]', title=f'{run.name}: commands')
+        a2.plot(run.rudder[0], run.rudder[1], color='tab:red')
+        a2.set(xlabel='t [s]', ylabel='rudder moment [N m]')
+        for a in (a1, a2):
+            a.grid(True, alpha=0.3)
+        save(fig, 'commands.png')
+    if run.solve_ms.size:
+        fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.8),
+                                     gridspec_kw={'width_ratios': [2, 1]})
+        a1.plot(run.solve_t, run.solve_ms, '.', ms=4)
+        a1.set(xlabel='t [s]', ylabel='solve time [ms]', title=f'{run.name}: MPC solve times')
+        a1.grid(True, alpha=0.3)
+        a2.hist(run.solve_ms, bins=min(30, max(5, run.solve_ms.size // 3)), color='tab:gray')
+        a2.axvline(float(np.median(run.solve_ms)), color='k', ls='--', label='median')
+        a2.axvline(float(np.percentile(run.solve_ms, 99)), color='tab:red', ls='--',
+                   label='p99')
+        a2.set(xlabel='solve time [ms]', ylabel='count')
+        a2.legend(fontsize='small')
+        save(fig, 'solve_times.png')
+    if run.odom_xy.shape[0]:
+        fig, ax = plt.subplots(figsize=(6, 5))
+        ax.plot(run.odom_xy[:, 0], run.odom_xy[:, 1])
+        ax.plot(run.odom_xy[:1, 0], run.odom_xy[:1, 1], 'go', label='start')
+        ax.set(xlabel='x (east) [m]', ylabel='y (north) [m]', title=f'{run.name}: path (odom)')
+        ax.axis('equal')
+        ax.grid(True, alpha=0.3)
+        ax.legend()
+        save(fig, 'path.png')
+    return paths
+
+
+def write_metrics(runs: Sequence[Run], path: Path) -> Path:
+    """``{"runs": {name: M}}`` for ``runs`` (names made unique)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({'runs': {r.name: r.metrics() for r in runs}}, indent=2) + '\n')
+    return path
+
+
+def _fmt(v: Any, unit: str = '', nd: int = 3) -> str:
+    if v is None:
+        return '-'
+    if isinstance(v, float):
+        return f'{v:.{nd}f}{unit}'
+    return f'{v}{unit}'
+
+
+def summary_text(run: Run, plots: Sequence[Path], metrics_path: Path | None) -> str:
+    """The human-readable summary ``los_mpc_bag report`` prints."""
+    m = run.metrics()
+    lines = [f'run {run.name} ({run.path}): {run.duration_s:.1f} s, {run.message_count} '
+             'messages']
+    if run.y[0].size:
+        final = abs(float(run.y[1][-1]))
+        ts = m['settling_time_0.05_s']
+        conv = (f'settled (|y| < {SETTLE_BAND_M} m to the end) from {ts:.2f} s'
+                if ts is not None else f'NOT settled (|y| < {SETTLE_BAND_M} m) by the end')
+        lines.append(f'  convergence: {conv}; first |y| < {SETTLE_BAND_M} m at '
+                     f'{_fmt(m["t_first_abs_y_below_0.05_s"], " s", 2)}; y(0) = '
+                     f'{float(run.y[1][0]):.3f} m, final |y| = {final:.4f} m')
+        lines.append(f'  overshoot: {_fmt(m["overshoot_m"], " m")}; IAE {_fmt(m["iae_m_s"], " m s")}')
+    else:
+        lines.append('  convergence: no guidance/cross_track_error in the bag')
+    lines.append(f'  Delta: {_fmt(m["delta_min_m"], " m", 2)} .. {_fmt(m["delta_max_m"], " m", 2)}')
+    lines.append(f'  mu: {run.mu[0].size} samples, {run.bounds_t.size} bounds; constraint '
+                 f'violations at samples (mu outside [low, high] of its tick): '
+                 f'{_fmt(run.violations_at_samples)}'
+                 + (f' ({run.unpaired_mu} mu without bounds)' if run.unpaired_mu else ''))
+    lines.append(f'  constraint violations at steps (autopilot): {_fmt(run.violations_at_steps)}')
+    st = ', '.join(f'{k} {v}' for k, v in sorted(run.statuses.items())) or '-'
+    lines.append(f'  MPC: solve time median {_fmt(m["mpc_solve_ms_median"], " ms", 2)}, p99 '
+                 f'{_fmt(m["mpc_solve_ms_p99"], " ms", 2)}, max {_fmt(m["mpc_solve_ms_max"], " ms", 2)}'
+                 f'; deadline misses {_fmt(run.deadline_misses)}; fallbacks '
+                 f'{_fmt(run.fallbacks)}; status {st}')
+    for p in run.problems:
+        lines.append(f'  problem: {p}')
+    if plots:
+        lines.append('  plots:')
+        lines.extend(f'    {p}' for p in plots)
+    if metrics_path is not None:
+        lines.append(f'  metrics: {metrics_path}')
+    return '\n'.join(lines)
+
+
+def compare_runs(runs: Sequence[Run], out: Path) -> tuple[Path, Path, Path, str]:
+    """One figure with every run overlaid (y, Delta, mu), a table (Markdown) and metrics.json.
+
+    Returns (figure, table, metrics path, table text).
+    """
+    plt = _plt()
+    out.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
+    for r in runs:
+        if r.y[0].size:
+            axes[0].plot(r.y[0], r.y[1], label=r.name)
+        if r.delta[0].size:
+            axes[1].plot(r.delta[0], r.delta[1], label=r.name)
+        if r.mu[0].size:
+            axes[2].step(r.mu[0], r.mu[1], where='post', label=r.name)
+    axes[0].axhspan(-SETTLE_BAND_M, SETTLE_BAND_M, color='tab:green', alpha=0.2)
+    axes[0].set(ylabel='y [m]', title='cross-track error y(t)')
+    axes[1].set(ylabel='Delta [m]', title='lookahead Delta(t)')
+    axes[2].set(ylabel='mu [m/s]', xlabel='t [s]', title='mu (planner decisions)')
+    for a in axes:
+        a.grid(True, alpha=0.3)
+        if a.get_legend_handles_labels()[0]:
+            a.legend(loc='best', fontsize='small')
+    fig.tight_layout()
+    fig_path = out / 'compare.png'
+    fig.savefig(fig_path, dpi=110)
+    plt.close(fig)
+    cols = ['settling_time_0.05_s', 'overshoot_m', 'iae_m_s', 'delta_min_m', 'delta_max_m',
+            'constraint_violations_at_samples', 'constraint_violations_at_steps',
+            'mpc_solve_ms_median', 'mpc_solve_ms_p99']
+    rows = ['| run | ' + ' | '.join(cols) + ' |', '|---' * (len(cols) + 1) + '|']
+    for r in runs:
+        m = r.metrics()
+        rows.append(f'| {r.name} | ' + ' | '.join(_fmt(m[c]) for c in cols) + ' |')
+    table = '\n'.join(rows) + '\n'
+    table_path = out / 'compare.md'
+    table_path.write_text(table)
+    metrics_path = write_metrics(runs, out / 'metrics.json')
+    return fig_path, table_path, metrics_path, table
+
+
+def unique_names(names: Sequence[str]) -> list[str]:
+    """``names`` with ``_2``, ``_3``... appended to repeats."""
+    seen: Counter[str] = Counter()
+    out = []
+    for n in names:
+        seen[n] += 1
+        out.append(n if seen[n] == 1 else f'{n}_{seen[n]}')
+    return out
