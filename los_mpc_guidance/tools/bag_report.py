@@ -30,8 +30,10 @@ from los_mpc_guidance.errors import BagError
 
 #: a mu is a violation if it lies further than this outside [low, high] (m/s)
 BOUND_TOL = 1e-6
-#: a mu and a mu_bounds message belong to the same tick if logged within this time (s)
-PAIR_WINDOW_S = 0.25
+#: a mu belongs to the latest mu_bounds logged at most this long before it (s, log time)
+PAIR_WINDOW_S = 0.5
+#: ... or at most this long after it (arrival order of two topics is not guaranteed)
+PAIR_SLACK_S = 0.05
 
 SUFFIXES = {
     'y': 'guidance/cross_track_error', 'delta': 'guidance/delta', 'mu': 'guidance/mu',
@@ -193,13 +195,18 @@ def load_run(bag: Bag, name: str | None = None, ns: str | None = None,
 
 
 def _pair(mu: Series, bounds_t: np.ndarray, window_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """(index of the nearest bounds message, paired mask) for each mu sample."""
+    """(index of the bounds of each mu's tick, paired mask).
+
+    The planner publishes a tick's ``mu_bounds`` when the tick starts and its ``mu`` after the
+    solve (within the deadline), so a mu belongs to the latest bounds logged before it
+    (:data:`PAIR_SLACK_S` allows for arrival-order jitter between topics); a mu with no bounds
+    within ``window_s`` before it is unpaired (e.g. a fallback at a tick without state)."""
     t = mu[0]
-    idx = np.searchsorted(bounds_t, t)
-    lo = np.clip(idx - 1, 0, bounds_t.size - 1)
-    hi = np.clip(idx, 0, bounds_t.size - 1)
-    nearest = np.where(np.abs(bounds_t[lo] - t) <= np.abs(bounds_t[hi] - t), lo, hi)
-    return nearest, np.abs(bounds_t[nearest] - t) <= window_s
+    idx = np.searchsorted(bounds_t, t + PAIR_SLACK_S, side='right') - 1
+    ok = idx >= 0
+    nearest = np.clip(idx, 0, max(bounds_t.size - 1, 0))
+    paired = ok & (t - bounds_t[nearest] <= window_s)
+    return nearest, paired
 
 
 def _violating(mu: Series, bounds_t: np.ndarray, bounds: np.ndarray,
@@ -215,8 +222,8 @@ def _violating(mu: Series, bounds_t: np.ndarray, bounds: np.ndarray,
 def sample_violations(mu: Series, bounds_t: np.ndarray, bounds: np.ndarray,
                       window_s: float = PAIR_WINDOW_S,
                       tol: float = BOUND_TOL) -> tuple[int | None, int]:
-    """``(violations, unpaired)``: mu samples outside ``[low, high]`` of the mu_bounds logged
-    nearest in time (within ``window_s``), and mu samples without such bounds.
+    """``(violations, unpaired)``: mu samples outside ``[low, high]`` of their tick's
+    mu_bounds (see :func:`_pair`), and mu samples without bounds.
     ``violations`` is None when no mu could be paired."""
     t = mu[0]
     if t.size == 0 or bounds_t.size == 0:

@@ -115,8 +115,8 @@ class FakeStack(Node):
         self._pub('guidance/delta', Float64(data=delta))
         self._pub('guidance/cross_track_error', Float64(data=y))
         if self.tick % int(round(self.args.rate)) == 0:
-            self._pub('guidance/mu', Float64(data=max(-1.0, min(1.0, -0.5))))
             self._pub('guidance/mu_bounds', Float64MultiArray(data=[-1.0, 1.0, 0.2, 0.9]))
+            self._pub('guidance/mu', Float64(data=max(-1.0, min(1.0, -0.5))))
             self._pub('guidance/predicted_delta',
                       Float64MultiArray(data=[delta - 0.5 * k for k in range(5)]))
             arr = DiagnosticArray()

@@ -111,10 +111,10 @@ def build(out: Path = OUT) -> Path:
         if i % FAST_HZ == 0:
             k = i // FAST_HZ
             mu = 1.5 if k == 7 else -0.5
-            w.write('/guidance/mu', ns + 6000, ser(F64(data=mu), 'std_msgs/msg/Float64'))
-            w.write('/guidance/mu_bounds', ns + 6500, ser(F64A(
+            w.write('/guidance/mu_bounds', ns + 6000, ser(F64A(
                 layout=Layout(dim=[], data_offset=0), data=np.array([-1.0, 1.0, 0.2, 0.9])),
                 'std_msgs/msg/Float64MultiArray'))
+            w.write('/guidance/mu', ns + 6500, ser(F64(data=mu), 'std_msgs/msg/Float64'))
             w.write('/guidance/predicted_delta', ns + 7000, ser(F64A(
                 layout=Layout(dim=[], data_offset=0),
                 data=np.array([delta - 0.5 * j for j in range(5)])),
