@@ -103,10 +103,6 @@ def _build(get: Any) -> AutopilotConfig:
     vessel, guidance, stability = get(VESSEL), get(GUIDANCE), get(STABILITY)
     settings = get(AUTOPILOT)
     sset = check_theorem1(vessel, guidance, stability)
-    if not sset.delta_in_bounds(settings.delta0, 0.0):
-        raise ParameterError(
-            f'delta0 = {settings.delta0} must lie in [stability.delta1, stability.delta2] = '
-            f'[{stability.delta1}, {stability.delta2}] (11)')
     return AutopilotConfig(vessel, guidance, stability, get(PATH), settings, sset)
 
 
@@ -118,6 +114,11 @@ class AutopilotNode(Node):
         self._params = NodeParameters(self, [VESSEL, GUIDANCE, STABILITY, PATH, AUTOPILOT],
                                       _build, live_check=self._live_check)
         cfg = self._params.config
+        st = cfg.stability
+        if not cfg.stability_set.delta_in_bounds(cfg.settings.delta0, 0.0):  # start-up only
+            raise ParameterError(
+                f'delta0 = {cfg.settings.delta0} must lie in [stability.delta1, '
+                f'stability.delta2] = [{st.delta1}, {st.delta2}] (11)')
         self._apply(cfg)
         self._generation = 0
         self._integ = DeltaIntegrator(cfg.stability_set, cfg.settings.delta0,
