@@ -33,6 +33,7 @@ setup(
             'los_mpc_paper = los_mpc_guidance.tools.paper_experiment:main',
             'los_mpc_benchmark = los_mpc_guidance.tools.benchmark:main',
             'los_mpc_bag = los_mpc_guidance.tools.bag_cli:main',
+            'los_mpc_stack_bench = los_mpc_guidance.tools.stack_bench:main',
         ],
     },
 )
