@@ -4,7 +4,11 @@
 - Topics: the guidance topics by default (:data:`DEFAULT_TOPICS`, relative names resolved in
   the node's namespace), or the ``topics`` parameter, or ``all: true`` (every topic it
   discovers, also those appearing later, except ``exclude``). The ROS graph is polled every
-  ``discovery_period_s``; a topic is subscribed once a publisher is seen, with its type.
+  ``discovery_period_s``; a topic is subscribed once a publisher is seen, with its type -
+  except the contract's topics (:data:`CONTRACT_TYPES`), which are subscribed at start-up so
+  a stack started right after the recorder loses nothing to discovery latency. A topic enters
+  the bag with its first publisher or message (no publisher, no channel: e.g. /clock in real
+  time).
 - Subscriptions are raw (serialized CDR, no deserialise/serialise round trip). QoS: reliable
   if every publisher offers reliable, else best effort (so best-effort publishers match);
   transient-local if every publisher offers it. A new publisher with weaker QoS makes the
@@ -47,6 +51,17 @@ DEFAULT_TOPICS: tuple[str, ...] = (
     'guidance/cross_track_error', 'guidance/predicted_delta', 'guidance/mu_bounds',
     '/diagnostics', '/clock',
 )
+#: types of the topic contract: these topics are subscribed at start-up (reliable; weakened to
+#: best effort if a best-effort publisher shows up), not only once discovery has seen them, so
+#: the first messages of a stack started right after the recorder are not lost
+CONTRACT_TYPES: dict[str, str] = {
+    'odom': 'nav_msgs/msg/Odometry', 'cmd/surge': 'std_msgs/msg/Float64',
+    'cmd/rudder': 'std_msgs/msg/Float64', 'guidance/mu': 'std_msgs/msg/Float64',
+    'guidance/delta': 'std_msgs/msg/Float64', 'guidance/cross_track_error': 'std_msgs/msg/Float64',
+    'guidance/predicted_delta': 'std_msgs/msg/Float64MultiArray',
+    'guidance/mu_bounds': 'std_msgs/msg/Float64MultiArray',
+    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray', '/clock': 'rosgraph_msgs/msg/Clock',
+}
 DEFAULT_EXCLUDE: tuple[str, ...] = ('/rosout', '/parameter_events')
 EXIT_BAD_PARAMETERS = 2
 
@@ -64,7 +79,7 @@ class RecorderConfig:
     compression: str = 'zstd'
     split_size_mb: float = 0.0
     split_duration_s: float = 0.0
-    discovery_period_s: float = 0.5
+    discovery_period_s: float = 0.2
     qos_depth: int = 100
 
     def __post_init__(self) -> None:
@@ -151,6 +166,7 @@ class _Recorded:
     latched: bool
     count: int = 0
     offered: list[QosDict] = field(default_factory=list)
+    in_bag: bool = False
 
 
 class McapRecorder(Node):
@@ -177,6 +193,7 @@ class McapRecorder(Node):
         self.create_timer(self.config.discovery_period_s, self._discover, clock=steady)
         self.create_timer(min(0.1, self.config.chunk_interval_s / 2), self._flush_timer,
                           clock=steady)
+        self._presubscribe()
         self._discover()
         what = 'all topics' if self.config.all else ', '.join(sorted(self._wanted))
         self.get_logger().info(f'recording {what} into {self.bag_dir}')
@@ -226,41 +243,71 @@ class McapRecorder(Node):
                 self._skipped.add(topic)
                 self.get_logger().warning(f'not recording {topic}: several types {types}')
                 continue
-            infos = [i for i in self.get_publishers_info_by_topic(topic)
-                     if i.node_name != self.get_name() or i.node_namespace
-                     != self.get_namespace()]
-            if not infos:
+            offered = self._offered(topic)
+            if not offered:
                 continue
-            offered = [i.qos_profile for i in infos]
             rec = self._recorded.get(topic)
             if rec is None:
                 self._subscribe(topic, types[0], offered)
+            elif rec.typename != bagtypes.normalise_type(types[0]):
+                self._skipped.add(topic)
+                self.get_logger().warning(f'{topic} is published as {types[0]}, recording it '
+                                          f'as {rec.typename}: later messages may not decode')
             else:
                 self._maybe_resubscribe(rec, offered)
+
+    def _offered(self, topic: str) -> list[QoSProfile]:
+        """QoS profiles of the topic's publishers (this node excluded)."""
+        return [i.qos_profile for i in self.get_publishers_info_by_topic(topic)
+                if i.node_name != self.get_name() or i.node_namespace != self.get_namespace()]
+
+    def _presubscribe(self) -> None:
+        """Subscribe the wanted contract topics now, with their known types."""
+        if self.config.all:
+            return
+        contract = {self.resolve_topic_name(k): v for k, v in CONTRACT_TYPES.items()}
+        for topic in sorted(self._wanted):
+            if topic in contract:
+                self._subscribe(topic, contract[topic], [])
 
     def _subscribe(self, topic: str, typename: str, offered: list[QoSProfile]) -> None:
         try:
             cls = message_class(typename)
-            self._writer.add_topic(topic, typename, [qos_to_dict(q) for q in offered])
+            bagtypes.ensure_type(typename)
         except BagError as err:
             self._skipped.add(topic)
             self.get_logger().warning(f'not recording {topic}: {err}')
             return
-        qos = subscription_qos(offered, self.config.qos_depth)
+        # no publisher known yet: reliable (weakened later if a best-effort one appears)
+        qos = subscription_qos(offered, self.config.qos_depth) if offered else QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=self.config.qos_depth,
+            reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
         sub = self.create_subscription(cls, topic, self._callback_for(topic), qos, raw=True)
-        self._recorded[topic] = _Recorded(
-            topic, typename, sub, qos.reliability == ReliabilityPolicy.RELIABLE,
-            qos.durability == DurabilityPolicy.TRANSIENT_LOCAL,
-            offered=[qos_to_dict(q) for q in offered])
+        rec = _Recorded(topic, bagtypes.normalise_type(typename), sub,
+                        qos.reliability == ReliabilityPolicy.RELIABLE,
+                        qos.durability == DurabilityPolicy.TRANSIENT_LOCAL,
+                        offered=[qos_to_dict(q) for q in offered])
+        self._recorded[topic] = rec
+        if offered:
+            self._add_to_bag(rec)
         self.get_logger().info(
             f'subscribed {topic} [{typename}] '
-            f'{"reliable" if qos.reliability == ReliabilityPolicy.RELIABLE else "best_effort"}')
+            f'{"reliable" if rec.reliable else "best_effort"}'
+            + ('' if offered else ' (before discovery)'))
+
+    def _add_to_bag(self, rec: _Recorded) -> None:
+        """Register the topic in the bag (with the offered QoS known now)."""
+        if not rec.in_bag:
+            self._writer.add_topic(rec.topic, rec.typename, rec.offered)
+            rec.in_bag = True
 
     def _maybe_resubscribe(self, rec: _Recorded, offered: list[QoSProfile]) -> None:
         dicts = [qos_to_dict(q) for q in offered]
         if dicts != rec.offered:
             rec.offered = dicts
-            self._writer.add_topic(rec.topic, rec.typename, dicts)
+            if rec.in_bag:
+                self._writer.add_topic(rec.topic, rec.typename, dicts)
+        self._add_to_bag(rec)
         qos = subscription_qos(offered, self.config.qos_depth)
         reliable = qos.reliability == ReliabilityPolicy.RELIABLE
         latched = qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
@@ -279,9 +326,13 @@ class McapRecorder(Node):
             if self._closed:
                 return
             now = self.get_clock().now().nanoseconds
+            rec = self._recorded[topic]
+            if not rec.in_bag:   # first message before discovery saw the publisher
+                rec.offered = [qos_to_dict(q) for q in self._offered(topic)]
+                self._add_to_bag(rec)
             pub = info.get('source_timestamp') if isinstance(info, dict) else None
             self._writer.write(topic, now, data, int(pub) if pub else now)
-            self._recorded[topic].count += 1
+            rec.count += 1
         return on_message
 
     # -- writing --------------------------------------------------------------------------
