@@ -19,7 +19,8 @@ tick's state before it leaves; one that fails is replaced by 0. ``guidance/predi
 
 Deadline and wall clock: ``deadline`` is in node-clock seconds. The solve's budget is compute
 time, i.e. wall clock, so under ``use_sim_time`` it is scaled by the measured real-time factor
-(simulated seconds per wall second over the last ~1 s of odometry; 1 until measured):
+(simulated seconds per wall second over the last 60 odometry messages; the tick on the first
+state waits until it is measured, and a timer tick before that uses 1):
 ``wall deadline = deadline / rtf``, and the solver stops iterating at 90 % of it. Those two
 wall-clock waits are the only wall-clock calls; all control timing uses the node clock.
 ``test.solve_delay_s`` (test only!) sleeps that many wall seconds before every SQP iteration so
@@ -218,7 +219,10 @@ class MpcPlanner(Node):
             self.odom_dropped += 1
             self.get_logger().warning(f'dropped odometry: {err}', throttle_duration_sec=2.0)
             return
-        self._rate_window.append((self._odom[1], time.monotonic()))
+        w = self._rate_window
+        if w and self._odom[1] <= w[-1][0]:  # time stood still (a held start) or went back
+            w.clear()
+        w.append((self._odom[1], time.monotonic()))
         self._maybe_first_tick()
 
     def _on_delta(self, msg: Float64) -> None:
@@ -228,17 +232,20 @@ class MpcPlanner(Node):
 
     def _maybe_first_tick(self) -> None:
         if (self.ticks == 0 and self._cfg.settings.tick_on_first_state
-                and self._odom is not None and self._delta is not None):
+                and self._odom is not None and self._delta is not None
+                and self.real_time_factor() is not None):
             self._tick()
 
-    def real_time_factor(self) -> float:
-        """Simulated seconds per wall second over the recent odometry (1 until measured, and
-        1 without ``use_sim_time``)."""
-        if not self.get_parameter('use_sim_time').value or len(self._rate_window) < 3:
+    def real_time_factor(self) -> float | None:
+        """Simulated seconds per wall second over the recent odometry (at least 0.06 s of
+        simulated time, else None: unknown); 1 without ``use_sim_time``."""
+        if not self.get_parameter('use_sim_time').value:
             return 1.0
+        if len(self._rate_window) < 3:
+            return None
         (s0, w0), (s1, w1) = self._rate_window[0], self._rate_window[-1]
-        if s1 - s0 < 0.04 or w1 - w0 <= 0.0:
-            return 1.0
+        if s1 - s0 < 0.06 or w1 - w0 <= 0.0:
+            return None
         return min(max((s1 - s0) / (w1 - w0), 1e-3), 1e4)
 
     # --- the tick --------------------------------------------------------------------------
@@ -274,7 +281,7 @@ class MpcPlanner(Node):
         a = sset.params.alpha
         self._pub_bounds.publish(Float64MultiArray(
             data=[float(iv.low), float(iv.high), a * iv.lambda1, a * iv.lambda2]))
-        rtf = self.real_time_factor()
+        rtf = self.real_time_factor() or 1.0  # unknown (no odometry yet): wall = node time
         deadline_wall = s.deadline / rtf
         job = _Job(tick=tick, t_node=now, t_wall=t_wall, state=state, stability=sset,
                    sample_time=cfg.mpc.sample_time, deadline_wall=deadline_wall,

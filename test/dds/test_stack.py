@@ -1,0 +1,56 @@
+"""The full stack over real DDS, separate processes, faster than real time with /clock: from the
+paper's start (y0 = 4 m) it converges, and its y(t) matches the core's headless simulation."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from dds_helpers import Observer, Processes, Spin, cross_track, start_stack, wait_for
+
+from los_mpc_guidance.core.simulation import SimConfig, simulate
+
+pytestmark = pytest.mark.dds
+
+
+def run_and_compare(procs: Processes, spin: Spin, tmp_path: Path, rtf: float,
+                    duration: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, Observer]:
+    obs = spin.add(Observer(spin.ctx))
+    start_stack(procs, tmp_path, rtf=rtf, duration=duration, subscribers=3)
+    t0 = time.monotonic()
+    plant = procs.procs['vessel_plant']
+    wait_for(lambda: plant.poll() is not None, duration / rtf + 60.0, 'the plant to finish')
+    wall = time.monotonic() - t0
+    assert plant.returncode == 0, procs.log('vessel_plant')
+    for name in ('autopilot', 'mpc_planner'):
+        assert procs.procs[name].poll() is None, procs.log(name)
+    t, y = (np.array(a) for a in cross_track(obs.rec))
+    assert len(t) > 0.9 * duration * 50, f'{len(t)} odometry messages for {duration} s at 50 Hz'
+    assert t[0] == 0.0 and y[0] == pytest.approx(4.0)
+    ref = simulate(SimConfig(duration=duration))
+    err = np.abs(y - np.interp(t, ref.t, ref.cross_track))
+    print(f'rtf {rtf}: {duration} s simulated in {wall:.1f} s wall; max |y_dds - y_sim| = '
+          f'{err.max():.4f} m at t = {t[err.argmax()]:.2f} s, rms {np.sqrt(np.mean(err**2)):.4f} m')
+    return t, y, err, obs
+
+
+def test_stack_100s_at_rtf_10_converges_and_matches_simulation(
+        procs: Processes, spin: Spin, tmp_path: Path) -> None:
+    t, y, err, obs = run_and_compare(procs, spin, tmp_path, rtf=10.0, duration=100.0)
+    assert abs(y[-1]) < 0.05 and np.all(np.abs(y[t > 60.0]) < 0.1)  # converged
+    assert err.max() < 0.10  # m, vs the headless simulation (stated tolerance)
+    diag = obs.diagnostics('/mpc_planner')[-1]  # the observer may miss some at x10
+    assert int(diag['ticks']) >= 100  # one per simulated second (+ the one at t = 0)
+    assert diag['deadline_misses'] == '0' and diag['fallbacks'] == '0'
+    assert len(obs.rec.mu) >= 90
+    ap = obs.diagnostics('/autopilot')[-1]
+    assert ap['violations_at_steps'] == '0' and ap['odom_dropped'] == '0'
+
+
+def test_stack_15s_in_real_time_matches_simulation(procs: Processes, spin: Spin,
+                                                   tmp_path: Path) -> None:
+    t, y, err, _ = run_and_compare(procs, spin, tmp_path, rtf=1.0, duration=15.0)
+    assert err.max() < 0.05  # m
+    assert y[-1] < 3.0  # well on its way
