@@ -291,12 +291,14 @@ class Sample:
 
 @dataclass
 class DiagSample:
-    """One DiagnosticStatus as received: receipt (monotonic s), level, message, key values."""
+    """One DiagnosticStatus as received: receipt (monotonic s), level, message, key values,
+    header stamp of its array (s, the publisher's node clock: simulated under /clock)."""
 
     recv: float
     level: int
     message: str
     values: dict[str, str]
+    stamp: float = math.nan
 
     def num(self, key: str, default: float = math.nan) -> float:
         try:
@@ -390,11 +392,12 @@ class Observer:
 
     def _on_diag(self, msg: Any) -> None:
         now = time.monotonic()
+        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         with self._lock:
             for st in msg.status:
                 level = st.level[0] if isinstance(st.level, (bytes, bytearray)) else int(st.level)
                 self.diags.setdefault(st.name.lstrip('/'), []).append(DiagSample(
-                    now, level, st.message, {kv.key: kv.value for kv in st.values}))
+                    now, level, st.message, {kv.key: kv.value for kv in st.values}, stamp))
 
     # --- queries (thread-safe copies) ---------------------------------------------------------
     def samples(self, topic: str, since: float = -math.inf) -> list[Sample]:
@@ -404,6 +407,11 @@ class Observer:
 
     def count(self, topic: str, since: float = -math.inf) -> int:
         return len(self.samples(topic, since))
+
+    def sim_now(self) -> float:
+        """Header stamp of the newest odometry (s): the plant's (simulated) time."""
+        last = self.last('odom')
+        return math.nan if last is None else float(last.value[3])
 
     def last(self, topic: str) -> Sample | None:
         with self._lock:

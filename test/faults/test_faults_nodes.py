@@ -1,0 +1,145 @@
+"""Faults over real DDS (issue 5, part 1): kill -9 the planner, the autopilot, the plant.
+
+The stack runs on simulated time (the plant publishes /clock at :data:`RTF` x real time) as
+scripts/run_stack.sh runs it; every timeout is read from config/guidance.yaml and every bound
+below is in simulated seconds, with a generous margin for the diagnostics period (1 s) and
+scheduling. Observations come from the test's observer node (private context, own domain).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+from fault_helpers import RTF, StackFactory, config_value, diag_where, sim_time_params, \
+    wait_or_fail, wait_sim
+
+from los_mpc_guidance.tools.stack_bench import Observer
+
+pytestmark = pytest.mark.dds
+
+#: wall-clock bound of any single wait (s): start-up of a node is ~1-3 s on this machine
+START_S = 60.0
+#: simulated seconds of slack on top of a timeout: one diagnostics period + scheduling
+SLACK = 1.5
+
+
+def _wall(sim_s: float) -> float:
+    """A wall-clock bound for ``sim_s`` simulated seconds (x3, + 10 s: loaded machine)."""
+    return 3.0 * sim_s / RTF + 10.0
+
+
+def test_planner_killed_autopilot_holds_delta_vessel_converges_planner_resumes(
+        make_stack: StackFactory, observer: Observer) -> None:
+    stack = make_stack(sim_time_params())
+    stack.start_all()
+    obs = observer
+    # kill while the planner is raising Delta (paper run: Delta leaves Delta1 at ~20 s), so that
+    # Delta is held inside (Delta1, Delta2); at Delta == Delta1 exactly the MPC finds no feasible
+    # iterate and falls back to mu = 0 (see the report of issue 5)
+    wait_sim(obs, stack, 24.0, START_S)
+    wait_or_fail(lambda: obs.count('guidance/mu') >= 20, _wall(2.0), 'mu from the planner', stack)
+    pids = {n: stack[n].pid for n in ('vessel_plant', 'autopilot')}
+    mu_timeout = float(config_value(stack, 'autopilot', 'mu_timeout'))
+
+    stack['mpc_planner'].kill9()
+    t_kill = obs.sim_now()
+    y_kill = obs.last('odom').value[0]
+    n_mu = obs.count('guidance/mu')
+    wait_or_fail(lambda: diag_where(obs, 'autopilot',
+                                    lambda d: d.num('mu_timeouts') >= 1) is not None,
+                 _wall(mu_timeout + SLACK), 'autopilot reports the mu timeout', stack)
+    first = diag_where(obs, 'autopilot', lambda d: d.num('mu_timeouts') >= 1)
+    # noticed within its timeout (the last mu came at most 1 s = one planner period before the
+    # kill), and not before
+    assert first.stamp <= t_kill + mu_timeout + SLACK, (first.stamp, t_kill)
+    assert first.stamp >= t_kill - 1.0 + mu_timeout - SLACK, (first.stamp, t_kill)
+    assert first.num('mu_applied') == 0.0 and 'mu timed out' in first.message
+    t_hold = obs.sim_now()
+    held_since = time.monotonic()
+
+    # the vessel converges on the held Delta (Theorem 1 with mu = 0)
+    wait_sim(obs, stack, t_kill + 45.0, _wall(45.0))
+    assert stack.dead() == ['mpc_planner'], stack.logs()
+    deltas = [s.value for s in obs.samples('guidance/delta', held_since)]
+    assert len(deltas) > 100 and max(deltas) == min(deltas), 'Delta not held with mu = 0'
+    delta1 = float(config_value(stack, '/**', 'stability.delta1'))
+    assert deltas[0] > delta1, (deltas[0], 'killed too late: Delta already back at Delta1')
+    y_end = obs.last('odom').value[0]
+    assert abs(y_end) < 0.3 and abs(y_end) < 0.5 * abs(y_kill), (y_kill, y_end)
+    assert obs.count('guidance/mu') == n_mu, 'mu published while the planner was dead'
+    ap = obs.last_diag('autopilot')
+    assert ap.num('mu_timeouts') == 1 and ap.num('violations_at_steps') == 0, ap.values
+
+    # restart the planner only: it resumes, the autopilot takes its mu again
+    t_restart = time.monotonic()
+    stack.start('mpc_planner')
+    wait_or_fail(lambda: obs.count('guidance/mu', t_restart) >= 3, START_S,
+                 'mu from the restarted planner', stack)
+    wait_or_fail(lambda: diag_where(obs, 'autopilot', lambda d: 'mu timed out' not in d.message,
+                                    t_restart) is not None,
+                 _wall(2.0 * SLACK), 'autopilot takes the restarted planner\'s mu', stack)
+    # it plans again from the held Delta (its first solves: once Delta is back at Delta1
+    # exactly, the MPC's tightened bound makes it fall back to mu = 0 - see the report)
+    plan = [d for d in obs.diag('mpc_planner', t_restart) if 'status' in d.values]
+    assert any(d.values['status'] in ('optimal', 'best_feasible') for d in plan), \
+        [(d.values.get('status'), d.message) for d in plan]
+    assert plan[-1].num('deadline_misses') == 0, plan[-1].values
+    assert obs.last_diag('autopilot').num('mu_timeouts') == 1
+    assert {n: stack[n].pid for n in pids} == pids and all(stack[n].alive() for n in pids)
+    assert stack['vessel_plant'].starts == stack['autopilot'].starts == 1
+    assert t_hold >= t_kill
+
+
+def test_autopilot_killed_plant_zeroes_commands_restarted_autopilot_picks_up(
+        make_stack: StackFactory, observer: Observer) -> None:
+    stack = make_stack(sim_time_params())
+    stack.start_all()
+    obs = observer
+    cmd_timeout = float(config_value(stack, 'vessel_plant', 'cmd_timeout'))
+    y0 = float(config_value(stack, 'vessel_plant', 'initial.y'))
+    # let the vessel get well away from its initial state (y = 4 m -> ~3 m)
+    wait_sim(obs, stack, 12.0, START_S)
+    wait_or_fail(lambda: (d := obs.last_diag('vessel_plant')) is not None
+                 and d.message == 'running' and d.num('thrust_surge') != 0.0,
+                 _wall(2.0), 'plant running on fresh commands', stack)
+    planner_pid = stack['mpc_planner'].pid
+
+    stack['autopilot'].kill9()
+    t_kill = obs.sim_now()
+    killed = time.monotonic()
+    zero = lambda d: (d.num('cmd_timeouts') >= 1 and d.num('thrust_surge') == 0.0  # noqa: E731
+                      and d.num('thrust_rudder') == 0.0)
+    wait_or_fail(lambda: diag_where(obs, 'vessel_plant', zero, killed) is not None,
+                 _wall(cmd_timeout + SLACK), 'plant zeroes its commands', stack)
+    first = diag_where(obs, 'vessel_plant', zero, killed)
+    assert first.stamp <= t_kill + cmd_timeout + SLACK, (first.stamp, t_kill)
+    assert 'no fresh command' in first.message
+    # uncommanded for a while: the state moves on (surge decays)
+    wait_sim(obs, stack, t_kill + 3.0, _wall(3.0))
+    later = [d for d in obs.diag('vessel_plant', killed) if d.stamp > first.stamp]
+    assert later and all(d.num('thrust_surge') == 0.0 and d.num('thrust_rudder') == 0.0
+                         for d in later)
+
+    restarted = time.monotonic()
+    stack.start('autopilot')
+    wait_or_fail(lambda: obs.count('guidance/cross_track_error', restarted) >= 5, START_S,
+                 'cross-track error from the restarted autopilot', stack)
+    y_new = obs.samples('guidance/cross_track_error', restarted)[0]
+    odom_then = [s for s in obs.samples('odom') if s.src <= y_new.src]
+    y_state = odom_then[-1].value[0]
+    # computed from the current state, not from the initial one
+    assert abs(y_new.value - y_state) < 0.02, (y_new.value, y_state)
+    assert abs(y_new.value - (-y0)) > 0.5, (y_new.value, y0)
+    wait_or_fail(lambda: diag_where(obs, 'vessel_plant', lambda d: d.message == 'running'
+                                    and d.num('thrust_surge') != 0.0, restarted) is not None,
+                 _wall(2.0 * SLACK), 'plant on fresh commands again', stack)
+    timeouts = obs.last_diag('vessel_plant').num('cmd_timeouts')
+    # and keeps steering to the path
+    wait_sim(obs, stack, obs.sim_now() + 20.0, _wall(20.0))
+    y_end = obs.last('odom').value[0]
+    assert abs(y_end) < 0.7 * abs(y_state), (y_state, y_end)
+    assert obs.last_diag('vessel_plant').num('cmd_timeouts') == timeouts
+    assert stack['mpc_planner'].pid == planner_pid and not stack.dead(), stack.logs()
+    assert math.isfinite(y_end)
