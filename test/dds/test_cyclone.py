@@ -1,0 +1,56 @@
+"""An independent DDS implementation (Cyclone DDS via PyPI ``cyclonedds``, hand-written IDL
+types, DDS topics ``rt/<topic>``) receives correct odometry and mu from the running nodes."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import pytest
+from dds_helpers import Processes, start_stack, wait_for
+
+from los_mpc_guidance.core import frames
+
+pytestmark = pytest.mark.dds
+
+# Cyclone on the loopback interface only (lo has no multicast here): unicast discovery to
+# 127.0.0.1 with well-known participant ports, which is also how Fast DDS discovers with
+# ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+CYCLONE_XML = """<CycloneDDS><Domain id="any"><General>
+<Interfaces><NetworkInterface name="lo"/></Interfaces><AllowMulticast>false</AllowMulticast>
+</General><Discovery><ParticipantIndex>auto</ParticipantIndex>
+<MaxAutoParticipantIndex>40</MaxAutoParticipantIndex>
+<Peers><Peer address="127.0.0.1"/></Peers></Discovery></Domain></CycloneDDS>"""
+
+
+def test_cyclone_dds_peer_receives_odometry_and_mu(procs: Processes, tmp_path: Path,
+                                                   ros_domain_id: int) -> None:
+    out = tmp_path / 'cyclone.json'
+    procs.env['CYCLONEDDS_URI'] = CYCLONE_XML
+    peer = procs.start('cyclone_peer', ['--python', sys.executable, str(Path(__file__).with_name(
+        'cyclone_peer.py')), '--domain', str(ros_domain_id), '--seconds', '30', '--out',
+        str(out)])
+    start_stack(procs, tmp_path, rtf=2.0, duration=60.0, subscribers=2)
+    wait_for(lambda: peer.poll() is not None, 45.0, 'the Cyclone peer to finish')
+    assert peer.returncode == 0, procs.log('cyclone_peer')
+    r = json.loads(out.read_text())
+    odom, mu = r['odom'], r['mu']
+    assert len(odom) >= 200, f'{len(odom)} odometry samples over Cyclone DDS'
+    assert len(mu) >= 3, f'{len(mu)} mu samples over Cyclone DDS'
+    first = odom[0]
+    assert first['frame_id'] == 'odom' and first['child_frame_id'] == 'base_link'
+    assert 0.0 <= first['t'] < 2.0  # the stack's simulated clock starts at 0
+    # the scenario's start (0, -4), moving east at u_d = 0.2 m/s
+    assert (first['x'], first['y']) == pytest.approx((0.2 * first['t'], -4.0), abs=0.05)
+    assert first['u'] == pytest.approx(0.2, abs=0.01)
+    for s in odom:
+        assert math.sqrt(sum(c * c for c in s['q'])) == pytest.approx(1.0)
+        assert abs(frames.quaternion_to_yaw(*s['q'])) < 1.0
+    ts = [s['t'] for s in odom]
+    assert all(b > a for a, b in zip(ts, ts[1:])) and ts[1] - ts[0] == pytest.approx(0.02)
+    # the vessel turns towards the path (north: odom +y) and mu is a sane lookahead rate
+    assert max(s['y'] for s in odom) > -4.0 and any(s['r'] > 0.0 for s in odom)
+    assert all(math.isfinite(m) and abs(m) <= 10.0 for m in mu)
+    assert mu[0] < 0.0  # far from the path the MPC shortens Delta first (paper, Fig. 3)
