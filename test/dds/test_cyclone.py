@@ -8,10 +8,12 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from dds_helpers import Processes, start_stack, wait_for
 
 from los_mpc_guidance.core import frames
+from los_mpc_guidance.core.simulation import SimConfig, simulate
 
 pytestmark = pytest.mark.dds
 
@@ -42,9 +44,17 @@ def test_cyclone_dds_peer_receives_odometry_and_mu(procs: Processes, tmp_path: P
     first = odom[0]
     assert first['frame_id'] == 'odom' and first['child_frame_id'] == 'base_link'
     assert 0.0 <= first['t'] < 2.0  # the stack's simulated clock starts at 0
-    # the scenario's start (0, -4), moving east at u_d = 0.2 m/s
-    assert (first['x'], first['y']) == pytest.approx((0.2 * first['t'], -4.0), abs=0.05)
-    assert first['u'] == pytest.approx(0.2, abs=0.01)
+    # where the headless simulation of the same scenario says the vessel is: its path is the
+    # NED x axis (along = x, cross-track y = +4 to starboard); ours runs along odom +x, so
+    # x_enu = along, y_enu = -cross-track, yaw_enu = -psi_rel
+    ref = simulate(SimConfig(duration=math.ceil(odom[-1]['t']) + 1.0))
+    for smp in odom:
+        along = float(np.interp(smp['t'], ref.t, ref.x))
+        cross = float(np.interp(smp['t'], ref.t, ref.cross_track))
+        assert (smp['x'], smp['y']) == pytest.approx((along, -cross), abs=0.05), smp
+        psi = float(np.interp(smp['t'], ref.t, ref.psi))
+        assert frames.quaternion_to_yaw(*smp['q']) == pytest.approx(-psi, abs=0.05)
+        assert smp['u'] == pytest.approx(float(np.interp(smp['t'], ref.t, ref.u)), abs=0.01)
     for s in odom:
         assert math.sqrt(sum(c * c for c in s['q'])) == pytest.approx(1.0)
         assert abs(frames.quaternion_to_yaw(*s['q'])) < 1.0
