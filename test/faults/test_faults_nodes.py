@@ -143,3 +143,50 @@ def test_autopilot_killed_plant_zeroes_commands_restarted_autopilot_picks_up(
     assert obs.last_diag('vessel_plant').num('cmd_timeouts') == timeouts
     assert stack['mpc_planner'].pid == planner_pid and not stack.dead(), stack.logs()
     assert math.isfinite(y_end)
+
+
+def test_plant_restarted_autopilot_and_planner_recover_on_their_own(
+        make_stack: StackFactory, observer: Observer) -> None:
+    stack = make_stack(sim_time_params())
+    stack.start_all()
+    obs = observer
+    y0 = -float(config_value(stack, 'vessel_plant', 'initial.y'))  # paper y: + to starboard
+    # Delta is off its bound Delta1 from ~20 s on (see the planner test)
+    wait_sim(obs, stack, 24.0, START_S)
+    pids = {n: stack[n].pid for n in ('autopilot', 'mpc_planner')}
+    y_before = obs.last('odom').value[0]
+    assert abs(y_before - y0) > 1.0, (y_before, y0)
+
+    stack['vessel_plant'].kill9()
+    t_kill = obs.sim_now()
+    killed = time.monotonic()
+    # the plant is the clock: with it gone, nothing ticks (a bounded observation window)
+    time.sleep(1.0)
+    assert obs.count('cmd/surge', killed + 0.5) == 0 and obs.count('guidance/mu', killed + 0.5) == 0
+
+    restarted = time.monotonic()
+    stack.start('vessel_plant')  # a fresh process: time from 0, the initial state again
+    wait_or_fail(lambda: obs.count('guidance/cross_track_error', restarted) >= 50, START_S,
+                 'commands computed from the restarted plant', stack)
+    new_odom = obs.samples('odom', restarted)
+    assert new_odom[0].value[3] < t_kill, 'the restarted plant did not start a new time base'
+    y_new = obs.samples('guidance/cross_track_error', restarted)
+    # the autopilot steers from the new plant's state (initial y), not from the old one
+    assert abs(y_new[0].value - y0) < 0.05, (y_new[0].value, y0)
+    wait_or_fail(lambda: diag_where(obs, 'vessel_plant', lambda d: d.message == 'running'
+                                    and d.num('thrust_surge') != 0.0, restarted) is not None,
+                 _wall(2.0 * SLACK), 'restarted plant on fresh commands', stack)
+    # the planner ticks on the new clock and plans again (from the Delta the autopilot held)
+    wait_or_fail(lambda: len([d for d in obs.diag('mpc_planner', restarted)
+                              if 'status' in d.values]) >= 3, _wall(4.0),
+                 'three planner ticks on the new clock', stack)
+    plan = [d for d in obs.diag('mpc_planner', restarted) if 'status' in d.values]
+    assert all(d.stamp < t_kill for d in plan), [d.stamp for d in plan]
+    assert any(d.values['status'] in ('optimal', 'best_feasible') for d in plan), \
+        [(d.values['status'], d.message) for d in plan]
+    # and the vessel heads for the path again
+    wait_sim(obs, stack, new_odom[0].value[3] + 15.0, _wall(15.0))
+    y_end = obs.last('odom').value[0]
+    assert abs(y_end) < abs(y0) - 0.5, (y0, y_end)
+    assert {n: stack[n].pid for n in pids} == pids and not stack.dead(), stack.logs()
+    assert stack['autopilot'].starts == stack['mpc_planner'].starts == 1
