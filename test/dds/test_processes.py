@@ -1,0 +1,85 @@
+"""Node processes: a bad parameter (file or command line) makes the executable refuse to start
+with one clear line naming the rule (exit code 2, no traceback); SIGINT and SIGTERM stop a
+node cleanly (exit 0); the autopilot falls back to mu = 0 when mu stops; run_stack.sh runs the
+whole stack from the config and says where its output went."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+from pathlib import Path
+
+import pytest
+from dds_helpers import CONFIG, LIB, REPO, Observer, Processes, Spin, stack_argv, wait_for, write_overlay
+
+pytestmark = pytest.mark.dds
+
+
+@pytest.mark.parametrize('exe, params, match', [
+    ('autopilot', {'stability': {'delta1': 3.0}},
+     'stability.delta1 = 3.0 breaks Theorem 1: Delta1 must exceed 2 X_d / Y_d = 3.0968'),
+    ('mpc_planner', {'stability': {'alpha': 1.0}}, 'stability.alpha = 1.0 breaks Theorem 1: '
+                                                   'alpha must be in (0, 1)'),
+    ('vessel_plant', {'odom_rate': -5.0}, 'odom_rate is outside its range'),
+])
+def test_bad_parameter_file_refuses_start_naming_the_rule(
+        ros_env: dict[str, str], tmp_path: Path, exe: str, params: dict[str, object],
+        match: str) -> None:
+    overlay = write_overlay(tmp_path / 'bad.yaml', {exe: params})
+    out = subprocess.run([str(LIB / exe), *stack_argv(overlay, sim_time=False)], env=ros_env,
+                         capture_output=True, text=True, timeout=30)
+    text = out.stdout + out.stderr
+    assert out.returncode == 2, text
+    assert match in text and 'refusing to start' in text
+    assert 'Traceback' not in text
+
+
+def test_malformed_parameter_file_refuses_start(ros_env: dict[str, str], tmp_path: Path) -> None:
+    bad = tmp_path / 'broken.yaml'
+    bad.write_text('autopilot:\n  ros__parameters:\n    delta0: [6.0\n')
+    out = subprocess.run([str(LIB / 'autopilot'), '--ros-args', '--params-file', str(bad)],
+                         env=ros_env, capture_output=True, text=True, timeout=30)
+    text = out.stdout + out.stderr
+    assert out.returncode == 2, text
+    assert 'Traceback' not in text and 'broken.yaml' in text
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_nodes_stop_cleanly_on_signals(procs: Processes, spin: Spin, sig: int) -> None:
+    for name in ('vessel_plant', 'autopilot', 'mpc_planner'):
+        procs.start(name, stack_argv(None, sim_time=False))
+    obs = spin.add(Observer(spin.ctx, sim_time=False))
+    wait_for(lambda: len(obs.rec.mu) >= 1 and len(obs.rec.odom) > 10, 30.0, 'the stack running')
+    for name in ('mpc_planner', 'autopilot', 'vessel_plant'):
+        assert procs.stop(name, sig, timeout=10.0) == 0, procs.log(name)
+        assert 'Traceback' not in procs.log(name)
+
+
+def test_autopilot_uses_mu_zero_when_mu_stops(procs: Processes, spin: Spin,
+                                             tmp_path: Path) -> None:
+    overlay = write_overlay(tmp_path / 'o.yaml', {'autopilot': {'mu_timeout': 0.5}})
+    for name in ('vessel_plant', 'autopilot'):  # no planner: mu never arrives
+        procs.start(name, stack_argv(overlay, sim_time=False))
+    obs = spin.add(Observer(spin.ctx, sim_time=False))
+    wait_for(lambda: any(d.get('mu_timeouts') == '1' for d in obs.diagnostics('/autopilot')),
+             20.0, 'the autopilot to report the mu timeout')
+    wait_for(lambda: len(obs.rec.delta) > 20, 10.0, 'Delta')
+    assert {round(d, 12) for _, d in obs.rec.delta} == {6.0}  # Delta held (mu = 0)
+    assert 'using mu = 0' in procs.log('autopilot')
+
+
+def test_run_stack_script(ros_env: dict[str, str], tmp_path: Path) -> None:
+    out_dir = tmp_path / 'run'
+    env = dict(ros_env)
+    env.pop('ROS_LOG_DIR', None)
+    p = subprocess.run([str(REPO / 'scripts' / 'run_stack.sh'), '--duration', '20', '--rtf', '10',
+                        '--no-record', '--out', str(out_dir)], env=env, capture_output=True,
+                       text=True, timeout=120, start_new_session=True)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert f'output: {out_dir}' in p.stdout and 'simulated 20 s' in p.stdout
+    for name in ('vessel_plant', 'autopilot', 'mpc_planner'):
+        log = (out_dir / 'logs' / f'{name}.log').read_text()
+        assert 'Traceback' not in log and 'ERROR' not in log, log
+    assert 'simulated 20.000 s' in (out_dir / 'logs' / 'vessel_plant.log').read_text()
+    assert CONFIG.is_file() and os.access(REPO / 'scripts' / 'run_stack.sh', os.X_OK)
