@@ -1,0 +1,167 @@
+"""The real stack (vessel_plant, autopilot, mpc_planner from config/guidance.yaml) recorded by
+``mcap_recorder``; the bag is then checked (every topic present, mu admissible at every sample,
+y converged) and its odometry/Delta stream replayed into a fresh planner, which must reproduce
+the recorded mu (determinism)."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import LIB, REPO, Procs, recorder_argv, wait_for
+from rosbags.rosbag2 import Reader as RosbagsReader
+from rosbags.typesys import Stores, get_typestore
+
+from los_mpc_guidance.bag.reader import Bag, open_bag
+from los_mpc_guidance.tools.bag_report import load_run
+
+pytestmark = pytest.mark.dds
+CONFIG = REPO / 'config' / 'guidance.yaml'
+SIM_S = 100.0
+RTF = 5.0
+TS = get_typestore(Stores.ROS2_JAZZY)
+
+
+def _node(procs: Procs, name: str, *extra: str) -> subprocess.Popen[bytes]:
+    return procs.start(name, [str(LIB / name), '--ros-args', '--params-file', str(CONFIG),
+                              *extra])
+
+
+def _planner_ticks(bag: Bag) -> dict[int, tuple[float, str]]:
+    """planner tick (tick_time rounded to the 1-s period) -> (mu, status), from the planner's
+    diagnostics (a replayed /clock runs in its own steps: tick times differ by ~20 ms)."""
+    out: dict[int, tuple[float, str]] = {}
+    for m in bag.messages(['/diagnostics']):
+        for st in bag.decode(m).status:
+            kv = {v.key: v.value for v in st.values}
+            if 'solve_time_ms' in kv and 'tick_time' in kv and 'mu' in kv:
+                out[round(float(kv['tick_time']))] = (float(kv['mu']), kv['status'])
+    return out
+
+
+def _ticks_vs_recorded(bag: Bag, node: str, topic: str) -> tuple[int, int]:
+    """(ticks the node counted, messages of ``topic`` recorded) between the node's first
+    diagnostics after its first recorded ``topic`` message and its last diagnostics."""
+    n = 0
+    rows: list[tuple[int, int]] = []
+    for m in bag.messages(['/diagnostics', topic]):
+        if m.topic == topic:
+            n += 1
+            continue
+        for st in bag.decode(m).status:
+            kv = {v.key: v.value for v in st.values}
+            if st.name == node and 'ticks' in kv and n > 0:
+                rows.append((int(kv['ticks']), n))
+    assert len(rows) >= 2, f'no diagnostics of {node} after its first {topic}'
+    return rows[-1][0] - rows[0][0], rows[-1][1] - rows[0][1]
+
+
+@pytest.fixture(scope='module')
+def live_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Record one 100-s (simulated, x10) run of the stack; returns the bag directory."""
+    if not (LIB / 'mpc_planner').exists():
+        pytest.fail('the nodes are not installed: run scripts/setup.sh')
+    import os
+    import random
+    tmp = tmp_path_factory.mktemp('live')
+    env = dict(os.environ)   # module-scoped: a domain of its own, outside conftest's 1..100
+    env.update({'ROS_DOMAIN_ID': str(101 + random.SystemRandom().randrange(100)),
+                'ROS_HOME': str(tmp / 'ros_home'), 'ROS_LOG_DIR': str(tmp / 'ros_log'),
+                'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'OPENBLAS_NUM_THREADS': '1',
+                'PYTHONUNBUFFERED': '1'})
+    (tmp / 'logs').mkdir()
+    procs = Procs(env, tmp / 'logs')
+    overlay = tmp / 'plant.yaml'
+    overlay.write_text('vessel_plant:\n  ros__parameters:\n    publish_clock: true\n'
+                       f'    real_time_factor: {RTF}\n    wait_for_subscribers: 3\n'
+                       f'    duration: {SIM_S}\n')
+    bag = tmp / 'bag'
+    try:
+        rec = procs.start('recorder', recorder_argv(bag, 'use_sim_time:=true'))
+        wait_for(lambda: 'recording' in procs.log(rec), 20, 'the recorder')
+        sim = ['-p', 'use_sim_time:=true']
+        ap = _node(procs, 'autopilot', *sim)
+        mpc = _node(procs, 'mpc_planner', *sim)
+        plant = _node(procs, 'vessel_plant', '--params-file', str(overlay))
+        try:
+            rc = plant.wait(timeout=SIM_S / RTF * 4 + 60)
+        except subprocess.TimeoutExpired:
+            pytest.fail('the plant did not finish:\n' + procs.log(plant)[-2000:])
+        assert rc == 0, procs.log(plant)[-2000:]
+        for p in (mpc, ap):
+            assert p.poll() is None, procs.log(p)[-2000:]
+            procs.stop(p, signal.SIGINT, timeout=15)
+        assert procs.stop(rec, signal.SIGINT) == 0
+    finally:
+        procs.close()
+    return bag
+
+
+def test_live_run_bag_has_every_topic(live_bag: Path) -> None:
+    with RosbagsReader(live_bag) as r:
+        counts = {c.topic: c.msgcount for c in r.connections}
+        types = {c.topic: c.msgtype for c in r.connections}
+    assert types['/odom'] == 'nav_msgs/msg/Odometry'
+    assert types['/guidance/mu_bounds'] == 'std_msgs/msg/Float64MultiArray'
+    assert types['/clock'] == 'rosgraph_msgs/msg/Clock'
+    # 50 Hz in simulated time for SIM_S s: the plant's odometry and clock are complete
+    assert counts['/odom'] >= 50 * SIM_S * 0.98 and counts['/clock'] >= 50 * SIM_S * 0.98
+    # nothing lost: between two diagnostics, as many messages as the node counted ticks
+    # (each autopilot tick publishes the four topics, each planner tick one mu)
+    b = open_bag(live_bag, strict=True)
+    for topic in ('/cmd/surge', '/cmd/rudder', '/guidance/delta'):
+        ticks, got = _ticks_vs_recorded(b, '/autopilot', topic)
+        assert ticks > 0.5 * 50 * SIM_S and abs(got - ticks) <= 2, (topic, ticks, got)
+    ticks, got = _ticks_vs_recorded(b, '/mpc_planner', '/guidance/mu')
+    assert ticks > 0.8 * SIM_S and abs(got - ticks) <= 1, ('/guidance/mu', ticks, got)
+    assert counts['/guidance/mu_bounds'] >= 0.9 * SIM_S
+    assert counts['/guidance/cross_track_error'] >= 0.5 * 50 * SIM_S
+    assert b.topics['/odom'].rate_hz == pytest.approx(50.0, rel=0.02)
+    assert b.topics['/guidance/mu'].rate_hz == pytest.approx(1.0, rel=0.05)
+
+
+def test_live_run_mu_admissible_and_y_converges(live_bag: Path) -> None:
+    run = load_run(open_bag(live_bag, strict=True))
+    assert run.mu[0].size >= SIM_S * 0.8
+    assert run.violations_at_samples == 0
+    assert run.unpaired_mu <= 5      # fallbacks at ticks before the first state (no bounds)
+    assert run.violations_at_steps == 0
+    m = run.metrics()
+    assert m['settling_time_0.05_s'] is not None, 'y did not settle within 0.05 m'
+    assert abs(run.y[1][-1]) < 0.05 and abs(run.y[1][0]) > 1.0
+
+
+def test_replayed_stream_reproduces_mu(live_bag: Path, procs: Procs, tmp_path: Path) -> None:
+    """Replay odom + guidance/delta (with /clock) into a fresh planner: same mu per tick."""
+    recorded = _planner_ticks(open_bag(live_bag))
+    bag2 = tmp_path / 'replanned'
+    rec = procs.start('recorder', recorder_argv(
+        bag2, 'use_sim_time:=true', 'topics:=[/diagnostics, guidance/mu]'))
+    wait_for(lambda: 'recording' in procs.log(rec), 20, 'the recorder')
+    mpc = _node(procs, 'mpc_planner', '-p', 'use_sim_time:=true')
+    play = procs.start('replay', [str(LIB / 'los_mpc_bag'), 'replay', str(live_bag), '--topics',
+                                  '/odom', '/guidance/delta', '--clock', '200', '--rate',
+                                  str(RTF), '--wait-for-subscribers', '20'])
+    try:
+        assert play.wait(timeout=SIM_S / RTF * 4 + 60) == 0, procs.log(play)
+    except subprocess.TimeoutExpired:
+        pytest.fail('replay did not finish:\n' + procs.log(play)[-2000:])
+    procs.stop(mpc, signal.SIGINT, timeout=15)
+    assert procs.stop(rec, signal.SIGINT) == 0
+    replayed = _planner_ticks(open_bag(bag2))
+    good = ('optimal', 'best_feasible')
+    common = sorted(t for t in set(recorded) & set(replayed)
+                    if recorded[t][1] in good and replayed[t][1] in good)
+    assert len(common) >= 0.3 * SIM_S, (len(common), len(recorded), len(replayed))
+    a = np.array([recorded[t][0] for t in common])
+    b = np.array([replayed[t][0] for t in common])
+    scale = max(float(np.max(np.abs(a))), 1e-3)
+    err = np.abs(a - b)
+    # same inputs up to the phase of the replayed odometry (one 20-ms sample either way) and
+    # the mu_prev chain: most ticks agree to 1 %, the worst (where mu turns) to 25 %
+    assert float(np.median(err)) <= 0.01 * scale, (float(np.median(err)), scale)
+    assert float(np.percentile(err, 90)) <= 0.05 * scale, (np.sort(err)[-10:], scale)
+    assert float(np.max(err)) <= 0.25 * scale, (float(np.max(err)), scale)
