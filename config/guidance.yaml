@@ -72,3 +72,20 @@ mpc_planner:
       k_delta: 5.0e-07
       k_mu: 1.0e-05
       # integrator, substep, max_iter, tolerances, qp_solver: the core's defaults (MpcParams)
+
+mcap_recorder:
+  ros__parameters:
+    # output_dir is not set here on purpose: a --params-file value would win over the
+    # `-p output_dir:=...` that scripts/run_stack.sh gives (default runs/bags/los_mpc_<UTC time>)
+    topics: [odom, cmd/surge, cmd/rudder, guidance/mu, guidance/delta,
+             guidance/cross_track_error, guidance/predicted_delta, guidance/mu_bounds,
+             /diagnostics, /clock]
+    all: false               # true: every discovered topic (also later ones) except `exclude`
+    exclude: [/rosout, /parameter_events]
+    chunk_size_kb: 64        # KiB (uncompressed) per zstd chunk
+    chunk_interval_s: 1.0    # s (steady clock): a chunk is closed at least this often, so kill -9 loses <= 1 s
+    compression: zstd        # or none
+    split_size_mb: 0.0       # MiB per file, 0 = no split
+    split_duration_s: 0.0    # s of log time per file, 0 = no split
+    discovery_period_s: 0.2  # s, ROS graph poll
+    qos_depth: 100
