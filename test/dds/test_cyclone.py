@@ -59,7 +59,11 @@ def test_cyclone_dds_peer_receives_odometry_and_mu(procs: Processes, tmp_path: P
         assert math.sqrt(sum(c * c for c in s['q'])) == pytest.approx(1.0)
         assert abs(frames.quaternion_to_yaw(*s['q'])) < 1.0
     ts = [s['t'] for s in odom]
-    assert all(b > a for a, b in zip(ts, ts[1:])) and ts[1] - ts[0] == pytest.approx(0.02)
+    # stamps never go back and advance in whole odometry periods (0.02 s; repeated stamps are
+    # the plant holding t = 0 until the stack is up)
+    steps = np.diff(ts)
+    assert np.all(steps >= 0.0) and np.any(steps > 0.0)
+    assert np.allclose(steps / 0.02, np.round(steps / 0.02), atol=1e-6)
     # the vessel turns towards the path (north: odom +y) and mu is a sane lookahead rate
     assert max(s['y'] for s in odom) > -4.0 and any(s['r'] > 0.0 for s in odom)
     assert all(math.isfinite(m) and abs(m) <= 10.0 for m in mu)
