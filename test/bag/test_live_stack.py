@@ -117,9 +117,11 @@ def test_live_run_bag_has_every_topic(live_bag: Path) -> None:
         assert ticks > 0.5 * 50 * SIM_S and abs(got - ticks) <= 2, (topic, ticks, got)
     ticks, got = _ticks_vs_recorded(b, '/mpc_planner', '/guidance/mu')
     assert ticks > 0.8 * SIM_S and abs(got - ticks) <= 1, ('/guidance/mu', ticks, got)
-    assert counts['/guidance/mu_bounds'] >= 0.9 * SIM_S
+    assert counts['/guidance/mu_bounds'] >= 0.8 * SIM_S   # the planner may come up late
     assert counts['/guidance/cross_track_error'] >= 0.5 * 50 * SIM_S
-    assert b.topics['/odom'].rate_hz == pytest.approx(50.0, rel=0.02)
+    # the plant repeats its initial odometry at t = 0 while it waits for subscribers
+    odom_t = [m.log_time for m in b.messages(['/odom']) if m.log_time > 0]
+    assert (len(odom_t) - 1) / ((odom_t[-1] - odom_t[0]) * 1e-9) == pytest.approx(50.0, rel=0.01)
     assert b.topics['/guidance/mu'].rate_hz == pytest.approx(1.0, rel=0.05)
 
 
