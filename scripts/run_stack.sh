@@ -72,10 +72,13 @@ out=$(cd "$out" && pwd)
 export ROS_LOG_DIR="${ROS_LOG_DIR:-$out/logs/ros}"
 
 # the plant is the clock (also at --rtf 1, so that every node starts from the same t = 0); it
-# holds simulated time until autopilot and planner subscribe, and exits after --duration.
+# holds simulated time until autopilot, planner (and recorder) subscribe to odom, and exits
+# after --duration.
 # These go in an overlay parameter file given after config/guidance.yaml: with rcl, a value from
 # a --params-file wins over the same parameter given with -p.
 sim_args=(-p use_sim_time:=true)
+wait_nodes="autopilot,mpc_planner"
+if [ "$record" = 1 ] && have_exe mcap_recorder; then wait_nodes="mcap_recorder,$wait_nodes"; fi
 overlay="$out/run_params.yaml"
 {
   echo "# written by scripts/run_stack.sh, applied on top of $config"
@@ -83,7 +86,7 @@ overlay="$out/run_params.yaml"
   echo "  ros__parameters:"
   echo "    publish_clock: true"
   echo "    real_time_factor: $rtf_f"
-  echo "    wait_for_subscribers: 2"
+  echo "    wait_for_nodes: \"$wait_nodes\""
   echo "    duration: $(awk "BEGIN{printf \"%.6f\", $duration}")"
 } >"$overlay"
 plant_args=(--params-file "$overlay")
@@ -126,8 +129,6 @@ recording=0
 if [ "$record" = 1 ] && have_exe mcap_recorder; then
   start mcap_recorder "${sim_args[@]}" -p "output_dir:=$out/bag"
   recording=1
-  sleep 1  # let the recorder discover the graph before the stack starts (not a sync point:
-           # the plant holds simulated time until its subscribers are there)
 elif [ "$record" = 1 ]; then
   echo "[run_stack] no mcap_recorder executable: not recording"
 fi

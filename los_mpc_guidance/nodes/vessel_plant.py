@@ -15,9 +15,10 @@ stamps with the node clock. With ``publish_clock: true`` the plant *is* the cloc
 ``1 / odom_rate`` simulated seconds, publishes ``/clock`` and then ``odom``, both stamped with the
 simulated time (starting at 0); the other nodes run with ``use_sim_time: true``. The simulated
 clock thus advances in steps of ``1 / odom_rate`` (other nodes' timers get that resolution).
-``wait_for_subscribers: N`` holds simulated time at 0 (publishing ``/clock`` 0 and the initial
-odometry) until ``odom`` has N subscribers or ``wait_timeout`` (wall s) has passed, so a whole
-stack starts from the same instant.
+``wait_for_subscribers: N`` and ``wait_for_nodes: "autopilot,mpc_planner"`` hold simulated time
+at 0 (publishing ``/clock`` 0 and the initial odometry) until ``odom`` has N subscribers and
+each named node subscribes to it, or ``wait_timeout`` (wall s) has passed, so a whole stack
+starts from the same instant.
 """
 
 from __future__ import annotations
@@ -56,6 +57,7 @@ class PlantSettings:
     publish_clock: bool = False
     real_time_factor: float = 1.0
     wait_for_subscribers: int = 0
+    wait_for_nodes: str = ''
     wait_timeout: float = 30.0
     frame_id: str = 'odom'
     child_frame_id: str = 'base_link'
@@ -132,6 +134,9 @@ PLANT = Group('', PlantSettings, {
                            1000.0, read_only=True),
     'wait_for_subscribers': _M('with publish_clock: hold simulated time at 0 until odom has this '
                                'many subscribers (0: start at once)', 0, 100, read_only=True),
+    'wait_for_nodes': _M('with publish_clock: hold simulated time at 0 until each of these nodes '
+                         '(comma-separated names, e.g. "autopilot,mpc_planner") subscribes to odom',
+                         read_only=True),
     'wait_timeout': _M('give up waiting for subscribers after this long (wall clock), s',
                        0.0, 3600.0, read_only=True),
     'frame_id': _M('odometry header.frame_id (REP-105 odom frame, ENU)', read_only=True),
@@ -197,7 +202,8 @@ class VesselPlant(Node):
         if s.publish_clock:
             self._clock_pub = self.create_publisher(ClockMsg, '/clock', PUB_QOS)
             self._sim_t = 0.0
-            self._waiting = s.wait_for_subscribers > 0
+            self._wait_nodes = {n.strip() for n in s.wait_for_nodes.split(',') if n.strip()}
+            self._waiting = s.wait_for_subscribers > 0 or bool(self._wait_nodes)
             self._steady = Clock(clock_type=ClockType.STEADY_TIME)
             self._wait_start = self._steady.now().nanoseconds * 1e-9
             self._timer = self.create_timer(period / s.real_time_factor, self._tick_clock,
@@ -226,16 +232,21 @@ class VesselPlant(Node):
     def _tick_clock(self) -> None:
         s = self._settings
         if self._waiting:
-            n = self.count_subscribers('odom')
+            topic = self._odom_pub.topic_name
+            n = self.count_subscribers(topic)
+            present = {i.node_name for i in self.get_subscriptions_info_by_topic(topic)}
+            missing = sorted(self._wait_nodes - present)
             waited = self._steady.now().nanoseconds * 1e-9 - self._wait_start
-            if n >= s.wait_for_subscribers or waited > s.wait_timeout:
+            ready = n >= s.wait_for_subscribers and not missing
+            if ready or waited > s.wait_timeout:
                 self._waiting = False
-                if n < s.wait_for_subscribers:
+                if not ready:
                     self.get_logger().warning(
                         f'starting after {waited:.1f} s with {n} of {s.wait_for_subscribers} '
-                        'odom subscribers')
+                        f'odom subscribers; missing nodes: {missing}')
                 else:
-                    self.get_logger().info(f'{n} odom subscribers: simulated time starts')
+                    self.get_logger().info(f'{n} odom subscribers ({", ".join(sorted(present))}):'
+                                           ' simulated time starts')
             self._clock_pub.publish(ClockMsg(clock=time_msg(self._sim_t)))
             self._publish_odom(self._sim_t)
             return

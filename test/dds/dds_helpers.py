@@ -101,14 +101,15 @@ def stack_argv(overlay: Path | None, ns: str | None = None, sim_time: bool = Tru
     return argv
 
 
-def start_stack(procs: Processes, tmp: Path, rtf: float, duration: float, subscribers: int,
+def start_stack(procs: Processes, tmp: Path, rtf: float, duration: float,
+                wait_nodes: tuple[str, ...] = ('autopilot', 'mpc_planner', 'test_observer'),
                 extra: Mapping[str, Mapping[str, Any]] | None = None, ns: str | None = None,
                 nodes: tuple[str, ...] = ('vessel_plant', 'autopilot', 'mpc_planner')) -> None:
     """Start the stack as run_stack.sh does: the plant publishes /clock at ``rtf``, holds time
-    until ``subscribers`` odom subscribers exist, and exits after ``duration`` simulated s."""
+    until each of ``wait_nodes`` subscribes to odom, and exits after ``duration`` simulated s."""
     params: dict[str, dict[str, Any]] = {'vessel_plant': {
         'publish_clock': True, 'real_time_factor': float(rtf),
-        'wait_for_subscribers': subscribers, 'wait_timeout': 60.0, 'duration': float(duration)}}
+        'wait_for_nodes': ','.join(wait_nodes), 'wait_timeout': 60.0, 'duration': float(duration)}}
     for n, p in (extra or {}).items():
         params.setdefault(n, {}).update(p)
     overlay = write_overlay(tmp / 'overlay.yaml', params)

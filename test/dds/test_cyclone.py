@@ -34,7 +34,8 @@ def test_cyclone_dds_peer_receives_odometry_and_mu(procs: Processes, tmp_path: P
     peer = procs.start('cyclone_peer', ['--python', sys.executable, str(Path(__file__).with_name(
         'cyclone_peer.py')), '--domain', str(ros_domain_id), '--seconds', '30', '--out',
         str(out)])
-    start_stack(procs, tmp_path, rtf=2.0, duration=60.0, subscribers=2)
+    start_stack(procs, tmp_path, rtf=2.0, duration=60.0,
+                wait_nodes=('autopilot', 'mpc_planner'))
     wait_for(lambda: peer.poll() is not None, 45.0, 'the Cyclone peer to finish')
     assert peer.returncode == 0, procs.log('cyclone_peer')
     r = json.loads(out.read_text())

@@ -25,7 +25,7 @@ LATE_WALL_MS = 25.0  # the planner's own publish delay may exceed the wall deadl
 def test_slow_solver_still_publishes_on_time_and_converges(procs: Processes, spin: Spin,
                                                           tmp_path: Path) -> None:
     obs = spin.add(Observer(spin.ctx))
-    start_stack(procs, tmp_path, rtf=RTF, duration=DURATION, subscribers=3,
+    start_stack(procs, tmp_path, rtf=RTF, duration=DURATION,
                 extra={'mpc_planner': {'test.solve_delay_s': DELAY, 'deadline': DEADLINE}})
     plant = procs.procs['vessel_plant']
     wait_for(lambda: plant.poll() is not None, DURATION / RTF + 60.0, 'the plant to finish')

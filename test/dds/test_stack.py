@@ -20,7 +20,7 @@ def run_and_compare(procs: Processes, spin: Spin, tmp_path: Path, rtf: float,
     obs = spin.add(Observer(spin.ctx))
     # a generous deadline (0.9 s simulated = 90 ms of wall time at x10) so that the numbers, not
     # the machine's load, decide mu: the deadline rule has its own test (test_deadline.py)
-    start_stack(procs, tmp_path, rtf=rtf, duration=duration, subscribers=3,
+    start_stack(procs, tmp_path, rtf=rtf, duration=duration,
                 extra={'mpc_planner': {'deadline': 0.9}})
     t0 = time.monotonic()
     plant = procs.procs['vessel_plant']
