@@ -1,0 +1,103 @@
+"""The planner in-process: mu every tick inside the admissible interval, predicted Delta of
+H_p + 1 values, bad odometry dropped (mu = 0 without a state), a live horizon change rebuilds
+the MPC."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+from node_helpers import Spinner, wait_for
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_msgs.msg import Float64, Float64MultiArray
+
+from los_mpc_guidance.core import frames
+from los_mpc_guidance.nodes.mpc_planner import MpcPlanner
+
+pytestmark = pytest.mark.ros
+
+CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'guidance.yaml'
+
+
+class Feed(Node):
+    """Publishes a fixed odometry (4 m to starboard of the path) and Delta at 50 Hz; records
+    the planner's outputs."""
+
+    def __init__(self, context: object) -> None:
+        super().__init__('feed', context=context)
+        self.bad = False
+        self.odom = self.create_publisher(Odometry, 'odom', 10)
+        self.delta = self.create_publisher(Float64, 'guidance/delta', 10)
+        self.mu: list[float] = []
+        self.bounds: list[list[float]] = []
+        self.pred: list[list[float]] = []
+        self.status: list[dict[str, str]] = []
+        self.create_subscription(Float64, 'guidance/mu', lambda m: self.mu.append(m.data), 10)
+        self.create_subscription(Float64MultiArray, 'guidance/mu_bounds',
+                                 lambda m: self.bounds.append(list(m.data)), 10)
+        self.create_subscription(Float64MultiArray, 'guidance/predicted_delta',
+                                 lambda m: self.pred.append(list(m.data)), 10)
+        self.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 10)
+        self.create_timer(0.02, self._tick)
+
+    def _on_diag(self, m: DiagnosticArray) -> None:
+        for s in m.status:
+            if s.name == '/mpc_planner':
+                self.status.append({kv.key: kv.value for kv in s.values})
+
+    def _tick(self) -> None:
+        m = Odometry()
+        m.header.stamp = self.get_clock().now().to_msg()
+        m.header.frame_id, m.child_frame_id = 'odom', 'base_link'
+        m.pose.pose.position.y = -4.0
+        o = m.pose.pose.orientation
+        o.x, o.y, o.z, o.w = frames.yaw_to_quaternion(0.0)
+        if self.bad:
+            o.w = 0.0
+        m.twist.twist.linear.x = 0.2
+        self.odom.publish(m)
+        self.delta.publish(Float64(data=6.0))
+
+
+def _planner(spinner: Spinner) -> MpcPlanner:
+    return spinner.add(MpcPlanner(context=spinner.ctx, cli_args=[
+        '--ros-args', '--params-file', str(CONFIG)], parameter_overrides=[
+        Parameter('mpc.sample_time', value=0.2), Parameter('mpc.substep', value=0.1),
+        Parameter('deadline', value=0.15)]))
+
+
+def test_planner_publishes_admissible_mu_every_tick(spinner: Spinner) -> None:
+    planner = _planner(spinner)
+    feed = spinner.add(Feed(spinner.ctx))
+    wait_for(lambda: len(feed.status) >= 5, 20.0, '5 planner ticks')
+    assert len(feed.mu) >= 5 and len(feed.bounds) >= 5
+    for mu, b in zip(feed.mu, feed.bounds):
+        assert b[0] - 1e-9 <= mu <= b[1] + 1e-9
+        assert b[2] < 0.0 < b[3] and b[2] <= b[0] and b[1] <= b[3] + 1e-12
+    assert feed.mu[0] < 0.0  # 4 m off the path: shorten Delta first
+    assert all(len(p) == 14 for p in feed.pred) and feed.pred[0][0] == 6.0
+    assert {s['status'] for s in feed.status} <= {'optimal', 'best_feasible'}
+    assert planner.deadline_misses == 0 or planner.deadline_misses < planner.ticks
+    # a live change of the horizon is validated and rebuilds the MPC
+    res = planner.set_parameters([Parameter('mpc.horizon', value=6)])[0]
+    assert res.successful, res.reason
+    wait_for(lambda: len(feed.pred) > 0 and len(feed.pred[-1]) == 7, 10.0,
+             'a prediction over the new horizon')
+    res = planner.set_parameters([Parameter('deadline', value=0.3)])[0]
+    assert not res.successful and 'shorter than' in res.reason
+
+
+def test_planner_without_good_odometry_publishes_zero(spinner: Spinner) -> None:
+    planner = _planner(spinner)
+    feed = spinner.add(Feed(spinner.ctx))
+    feed.bad = True  # zero quaternion: every odometry message is dropped
+    wait_for(lambda: len(feed.status) >= 3, 20.0, '3 planner ticks')
+    assert planner.odom_dropped > 10
+    assert all(mu == 0.0 for mu in feed.mu)
+    assert all(s['status'] == 'fallback_zero' and s['message'] == 'no fresh odometry'
+               for s in feed.status)
+    assert math.isfinite(float(feed.status[-1]['no_state_ticks']))
