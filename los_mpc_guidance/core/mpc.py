@@ -34,6 +34,7 @@ import os
 import sys
 import threading
 import time
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Callable, Iterator
 
@@ -316,7 +317,13 @@ class LosMpc:
         if not state.finite() or not st.delta_in_bounds(state.delta, 0.0):
             return self._zero_result(state, t0, clock, 0, 'state not finite or Delta outside '
                                      '[Delta1, Delta2]; mu = 0')
-        par = np.array(self.cascade_of(state) + [state.mu_prev])
+        # The solver's (11) is tighter by constraint_margin, so a Delta exactly on Delta1 (where
+        # the autopilot's per-step clamp leaves it) would make even mu = 0 infeasible for it:
+        # predict from Delta moved at most that margin inside; every candidate is still checked
+        # against the true state.
+        solver_state = dataclasses.replace(
+            state, delta=min(max(state.delta, self._delta_lo), self._delta_hi))
+        par = np.array(self.cascade_of(solver_state) + [state.mu_prev])
         w0 = np.zeros(n)
         if self._w_prev is not None:
             w0 = np.clip(np.concatenate([self._w_prev[1:], self._w_prev[-1:]]),

@@ -96,6 +96,16 @@ def test_a_candidate_failing_the_independent_check_is_never_returned(
     assert r.status is MpcStatus.FALLBACK_ZERO and r.mu == 0.0
 
 
+def test_delta_exactly_on_delta1_is_solved_not_dropped(mpc: LosMpc) -> None:
+    """The per-step clamp leaves Delta exactly on Delta1; the solver's own bounds are tighter
+    by constraint_margin, which must not turn every solve into the zero fallback."""
+    for y in (3.0, 0.5, -2.0):
+        st = MpcState(y, 0.0, 0.2, 0.0, 0.0, mpc.stability.params.delta1)
+        r = mpc.solve(st)
+        assert r.status is MpcStatus.OPTIMAL, r.message
+        assert_feasible(r, st, mpc.stability)
+
+
 def test_bad_state_falls_back_to_zero(mpc: LosMpc) -> None:
     r = mpc.solve(MpcState(float('nan'), 0.0, 0.2, 0.0, 0.0, 6.0))
     assert r.status is MpcStatus.FALLBACK_ZERO and r.mu == 0.0
