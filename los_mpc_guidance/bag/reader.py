@@ -160,7 +160,9 @@ class Bag:
         return bagtypes.deserialize(msg.data, msg.typename)
 
     # -- scanning -------------------------------------------------------------------------
-    def _scan(self) -> None:
+    def _scan(self, progress: ProgressFn | None = None) -> None:
+        total = sum(p.stat().st_size for p in self.files)
+        done = 0
         for fi, path in enumerate(self.files):
             scan = FileScan(path, size=path.stat().st_size)
             self.scans.append(scan)
@@ -171,7 +173,10 @@ class Bag:
             stats_count: int | None = None
             try:
                 for rec in _scan_records(path, scan):
-                    if isinstance(rec, Schema):
+                    if isinstance(rec, _ChunkDone):
+                        if progress is not None:
+                            progress(done + rec.offset, total)
+                    elif isinstance(rec, Schema):
                         schemas[rec.id] = rec
                     elif isinstance(rec, Channel):
                         self._add_channel(fi, rec, schemas)
@@ -182,6 +187,7 @@ class Bag:
                         stats_count = rec.message_count
             except _Damage as dmg:
                 self.problems.append(dmg.error)
+            done += scan.size
             if not scan.complete and not any(str(path) in str(p) for p in self.problems):
                 self.problems.append(BagTruncatedError(
                     f'{path}: truncated at byte {scan.good_bytes} of {scan.size} (no footer); '
@@ -335,12 +341,14 @@ def _split_index(p: Path) -> tuple[int, str]:
     return (int(tail) if tail.isdigit() else sys.maxsize, stem)
 
 
-def open_bag(path: Path | str, strict: bool = False) -> Bag:
+def open_bag(path: Path | str, strict: bool = False,
+             progress: ProgressFn | None = None) -> Bag:
     """Open and scan a bag (see module docstring).
 
     Args:
         path: a bag directory or an ``.mcap`` file.
         strict: raise the first problem instead of keeping it in :attr:`Bag.problems`.
+        progress: called as ``progress(bytes_done, bytes_total)`` during the scan.
 
     Raises:
         BagNotFoundError, BagCorruptError, BagEmptyError, BagTruncatedError: see above; the
@@ -349,7 +357,7 @@ def open_bag(path: Path | str, strict: bool = False) -> Bag:
     p = Path(path)
     files, metadata = bag_files(p)
     bag = Bag(p, files, metadata)
-    bag._scan()
+    bag._scan(progress)
     if bag.problems and (strict or bag.message_count == 0 and not bag.topics):
         raise bag.problems[0]
     return bag

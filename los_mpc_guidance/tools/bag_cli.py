@@ -47,8 +47,8 @@ def _finish(bag: Bag) -> int:
 
 
 def _open(path: Path) -> Bag:
-    bag = open_bag(path)
-    return bag
+    """Open (scan) a bag, printing progress on stderr when the scan takes over a second."""
+    return open_bag(path, progress=Progress(f'scanning {path}'))
 
 
 def cmd_info(args: argparse.Namespace) -> int:

@@ -282,29 +282,43 @@ def plot_run(run: Run, out: Path) -> list[Path]:
         ax.legend(loc='best')
         save(fig, 'delta.png')
     if run.mu[0].size or run.bounds_t.size:
-        fig, ax = plt.subplots(figsize=(8, 4))
+        fig, (ax, lam) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True,
+                                      gridspec_kw={'height_ratios': [3, 2]})
         if run.bounds_t.size:
             bt, b = run.bounds_t, run.bounds
-            ax.fill_between(bt, b[:, 0], b[:, 1], step='post', color='tab:blue', alpha=0.15,
-                            label='admissible [low, high]')
-            ax.step(bt, b[:, 2], where='post', color='tab:red', ls='--',
-                    label='alpha lambda1')
-            ax.step(bt, b[:, 3], where='post', color='tab:purple', ls='--',
-                    label='alpha lambda2')
+            for a in (ax, lam):
+                a.fill_between(bt, b[:, 0], b[:, 1], step='post', color='tab:blue',
+                               alpha=0.2, label='admissible [low, high]')
+            lam.step(bt, b[:, 2], where='post', color='tab:red', ls='--',
+                     label='alpha lambda1')
+            lam.step(bt, b[:, 3], where='post', color='tab:purple', ls='--',
+                     label='alpha lambda2')
         if run.mu[0].size:
-            ax.step(run.mu[0], run.mu[1], where='post', color='k', label='mu')
+            for a in (ax, lam):
+                a.step(run.mu[0], run.mu[1], where='post', color='k', lw=1.2, label='mu')
             ax.plot(run.mu[0], run.mu[1], 'k.', ms=4)
             if run.bounds_t.size:
                 bad = _violating(run.mu, run.bounds_t, run.bounds)
                 if bad.any():
                     ax.plot(run.mu[0][bad], run.mu[1][bad], 'rx', ms=10, mew=2,
                             label='outside [low, high]')
+        # top panel zoomed on mu and its admissible interval
+        vals = [run.mu[1]] + ([run.bounds[:, :2].ravel()] if run.bounds_t.size else [])
+        finite = np.concatenate(vals)
+        finite = finite[np.isfinite(finite)]
+        if finite.size:
+            lo, hi = float(finite.min()), float(finite.max())
+            pad = 0.1 * max(hi - lo, 1e-3)
+            ax.set_ylim(lo - pad, hi + pad)
         v = run.violations_at_samples
-        ax.set(xlabel='t [s]', ylabel='mu [m/s]',
-               title=f'{run.name}: mu and its bounds (violations at samples: '
+        ax.set(ylabel='mu [m/s]',
+               title=f'{run.name}: mu and its admissible interval (violations at samples: '
                      f'{"-" if v is None else v})')
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc='best', fontsize='small')
+        lam.set(xlabel='t [s]', ylabel='[m/s]',
+                title='stability bounds alpha lambda1, alpha lambda2 along the run')
+        for a in (ax, lam):
+            a.grid(True, alpha=0.3)
+            a.legend(loc='best', fontsize='small')
         save(fig, 'mu.png')
     if run.surge[0].size or run.rudder[0].size:
         fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 5), sharex=True)

@@ -434,3 +434,19 @@ def test_report_on_truncated_run_keeps_what_it_can(tmp_path: Path,
     m = json.loads((tmp_path / 'o' / 'metrics.json').read_text())['runs']['cut']
     assert tuple(m) == METRIC_KEYS and m['delta_max_m'] == pytest.approx(25.0)
     assert open_bag(cut).message_count < 1280
+
+
+def test_progress_is_reported_on_scans_and_reads(tmp_path: Path) -> None:
+    import io
+
+    from los_mpc_guidance.bag.reader import Progress
+    bag_path = tiny_bag(tmp_path / 'p', n=3000, chunk_size=2048)
+    out = io.StringIO()
+    bag = open_bag(bag_path, progress=Progress('scanning', every_s=0.0, stream=out))
+    for _ in bag.messages(progress=Progress('reading', every_s=0.0, stream=out)):
+        pass
+    lines = out.getvalue().splitlines()
+    scans = [ln for ln in lines if ln.startswith('scanning: ')]
+    reads = [ln for ln in lines if ln.startswith('reading: ')]
+    assert len(scans) >= bag.scans[0].chunks and len(reads) >= bag.scans[0].chunks
+    assert reads[-1].startswith('reading: 100.0%') and '%' in scans[0]
