@@ -309,13 +309,17 @@ def _scan_records(path: Path, scan: FileScan | None) -> Iterator[Any]:
                 yield rec
 
 
-def bag_files(path: Path) -> tuple[list[Path], dict[str, Any] | None]:
+def bag_files(path: Path, missing: list[Path] | None = None
+              ) -> tuple[list[Path], dict[str, Any] | None]:
     """The MCAP files of a bag (directory or ``.mcap``) and its metadata (None if absent).
+    Files metadata.yaml lists but that do not exist are appended to ``missing``.
 
     Raises:
         BagNotFoundError: the path does not exist, or a directory has no MCAP file.
         BagCorruptError: metadata.yaml is unreadable.
     """
+    if missing is None:
+        missing = []
     if not path.exists():
         raise BagNotFoundError(f'{path}: no such bag (file or directory)')
     if path.is_file():
@@ -327,6 +331,8 @@ def bag_files(path: Path) -> tuple[list[Path], dict[str, Any] | None]:
             p = path / str(rel)
             if p.is_file():
                 files.append(p)
+            else:
+                missing.append(p)
     for p in sorted(path.glob('*.mcap'), key=_split_index):
         if p not in files:
             files.append(p)
@@ -355,9 +361,12 @@ def open_bag(path: Path | str, strict: bool = False,
             last three only with ``strict`` unless nothing at all is readable.
     """
     p = Path(path)
-    files, metadata = bag_files(p)
+    missing: list[Path] = []
+    files, metadata = bag_files(p, missing)
     bag = Bag(p, files, metadata)
     bag._scan(progress)
+    bag.problems.extend(BagNotFoundError(f'{m}: listed in metadata.yaml but missing')
+                        for m in missing)
     if bag.problems and (strict or bag.message_count == 0 and not bag.topics):
         raise bag.problems[0]
     return bag

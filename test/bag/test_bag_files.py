@@ -450,3 +450,18 @@ def test_progress_is_reported_on_scans_and_reads(tmp_path: Path) -> None:
     reads = [ln for ln in lines if ln.startswith('reading: ')]
     assert len(scans) >= bag.scans[0].chunks and len(reads) >= bag.scans[0].chunks
     assert reads[-1].startswith('reading: 100.0%') and '%' in scans[0]
+
+
+def test_missing_split_file_is_reported_and_the_rest_read(tmp_path: Path,
+                                                          capsys: pytest.CaptureFixture[str]
+                                                          ) -> None:
+    bag_path = tiny_bag(tmp_path / 's', n=2000, chunk_size=1024, split_size=8 * 1024)
+    files = sorted(bag_path.glob('*.mcap'))
+    gone = bag_path / 's_1.mcap'
+    kept = open_bag(bag_path).message_count - open_bag(gone).message_count
+    gone.unlink()
+    bag = open_bag(bag_path)
+    assert bag.message_count == kept and len(bag.files) == len(files) - 1
+    assert isinstance(bag.problems[-1], BagNotFoundError)
+    assert bag_cli.main(['info', str(bag_path)]) == 2
+    assert 's_1.mcap: listed in metadata.yaml but missing' in capsys.readouterr().err
