@@ -741,7 +741,8 @@ def run_soak(minutes: float, domain_id: int, workdir: Path, config: Path | None,
     print(f'  autopilot over the soak: {jit["rate_hz"]:.2f} Hz, jitter p99 {jit["p99_ms"]:.3f} ms, '
           f'max {jit["max_ms"]:.3f} ms, missed ticks {jit["missed"]:.0f}')
     print(f'  MPC over the soak: {plan["ticks"]} ticks, deadline misses '
-          f'{plan["deadline_misses"]:.0f}, fallbacks {plan["fallbacks"]:.0f}')
+          f'{plan["deadline_misses"]:.0f}, fallbacks {plan["fallbacks"]:.0f}, statuses '
+          f'{plan["statuses"]}')
     print(_dist('solve time', plan['solve_ms']))
     print(f'  verdict: {"leak trend in " + ", ".join(leaks) if leaks else "no leak trend"}')
     return {'times': times, 'rss': rss, 'cpu': cpu, 'leaks': leaks, 'planner': plan,

@@ -1,0 +1,91 @@
+"""Load (issue 5, part 3): a foreign process floods ``odom`` at 1 kHz while the stack runs in
+real time (the planner's deadline and the autopilot's period are wall-clock matters here).
+
+The flood is well-formed odometry, stamped now, with a foreign frame_id, published best effort
+by a different process (test/faults/odom_flood.py): autopilot and planner must take every
+message, drop it (counted in ``odom_dropped``) and still keep time. Stated bounds (generous, a
+shared 2-core machine; the figures are in the assertion messages):
+
+- the planner misses no deadline and publishes mu every tick (at most one tick short);
+- the autopilot loses at most 5 % of its ticks (cmd/surge source stamps) and no gap between two
+  commands exceeds 100 ms (5 periods); it keeps computing from the plant's odometry: a
+  cross-track error in at least 90 % of the ticks, at most one odometry timeout. (Its odometry
+  subscription keeps the newest sample only - best effort, depth 1 - so each foreign sample
+  can displace a plant sample before it is taken; under extra CPU load one 0.5-s odometry
+  timeout was seen once, hence not zero.)
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fault_helpers import StackFactory, config_value, wait_or_fail
+
+from los_mpc_guidance.tools.stack_bench import NodeProcess, Observer, period_jitter
+
+pytestmark = pytest.mark.dds
+
+FLOOD_HZ = 1000.0
+FLOOD_S = 10.0
+HERE = Path(__file__).resolve().parent
+
+
+def test_odom_flood_at_1khz_no_deadline_miss_autopilot_keeps_its_ticks(
+        make_stack: StackFactory, observer: Observer, tmp_path: Path) -> None:
+    stack = make_stack()  # config/guidance.yaml as is: real time, no /clock
+    stack.start_all()
+    obs = observer
+    rate = float(config_value(stack, 'autopilot', 'control_rate'))
+    wait_or_fail(lambda: obs.count('guidance/mu') >= 2 and obs.count('cmd/surge') >= 50, 60.0,
+                 'the stack running', stack)
+
+    out = tmp_path / 'flood.json'
+    flood = NodeProcess('odom_flood', [sys.executable, str(HERE / 'odom_flood.py'), '--rate',
+                                       str(FLOOD_HZ), '--duration', str(FLOOD_S), '--out',
+                                       str(out), '--subscribers', '2'],
+                        stack.env, stack.workdir / 'logs' / 'odom_flood.log')
+    stack.procs['odom_flood'] = flood  # stopped with the stack at teardown
+    before_ap = obs.last_diag('autopilot')
+    flood.start()
+    # the flood reaches the nodes: their odom_dropped counters climb
+    wait_or_fail(lambda: (d := obs.last_diag('autopilot')) is not None
+                 and d.num('odom_dropped') > before_ap.num('odom_dropped') + 50, 30.0,
+                 'the autopilot dropping the foreign odometry', stack)
+    t0 = time.monotonic()
+    ap0, pl0 = obs.last_diag('autopilot'), obs.last_diag('mpc_planner')
+    wait_or_fail(lambda: not flood.alive(), FLOOD_S + 30.0, 'the flood to end', stack)
+    t1 = time.monotonic()
+    ap1, pl1 = obs.last_diag('autopilot'), obs.last_diag('mpc_planner')
+    report = json.loads(out.read_text())
+    assert report['rate_hz'] >= 0.5 * FLOOD_HZ, f'the flood ran at {report} only'
+    assert not [n for n in stack.dead() if n != 'odom_flood'], stack.logs()
+
+    cmd = obs.samples('cmd/surge', t0)
+    cmd = [s for s in cmd if s.recv <= t1]
+    jit = period_jitter([s.src for s in cmd], rate)
+    periods = np.diff([s.src for s in cmd])
+    window = cmd[-1].src - cmd[0].src
+    figures = (f'flood {report["rate_hz"]:.0f} Hz; autopilot {jit["rate_hz"]:.1f} Hz over '
+               f'{window:.1f} s, missed {jit["missed"]:.0f}, jitter p50 {jit["p50_ms"]:.2f} ms '
+               f'p99 {jit["p99_ms"]:.2f} ms, max period {1e3 * periods.max():.1f} ms; autopilot '
+               f'odom_dropped +{ap1.num("odom_dropped") - ap0.num("odom_dropped"):.0f}, planner '
+               f'odom_dropped +{pl1.num("odom_dropped") - pl0.num("odom_dropped"):.0f}, '
+               f'odom_timeouts +{ap1.num("odom_timeouts") - ap0.num("odom_timeouts"):.0f}')
+    print(figures)
+    # the planner: no deadline missed, one mu per tick
+    assert pl1.num('deadline_misses') == pl0.num('deadline_misses'), figures
+    n_mu = len([s for s in obs.samples('guidance/mu', t0) if s.recv <= t1])
+    assert n_mu >= int(t1 - t0) - 1, (n_mu, t1 - t0, figures)
+    assert pl1.num('odom_dropped') > pl0.num('odom_dropped'), 'the planner saw no flood'
+    # the autopilot: its ticks, on the plant's odometry
+    assert jit['missed'] <= 0.05 * rate * window, figures
+    assert periods.max() <= 0.100, figures
+    assert ap1.num('odom_timeouts') - ap0.num('odom_timeouts') <= 1, figures
+    assert ap1.num('mu_timeouts') == ap0.num('mu_timeouts'), figures
+    n_y = len([s for s in obs.samples('guidance/cross_track_error', t0) if s.recv <= t1])
+    assert n_y >= 0.90 * len(cmd), (n_y, len(cmd), figures)
