@@ -167,3 +167,60 @@ def test_replayed_stream_reproduces_mu(live_bag: Path, procs: Procs, tmp_path: P
     assert float(np.median(err)) <= 0.01 * scale, (float(np.median(err)), scale)
     assert float(np.percentile(err, 90)) <= 0.05 * scale, (np.sort(err)[-10:], scale)
     assert float(np.max(err)) <= 0.25 * scale, (float(np.max(err)), scale)
+
+
+def test_kill9_recorder_does_not_affect_the_stack(procs: Procs, tmp_path: Path) -> None:
+    """kill -9 one of two recorders mid-run: the stack runs on (seen by the other recorder),
+    the killed bag is readable up to its last chunk and ``recover`` makes it whole."""
+    sim_s = 40.0
+    overlay = tmp_path / 'plant.yaml'
+    overlay.write_text('vessel_plant:\n  ros__parameters:\n    publish_clock: true\n'
+                       f'    real_time_factor: {RTF}\n    wait_for_subscribers: 4\n'
+                       f'    duration: {sim_s}\n')
+    victim_bag, witness_bag = tmp_path / 'victim', tmp_path / 'witness'
+    victim = procs.start('victim', recorder_argv(victim_bag, 'use_sim_time:=true',
+                                                 'chunk_interval_s:=0.25'))
+    witness = procs.start('witness', recorder_argv(witness_bag, 'use_sim_time:=true'))
+    for r in (victim, witness):
+        wait_for(lambda r=r: 'recording' in procs.log(r), 20, 'the recorders')
+    sim = ['-p', 'use_sim_time:=true']
+    ap = _node(procs, 'autopilot', *sim)
+    mpc = _node(procs, 'mpc_planner', *sim)
+    plant = _node(procs, 'vessel_plant', '--params-file', str(overlay))
+    mcap = victim_bag / 'victim_0.mcap'
+
+    def mu_on_disk() -> int:
+        try:
+            b = open_bag(mcap)
+        except (OSError, ValueError):
+            return 0
+        return b.topics['/guidance/mu'].count if '/guidance/mu' in b.topics else 0
+    wait_for(lambda: mu_on_disk() >= 10 or plant.poll() is not None, 60, '10 mu on disk')
+    assert plant.poll() is None, 'the run ended before the kill'
+    victim.send_signal(signal.SIGKILL)
+    assert victim.wait(timeout=10) == -signal.SIGKILL
+    try:
+        assert plant.wait(timeout=sim_s / RTF * 4 + 60) == 0, procs.log(plant)[-2000:]
+    except subprocess.TimeoutExpired:
+        pytest.fail('the plant did not finish after the recorder was killed')
+    for p in (ap, mpc):
+        assert p.poll() is None, procs.log(p)[-2000:]    # still running
+        procs.stop(p, signal.SIGINT, timeout=15)
+    assert procs.stop(witness, signal.SIGINT) == 0
+    killed = open_bag(victim_bag)
+    assert killed.problems and not (victim_bag / 'metadata.yaml').exists()
+    t_kill = killed.end_ns or 0
+    full = open_bag(witness_bag, strict=True)
+    # the stack went on after the kill: the planner ticked and the autopilot commanded to the end
+    after = [m.log_time for m in full.messages(['/guidance/mu']) if m.log_time > t_kill]
+    assert len(after) >= (sim_s - t_kill * 1e-9) * 0.8, (len(after), t_kill)
+    assert (full.topics['/cmd/surge'].last_ns or 0) >= (sim_s - 1.0) * 1e9
+    # everything the victim has is also in the witness' bag (same stream, up to the kill)
+    victim_mu = [m.data for m in killed.messages(['/guidance/mu'])]
+    witness_mu = [m.data for m in full.messages(['/guidance/mu'])]
+    assert len(victim_mu) >= 10 and witness_mu[:len(victim_mu)] == victim_mu
+    r = subprocess.run([str(LIB / 'los_mpc_bag'), 'recover', str(victim_bag)],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    with RosbagsReader(victim_bag) as rb:
+        assert rb.message_count == killed.message_count
