@@ -189,6 +189,8 @@ class McapRecorder(Node):
         self._recorded: dict[str, _Recorded] = {}
         self._skipped: set[str] = set()
         self._closed = False
+        #: messages that could not be written (I/O errors)
+        self.write_errors = 0
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(self.config.discovery_period_s, self._discover, clock=steady)
         self.create_timer(min(0.1, self.config.chunk_interval_s / 2), self._flush_timer,
@@ -331,14 +333,25 @@ class McapRecorder(Node):
                 rec.offered = [qos_to_dict(q) for q in self._offered(topic)]
                 self._add_to_bag(rec)
             pub = info.get('source_timestamp') if isinstance(info, dict) else None
-            self._writer.write(topic, now, data, int(pub) if pub else now)
+            try:
+                self._writer.write(topic, now, data, int(pub) if pub else now)
+            except OSError as err:   # disk full, file removed: keep running, say so
+                self.write_errors += 1
+                self.get_logger().error(f'cannot write {topic} to {self.bag_dir}: {err}',
+                                        throttle_duration_sec=5.0)
+                return
             rec.count += 1
         return on_message
 
     # -- writing --------------------------------------------------------------------------
     def _flush_timer(self) -> None:
         if not self._closed:
-            self._writer.flush_if_older()
+            try:
+                self._writer.flush_if_older()
+            except OSError as err:
+                self.write_errors += 1
+                self.get_logger().error(f'cannot flush {self.bag_dir}: {err}',
+                                        throttle_duration_sec=5.0)
 
     @property
     def counts(self) -> dict[str, int]:
@@ -350,7 +363,11 @@ class McapRecorder(Node):
         if self._closed:
             return
         self._closed = True
-        self._writer.close()
+        try:
+            self._writer.close()
+        except OSError as err:
+            print(f'[mcap_recorder] cannot finish {self.bag_dir}: {err} (los_mpc_bag recover '
+                  'rebuilds what was written)', file=sys.stderr, flush=True)
         total = sum(self.counts.values())
         text = f'bag finished: {self.bag_dir} ({total} messages, {len(self._recorded)} topics)'
         if self.context.ok():
