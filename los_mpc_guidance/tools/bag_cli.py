@@ -20,7 +20,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Sequence
+from typing import NoReturn, Sequence
 
 from los_mpc_guidance.bag.info import format_info, info_dict
 from los_mpc_guidance.bag.reader import Bag, Progress, open_bag
@@ -127,10 +127,22 @@ def cmd_recover(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with exit code 1 for bad usage (2 is reserved for damaged bags)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_USAGE, f'{self.prog}: error: {message}\n')
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (documented in the README)."""
-    p = argparse.ArgumentParser(prog='los_mpc_bag', description=__doc__.split('\n\n')[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = _Parser(
+        prog='los_mpc_bag',
+        description='Inspect, report, compare, replay and recover rosbag2 (MCAP) bags. BAG is '
+                    'a bag directory or one .mcap file.',
+        epilog='exit codes: 0 done, 1 bad usage, 2 missing/empty/corrupt/truncated bag '
+               '(after printing what could be read)')
     sub = p.add_subparsers(dest='command', required=True)
     s = sub.add_parser('info', help='topics, types, counts, rates, start, end, duration')
     s.add_argument('bag', type=Path)

@@ -465,3 +465,13 @@ def test_missing_split_file_is_reported_and_the_rest_read(tmp_path: Path,
     assert isinstance(bag.problems[-1], BagNotFoundError)
     assert bag_cli.main(['info', str(bag_path)]) == 2
     assert 's_1.mcap: listed in metadata.yaml but missing' in capsys.readouterr().err
+
+
+def test_cli_bad_usage_exits_1(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        bag_cli.main(['report', str(GOLDEN)])          # --out missing
+    assert exc.value.code == 1
+    assert '--out' in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        bag_cli.main(['frobnicate'])
+    assert exc.value.code == 1
