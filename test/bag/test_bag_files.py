@@ -475,3 +475,36 @@ def test_cli_bad_usage_exits_1(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit) as exc:
         bag_cli.main(['frobnicate'])
     assert exc.value.code == 1
+
+
+def test_compare_and_replay_on_damaged_bags(tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    data = (GOLDEN / 'golden_bag_0.mcap').read_bytes()
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(data[:len(data) * 2 // 3])
+    out = tmp_path / 'cmp'
+    assert bag_cli.main(['compare', str(GOLDEN), str(cut), '--out', str(out)]) == 2
+    cap = capsys.readouterr()
+    assert '| golden_bag |' in cap.out and '| cut |' in cap.out      # both runs compared
+    assert (out / 'compare.png').is_file()
+    assert cap.err.count('los_mpc_bag: error:') == 1 and 'cut.mcap: truncated' in cap.err
+    assert bag_cli.main(['replay', str(tmp_path / 'nope')]) == 2
+    assert capsys.readouterr().err.strip() == \
+        f'los_mpc_bag: error: {tmp_path / "nope"}: no such bag (file or directory)'
+
+
+def test_types_from_installed_msg_files(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+                                        ) -> None:
+    """A type outside the Jazzy store (all: true may meet one) is read from share/<pkg>/msg."""
+    from los_mpc_guidance.bag import types as bagtypes
+    msg_dir = tmp_path / 'share' / 'lmg_test_msgs' / 'msg'
+    msg_dir.mkdir(parents=True)
+    (msg_dir / 'Sample.msg').write_text('std_msgs/Header header\nfloat64[3] value\n'
+                                        'lmg_test_msgs/Inner inner\n')
+    (msg_dir / 'Inner.msg').write_text('string label\n')
+    monkeypatch.setenv('AMENT_PREFIX_PATH', str(tmp_path))
+    text = bagtypes.msgdef('lmg_test_msgs/msg/Sample')
+    assert 'MSG: lmg_test_msgs/Inner' in text and 'MSG: std_msgs/Header' in text
+    assert bagtypes.rihs01('lmg_test_msgs/msg/Sample').startswith('RIHS01_')
+    with pytest.raises(BagError, match='no_such_pkg/msg/Thing is unknown'):
+        bagtypes.msgdef('no_such_pkg/msg/Thing')
