@@ -104,7 +104,7 @@ def build_metadata(topics: Sequence[TopicRecord], files: Sequence[FileRecord],
                    'starting_time': {'nanoseconds_since_epoch': f.start_ns},
                    'duration': {'nanoseconds': f.duration_ns},
                    'message_count': f.message_count} for f in files],
-        'custom_data': dict(custom_data) if custom_data else None,
+        'custom_data': dict(custom_data or {}),   # rosbag2 itself writes {} when empty
         'ros_distro': 'jazzy',
     }
 

@@ -113,5 +113,5 @@ rosbag2_bagfile_information:
     duration:
       nanoseconds: 19900005000
     message_count: 1280
-  custom_data: null
+  custom_data: {}
   ros_distro: jazzy
