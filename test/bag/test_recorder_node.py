@@ -3,6 +3,7 @@ bad parameters refused with the rule, and an in-process record of a raw publishe
 
 from __future__ import annotations
 
+import struct
 import time
 from pathlib import Path
 from typing import Iterator
@@ -104,3 +105,41 @@ def test_records_best_effort_publisher_in_process(context: Context, tmp_path: Pa
     assert info.offered_qos_profiles[0]['reliability'] == 'best_effort'
     values = [bag.decode(m).data for m in bag.messages()]
     assert values == sorted(values) and len(values) == info.count >= 20
+
+
+def test_split_by_duration_in_process(context: Context, tmp_path: Path) -> None:
+    from rosbags.rosbag2 import Reader as RosbagsReader
+    rec = McapRecorder(context=context, parameter_overrides=[
+        Parameter('output_dir', value=str(tmp_path / 'sp')),
+        Parameter('topics', value=['guidance/delta']),
+        Parameter('split_duration_s', value=0.4)])
+    pub_node = rclpy.create_node('pub', context=context)
+    pub = pub_node.create_publisher(Float64, 'guidance/delta', 10)
+    ex = SingleThreadedExecutor(context=context)
+    ex.add_node(rec)
+    ex.add_node(pub_node)
+    try:
+        end = time.monotonic() + 10.0
+        while time.monotonic() < end and pub.get_subscription_count() == 0:
+            ex.spin_once(timeout_sec=0.05)
+        assert pub.get_subscription_count() == 1
+        t0 = time.monotonic()
+        sent = 0
+        while time.monotonic() - t0 < 1.5:
+            pub.publish(Float64(data=float(sent)))
+            sent += 1
+            ex.spin_once(timeout_sec=0.01)
+        end = time.monotonic() + 5.0
+        while time.monotonic() < end and rec.counts.get('/guidance/delta', 0) < sent:
+            ex.spin_once(timeout_sec=0.01)
+    finally:
+        rec.close()
+        ex.shutdown()
+        pub_node.destroy_node()
+        rec.destroy_node()
+    files = sorted((tmp_path / 'sp').glob('*.mcap'))
+    assert len(files) >= 3                       # 1.5 s in files of 0.4 s
+    with RosbagsReader(tmp_path / 'sp') as r:
+        values = [float(i) for i in range(sent)]
+        got = [float(struct.unpack('<d', raw[4:12])[0]) for _, _, raw in r.messages()]
+    assert got == values
