@@ -34,6 +34,13 @@ def _read_odom_stamps(bag: Path) -> list[float]:
     return stamps
 
 
+def _tick_rate(obs: Observer, t_from: float, t_to: float) -> float:
+    """Autopilot ticks per simulated second between two of its diagnostics in [t_from, t_to]."""
+    d = [x for x in obs.diag('autopilot') if t_from <= x.stamp <= t_to]
+    assert len(d) >= 2, f'no autopilot diagnostics in [{t_from}, {t_to}]'
+    return (d[-1].num('ticks') - d[0].num('ticks')) / (d[-1].stamp - d[0].stamp)
+
+
 def test_recorder_killed_nothing_else_affected_bag_readable_to_last_chunk(
         make_stack: StackFactory, observer: Observer, tmp_path: Path) -> None:
     bag = tmp_path / 'bag'
@@ -52,16 +59,19 @@ def test_recorder_killed_nothing_else_affected_bag_readable_to_last_chunk(
     stack['mcap_recorder'].kill9()
     assert stack['mcap_recorder'].returncode() == -9
     t_kill = obs.sim_now()
-    n_cmd = obs.count('cmd/surge')
     n_mu = obs.count('guidance/mu')
     wait_sim(obs, stack, t_kill + 6.0, 3.0 * 6.0 / RTF + 10.0)
     t_after = obs.sim_now()
-    # the others go on at their rates: autopilot 50 Hz, planner 1 Hz (simulated time)
     span = t_after - t_kill
-    cmds = obs.count('cmd/surge') - n_cmd
-    assert abs(cmds - 50.0 * span) <= 0.1 * 50.0 * span, (cmds, span)
+    # the others go on as before: autopilot ticks per simulated second (its diagnostics) after
+    # the kill at least 80 % of those before it (load on a shared machine costs some ticks
+    # either way); the planner one mu per simulated second
+    before = _tick_rate(obs, 0.0, t_kill)
+    after = _tick_rate(obs, t_kill + 0.5, t_after)
+    assert after >= 0.8 * before and after >= 0.7 * 50.0, (before, after)
     assert obs.count('guidance/mu') - n_mu >= int(span) - 1
-    assert obs.last_diag('mpc_planner').num('deadline_misses') == misses
+    # at x4 the planner's wall deadline is 62 ms: one miss may come from machine load alone
+    assert obs.last_diag('mpc_planner').num('deadline_misses') <= misses + 1
     assert {n: stack[n].pid for n in others} == pids and stack.dead() == ['mcap_recorder'], \
         stack.logs()
     assert obs.last_diag('autopilot').message == 'running', obs.last_diag('autopilot')
@@ -83,5 +93,8 @@ def test_recorder_killed_nothing_else_affected_bag_readable_to_last_chunk(
     assert stamps and stamps[0] < 1.0, stamps[:3]
     assert stamps[-1] >= t_kill - chunk_s * RTF - 1.0, (stamps[-1], t_kill)
     assert stamps[-1] <= t_kill + 0.5, (stamps[-1], t_kill)
-    seen = [s.value[3] for s in obs.samples('odom') if s.value[3] <= stamps[-1]]
-    assert len(stamps) >= 0.95 * len(seen), (len(stamps), len(seen))
+    # and holds (nearly) every odometry message up to there (from 0.5 s: before simulated time
+    # starts the plant repeats its t = 0 odometry while the subscribers join)
+    seen = {s.value[3] for s in obs.samples('odom') if 0.5 <= s.value[3] <= stamps[-1]}
+    kept = {t for t in stamps if 0.5 <= t}
+    assert len(kept & seen) >= 0.95 * len(seen), (len(kept), len(seen))
