@@ -7,17 +7,19 @@ summary with Statistics and a ``rosbag2`` metadata record - what rosbag2's MCAP 
 
 Crash safety: chunks are small (``chunk_size`` bytes) and :meth:`BagWriter.flush_if_older`
 closes the open chunk once it is older than ``chunk_interval_s``; a closed chunk is handed to
-the operating system at once, so after ``kill -9`` every closed chunk is on disk and readable
+the operating system at once (unbuffered file), so after ``kill -9`` every closed chunk is on
+disk and readable
 (the summary and metadata.yaml are missing until ``los_mpc_bag recover``).
 """
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Sequence
+from typing import Sequence
 
 from mcap.writer import CompressionType, Writer as McapWriter
 
@@ -31,6 +33,38 @@ from los_mpc_guidance.errors import BagError
 LIBRARY = f'los_mpc_guidance/{__version__} (mcap-python)'
 
 
+class _DirectFile:
+    """A write-only file without a user-space buffer: every ``write`` is a ``write(2)``.
+
+    The MCAP writer writes a whole chunk (and its message indexes) per call, so a chunk is in
+    the operating system as soon as it is closed - also when closed by size, between two
+    :meth:`BagWriter.flush` calls - and survives ``kill -9``.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        self._pos = 0
+
+    def write(self, data: bytes | bytearray | memoryview) -> int:
+        view = memoryview(data)
+        while view:
+            n = os.write(self._fd, view)
+            view = view[n:]
+            self._pos += n
+        return len(data)
+
+    def tell(self) -> int:
+        return self._pos
+
+    def flush(self) -> None:
+        """Nothing is buffered here."""
+
+    def close(self) -> None:
+        if self._fd >= 0:
+            os.close(self._fd)
+            self._fd = -1
+
+
 @dataclass
 class _Topic:
     record: TopicRecord
@@ -40,7 +74,7 @@ class _Topic:
 @dataclass
 class _OpenFile:
     path: Path
-    stream: IO[bytes]
+    stream: _DirectFile
     mcap: McapWriter
     channel_ids: dict[str, int] = field(default_factory=dict)
     schema_ids: dict[str, int] = field(default_factory=dict)
@@ -218,7 +252,7 @@ class BagWriter:
         index = len(self._files)
         path = self.path / f'{self.path.name}_{index}.mcap'
         try:
-            stream = open(path, 'wb')  # noqa: SIM115 - closed in _finish_file
+            stream = _DirectFile(path)   # closed in _finish_file
         except OSError as err:
             raise BagError(f'{path}: cannot create: {err}') from err
         writer = McapWriter(stream, chunk_size=self.chunk_size, compression=self.compression)

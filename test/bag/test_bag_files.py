@@ -508,3 +508,18 @@ def test_types_from_installed_msg_files(tmp_path: Path, monkeypatch: pytest.Monk
     assert bagtypes.rihs01('lmg_test_msgs/msg/Sample').startswith('RIHS01_')
     with pytest.raises(BagError, match='no_such_pkg/msg/Thing is unknown'):
         bagtypes.msgdef('no_such_pkg/msg/Thing')
+
+
+def test_chunks_closed_by_size_reach_the_file_without_flush(tmp_path: Path) -> None:
+    """What kill -9 would leave: every chunk closed so far is in the file, no flush needed."""
+    w = BagWriter(tmp_path / 'live', chunk_size=1024, chunk_interval_s=0.0)
+    w.open()
+    w.add_topic('/x', F64_TYPE)
+    for i in range(500):
+        w.write('/x', i, f64_cdr(float(i)))
+    bag = open_bag(w.files[0])                    # the writer is still open
+    assert isinstance(bag.problems[0], BagTruncatedError)
+    xs = [bag.decode(m).data for m in bag.messages()]
+    assert 400 <= len(xs) < 500 and xs == [float(i) for i in range(len(xs))]
+    w.close()
+    assert open_bag(tmp_path / 'live', strict=True).message_count == 500
