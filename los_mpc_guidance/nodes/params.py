@@ -100,7 +100,11 @@ MPC = Group('mpc', MpcParams, {
     'max_iter': _M('SQP iterations per solve', 1, 10000),
     'step_tol': _M('convergence tolerance on the step, m/s', 0.0, 1.0),
     'cost_tol': _M('convergence tolerance on the relative cost decrease, 1', 0.0, 1.0),
-    'constraint_margin': _M('tightening of (12) inside the solver, m/s, in [0, 1e-3)', 0.0, 1e-3),
+    'accept_tol': _M('a solve also ends on an accepted step shorter than this, m/s', 0.0, 1.0),
+    'constraint_margin': _M('tightening of (11)-(12) inside the solver, m and m/s, in [0, 1e-3)',
+                            0.0, 1e-3),
+    'cse': _M('CasADi common-subexpression elimination when the MPC is built (slower build, '
+              'faster solves)'),
     'qp_solver': _M("QP solver of the SQP: 'qpoases' or 'osqp'"),
 })
 PATH = Group('path', EnuPath, {

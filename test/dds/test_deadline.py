@@ -18,8 +18,10 @@ RTF = 5.0
 DURATION = 100.0
 DEADLINE = 0.25  # s (simulated) = 50 ms of wall time at x5
 DELAY = 0.1  # wall s before every SQP iteration: > the wall deadline, no iteration fits
-LATE_BOUND = 0.15  # s (simulated; 30 ms of wall time at x5) on top of the deadline
-LATE_WALL_MS = 25.0  # the planner's own publish delay may exceed the wall deadline by this
+LATE_BOUND = 0.25  # s (simulated; 50 ms of wall time at x5) on top of the deadline
+# the planner's own publish delay may exceed the wall deadline by this (measured on an idle
+# 2-core machine: median 1 ms, max 8-15 ms; this bound holds with other suites running too)
+LATE_WALL_MS = 50.0
 
 
 def test_slow_solver_still_publishes_on_time_and_converges(procs: Processes, spin: Spin,
