@@ -326,6 +326,10 @@ def bag_files(path: Path, missing: list[Path] | None = None
         return [path], None
     metadata = read_metadata(path)
     files: list[Path] = []
+    storage = (metadata or {}).get('storage_identifier', 'mcap')
+    if storage != 'mcap':
+        raise BagError(f'{path}: storage {storage!r} is not supported (MCAP bags only; '
+                       'convert with rosbags-convert)')
     if metadata is not None:
         for rel in metadata.get('relative_file_paths') or []:
             p = path / str(rel)

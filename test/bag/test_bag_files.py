@@ -523,3 +523,12 @@ def test_chunks_closed_by_size_reach_the_file_without_flush(tmp_path: Path) -> N
     assert 400 <= len(xs) < 500 and xs == [float(i) for i in range(len(xs))]
     w.close()
     assert open_bag(tmp_path / 'live', strict=True).message_count == 500
+
+
+def test_sqlite3_bag_is_refused_clearly(tmp_path: Path) -> None:
+    path = tmp_path / 'db'
+    with RosbagsWriter(path, version=9, storage_plugin=StoragePlugin.SQLITE3) as w:
+        c = w.add_connection('/y', F64_TYPE, typestore=TS)
+        w.write(c, 1, TS.serialize_cdr(TS.types[F64_TYPE](data=1.0), F64_TYPE))
+    with pytest.raises(BagError, match="storage 'sqlite3' is not supported"):
+        open_bag(path)
