@@ -3,7 +3,7 @@
 :func:`open_bag` scans every MCAP file record by record (``mcap.StreamReader``): schemas and
 channels are collected wherever they are, every chunk whose CRC checks is kept, and reading
 stops at the first incomplete record - a file cut by ``kill -9`` yields every chunk closed
-before the kill. What was wrong is kept in :attr:`Bag.problems` (named :mod:`errors
+before the kill; a corrupt chunk (CRC or decompression error) is skipped and reading goes on. What was wrong is kept in :attr:`Bag.problems` (named :mod:`errors
 <los_mpc_guidance.errors>`), so a tool can print what it read and then fail clearly.
 
 Raised at once (nothing usable): :class:`BagNotFoundError` (missing path, directory without
@@ -84,6 +84,7 @@ class FileScan:
     bad_chunks: int = 0
     good_bytes: int = 0             # offset after the last record read completely
     messages: int = 0
+    errors: list[BagError] = field(default_factory=list)   # corrupt chunks (skipped)
 
 
 class Bag:
@@ -187,6 +188,7 @@ class Bag:
                         stats_count = rec.message_count
             except _Damage as dmg:
                 self.problems.append(dmg.error)
+            self.problems.extend(scan.errors)
             done += scan.size
             if not scan.complete and not any(str(path) in str(p) for p in self.problems):
                 self.problems.append(BagTruncatedError(
@@ -294,13 +296,14 @@ def _scan_records(path: Path, scan: FileScan | None) -> Iterator[Any]:
                 try:
                     inner = breakup_chunk(rec, validate_crc=True)
                 except (*_READ_ERRORS, zlib.error) as err:
+                    # the record framing is intact: skip this chunk, read on
                     if scan is not None:
                         scan.bad_chunks += 1
-                        raise _Damage(BagCorruptError(
+                        scan.errors.append(BagCorruptError(
                             f'{path}: chunk {n_chunks} (ending at byte {fh.tell()}) is corrupt '
-                            f'({type(err).__name__}); {scan.messages} messages before it are '
-                            'readable')) from err
-                    return
+                            f'({type(err).__name__}) and was skipped; the chunks around it '
+                            'are read'))
+                    continue
                 if scan is not None:
                     scan.chunks += 1
                 yield from inner

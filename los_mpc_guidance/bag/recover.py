@@ -55,52 +55,60 @@ def _recover_file(path: Path, backup: bool, topics: dict[str, TopicRecord],
     scan = FileScan(path, size=path.stat().st_size)
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
-    messages: list[Message] = []
+    per_channel: dict[int, int] = {}
+    start_ns: int | None = None
+    end_ns = 0
     problem = ''
-    try:
+    try:   # pass 1: what is readable (no message kept in memory)
         for rec in _scan_records(path, scan):
             if isinstance(rec, Schema):
                 schemas.setdefault(rec.id, rec)
             elif isinstance(rec, Channel):
                 channels.setdefault(rec.id, rec)
-            elif isinstance(rec, Message):
-                messages.append(rec)
+            elif isinstance(rec, Message) and rec.channel_id in channels:
+                per_channel[rec.channel_id] = per_channel.get(rec.channel_id, 0) + 1
                 scan.messages += 1
+                start_ns = rec.log_time if start_ns is None else min(start_ns, rec.log_time)
+                end_ns = max(end_ns, rec.log_time)
     except _Damage as dmg:
         problem = str(dmg.error)
+    if scan.errors:
+        problem = '; '.join([problem] * bool(problem) + [str(e) for e in scan.errors])
     if not problem and not scan.complete:
         problem = f'{path}: truncated at byte {scan.good_bytes} of {scan.size} (no footer)'
-    for ch in channels.values():
+    file_topics: list[TopicRecord] = []
+    for cid_old, ch in channels.items():
         schema = schemas.get(ch.schema_id)
         typename = normalise_type(schema.name) if schema else ''
         t = topics.setdefault(ch.topic, TopicRecord(
             ch.topic, typename, 0, ch.message_encoding,
             qos_from_yaml(ch.metadata.get('offered_qos_profiles', '')),
             ch.metadata.get('topic_type_hash', '')))
-        t.message_count += sum(1 for m in messages if m.channel_id == ch.id)
-    start = min((m.log_time for m in messages), default=0)
-    end = max((m.log_time for m in messages), default=0)
-    frec = FileRecord(path.name, start, end - start, len(messages))
+        n = per_channel.get(cid_old, 0)
+        t.message_count += n
+        file_topics.append(TopicRecord(t.name, t.typename, n, ch.message_encoding,
+                                       t.offered_qos_profiles, t.type_description_hash))
+    start = start_ns or 0
+    frec = FileRecord(path.name, start, max(0, end_ns - start), scan.messages)
     if not problem:
-        return RecoveredFile(path, len(messages), False, scan.size, 0, None), frec
-    if not messages and not channels:
+        return RecoveredFile(path, scan.messages, False, scan.size, 0, None), frec
+    if not scan.messages and not channels:
         raise BagEmptyError(f'{problem}; nothing is readable, nothing to recover')
     tmp = path.with_name(path.name + '.recovering')
-    with open(tmp, 'wb') as out:
+    with open(tmp, 'wb') as out:   # pass 2: stream the readable records into a new file
         w = McapWriter(out, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         w.start(profile='ros2', library=LIBRARY)
-        sid = {old: w.register_schema(s.name, s.encoding, s.data) for old, s in schemas.items()}
-        cid = {old: w.register_channel(c.topic, c.message_encoding, sid.get(c.schema_id, 0),
-                                       dict(c.metadata)) for old, c in channels.items()}
-        for m in messages:
-            if m.channel_id in cid:
-                w.add_message(cid[m.channel_id], m.log_time, m.data, m.publish_time,
-                              m.sequence)
-        file_topics = [TopicRecord(topics[c.topic].name, topics[c.topic].typename,
-                                   sum(1 for m in messages if m.channel_id == old),
-                                   c.message_encoding, topics[c.topic].offered_qos_profiles,
-                                   topics[c.topic].type_description_hash)
-                       for old, c in channels.items()]
+        sid: dict[int, int] = {}
+        cid: dict[int, int] = {}
+        for rec in _scan_records(path, None):
+            if isinstance(rec, Schema) and rec.id not in sid:
+                sid[rec.id] = w.register_schema(rec.name, rec.encoding, rec.data)
+            elif isinstance(rec, Channel) and rec.id not in cid:
+                cid[rec.id] = w.register_channel(rec.topic, rec.message_encoding,
+                                                 sid.get(rec.schema_id, 0), dict(rec.metadata))
+            elif isinstance(rec, Message) and rec.channel_id in cid:
+                w.add_message(cid[rec.channel_id], rec.log_time, rec.data, rec.publish_time,
+                              rec.sequence)
         w.add_metadata('rosbag2', {'serialized_metadata': dump_metadata(
             build_metadata(file_topics, [frec])).strip()})
         w.finish()
@@ -113,7 +121,7 @@ def _recover_file(path: Path, backup: bool, topics: dict[str, TopicRecord],
             n += 1
         path.replace(bak)
     tmp.replace(path)
-    return (RecoveredFile(path, len(messages), True, scan.size, scan.size - scan.good_bytes,
+    return (RecoveredFile(path, scan.messages, True, scan.size, scan.size - scan.good_bytes,
                           bak, problem), frec)
 
 

@@ -266,7 +266,7 @@ def test_recover_single_mcap_file(tmp_path: Path) -> None:
     assert not open_bag(loose).problems
 
 
-def test_corrupt_chunk_is_reported_and_earlier_chunks_kept(tmp_path: Path) -> None:
+def test_corrupt_chunk_is_skipped_and_the_others_kept(tmp_path: Path) -> None:
     src = tiny_bag(tmp_path / 'src', n=2000, chunk_size=2048)
     data = bytearray((src / 'src_0.mcap').read_bytes())
     with open(src / 'src_0.mcap', 'rb') as f:
@@ -278,9 +278,16 @@ def test_corrupt_chunk_is_reported_and_earlier_chunks_kept(tmp_path: Path) -> No
     bad.write_bytes(bytes(data))
     bag = open_bag(bad)
     assert isinstance(bag.problems[0], BagCorruptError)
-    assert 'corrupt' in str(bag.problems[0]) and 'bad.mcap' in str(bag.problems[0])
+    assert 'is corrupt' in str(bag.problems[0]) and 'bad.mcap' in str(bag.problems[0])
     xs = [bag.decode(m).data for m in bag.messages(['/x'])]
-    assert xs == [float(i) for i in range(len(xs))] and len(xs) > 100
+    lost = sorted(set(float(i) for i in range(2000)) - set(xs))
+    # one chunk's messages are gone, contiguous, from the middle; all others are there
+    assert xs == sorted(xs) and xs[0] == 0.0 and xs[-1] == 1999.0
+    assert 0 < len(lost) < 200 and lost == [lost[0] + i for i in range(len(lost))]
+    report = recover(bad)
+    assert report.files[0].rewritten and report.messages == bag.message_count
+    again = open_bag(bad, strict=True)
+    assert [again.decode(m).data for m in again.messages(['/x'])] == xs
 
 
 def _unusable(tmp_path: Path, kind: str) -> Path:
