@@ -5,7 +5,10 @@
 # The scenario: the paper's experiment (Section 5) rotated into ENU - the path runs through the
 # origin along odom +x (course 0), the vessel starts at x = 0, y = -4 (4 m to starboard of the
 # path direction, so the paper's y(0) = +4), yaw 0, u = u_d, Delta(0) = 6.
-# Floating-point parameters must be written with a decimal point (10.0, not 10).
+# Floating-point parameters must be written with a decimal point (10.0, not 10). Where a node
+# block repeats a shared parameter, the later entry in the file wins: e.g. a model-mismatch
+# study puts other `vessel:` values into the vessel_plant block (the plant's "true" vessel),
+# while autopilot and planner keep the shared nominal model.
 /**:
   ros__parameters:
     vessel:            # Cybership II, calibrated to X(u_d) = -0.144, Y(u_d) = -0.093 (core/model.py)

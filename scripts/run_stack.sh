@@ -122,7 +122,9 @@ stop_all() {
   for ((i=${#pids[@]}-1; i>=0; i--)); do stop_pid "${pids[$i]}" "${names[$i]}"; done
   for pid in "${pids[@]}"; do wait "$pid" 2>/dev/null || true; done
 }
-trap 'echo "[run_stack] interrupted"; stop_all; exit 130' INT TERM
+interrupted=0
+status=0
+trap 'interrupted=1' INT TERM  # leave the wait loop, then stop, report and say where it went
 trap 'stop_all' EXIT
 
 recording=0
@@ -143,15 +145,25 @@ echo "[run_stack] running ${duration} s of simulated time at x${rtf} (about ${wa
 end=$(awk "BEGIN{printf \"%d\", $(date +%s) + 3 * $wall + 60}")
 plant_pid=${pids[$((${#pids[@]}-3))]}
 while [ "$(date +%s)" -lt "$end" ]; do
+  if [ "$interrupted" = 1 ]; then
+    echo "[run_stack] interrupted: stopping the nodes"
+    break
+  fi
   if ! alive "$plant_pid"; then
     wait "$plant_pid" && rc=0 || rc=$?
-    [ "$rc" = 0 ] && echo "[run_stack] simulated ${duration} s" || echo "[run_stack] vessel_plant failed (exit $rc); see $out/logs/vessel_plant.log" >&2
+    if [ "$rc" = 0 ]; then
+      echo "[run_stack] simulated ${duration} s"
+    else
+      echo "[run_stack] vessel_plant failed (exit $rc); see $out/logs/vessel_plant.log" >&2
+      status=1
+    fi
     break
   fi
   for i in "${!pids[@]}"; do
     if [ "${pids[$i]}" != "$plant_pid" ] && ! alive "${pids[$i]}"; then
       echo "[run_stack] ${names[$i]} exited early; see $out/logs/${names[$i]}.log" >&2
       end=0
+      status=1
     fi
   done
   sleep 0.2
@@ -166,3 +178,5 @@ if [ "$recording" = 1 ]; then
   fi
 fi
 echo "[run_stack] output: $out"
+[ "$interrupted" = 1 ] && exit 130
+exit "$status"

@@ -83,3 +83,31 @@ def test_run_stack_script(ros_env: dict[str, str], tmp_path: Path) -> None:
         assert 'Traceback' not in log and 'ERROR' not in log, log
     assert 'simulated 20.000 s' in (out_dir / 'logs' / 'vessel_plant.log').read_text()
     assert CONFIG.is_file() and os.access(REPO / 'scripts' / 'run_stack.sh', os.X_OK)
+
+
+def test_run_stack_stops_its_children_on_sigint(ros_env: dict[str, str], tmp_path: Path) -> None:
+    out_dir = tmp_path / 'run'
+    env = dict(ros_env)
+    env.pop('ROS_LOG_DIR', None)
+    p = subprocess.Popen([str(REPO / 'scripts' / 'run_stack.sh'), '--duration', '1000', '--rtf',
+                          '1', '--no-record', '--out', str(out_dir)], env=env,
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         start_new_session=True)
+    try:
+        plant_log = out_dir / 'logs' / 'vessel_plant.log'
+        wait_for(lambda: plant_log.is_file() and 'simulated time starts' in plant_log.read_text(),
+                 60.0, 'the stack to start')
+        os.kill(p.pid, signal.SIGINT)
+        text, _ = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait(5)
+    assert p.returncode == 130, text
+    assert 'interrupted' in text and f'output: {out_dir}' in text
+    pids = [int(line.rsplit('pid ', 1)[1].rstrip(')')) for line in text.splitlines()
+            if 'started' in line and '(pid ' in line]
+    assert len(pids) == 3
+    for pid in pids:
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
