@@ -127,10 +127,12 @@ def test_autopilot_killed_plant_zeroes_commands_restarted_autopilot_picks_up(
     wait_or_fail(lambda: obs.count('guidance/cross_track_error', restarted) >= 5, START_S,
                  'cross-track error from the restarted autopilot', stack)
     y_new = obs.samples('guidance/cross_track_error', restarted)[0]
-    odom_then = [s for s in obs.samples('odom') if s.src <= y_new.src]
-    y_state = odom_then[-1].value[0]
-    # computed from the current state, not from the initial one
-    assert abs(y_new.value - y_state) < 0.02, (y_new.value, y_state)
+    # computed from the plant's current odometry (exactly one of the messages it published
+    # since the restart), not from the initial state nor from anything before the kill
+    fresh = [s for s in obs.samples('odom', restarted) if s.src <= y_new.src]
+    assert any(abs(s.value[0] - y_new.value) <= 1e-12 for s in fresh), \
+        (y_new.value, [s.value[0] for s in fresh[-5:]])
+    y_state = fresh[-1].value[0]
     assert abs(y_new.value - (-y0)) > 0.5, (y_new.value, y0)
     wait_or_fail(lambda: diag_where(obs, 'vessel_plant', lambda d: d.message == 'running'
                                     and d.num('thrust_surge') != 0.0, restarted) is not None,
