@@ -29,7 +29,7 @@ while [ $# -gt 0 ]; do
     --rtf) rtf="$2"; shift 2 ;;
     --out) out="$2"; shift 2 ;;
     --no-record) record=0; shift ;;
-    -h|--help) sed -n '2,22p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
     *) echo "run_stack.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -103,15 +103,17 @@ start() {  # start NAME ARGS...: one node, its own process group, log in $out/lo
 }
 alive() { kill -0 "$1" 2>/dev/null; }
 stop_pid() {  # SIGINT, then SIGTERM after 5 s, then SIGKILL after 3 s more
+  # each child leads its own process group (setsid): signal the group, so that with
+  # `ros2 run` both the launcher and the node it runs get the signal
   local pid=$1 name=$2 i
   alive "$pid" || return 0
-  kill -INT "$pid" 2>/dev/null || true
+  kill -INT -- "-$pid" 2>/dev/null || kill -INT "$pid" 2>/dev/null || true
   for i in $(seq 50); do alive "$pid" || return 0; sleep 0.1; done
   echo "[run_stack] $name did not stop on SIGINT: SIGTERM" >&2
-  kill -TERM "$pid" 2>/dev/null || true
+  kill -TERM -- "-$pid" 2>/dev/null || kill -TERM "$pid" 2>/dev/null || true
   for i in $(seq 30); do alive "$pid" || return 0; sleep 0.1; done
   echo "[run_stack] $name did not stop on SIGTERM: SIGKILL" >&2
-  kill -KILL "$pid" 2>/dev/null || true
+  kill -KILL -- "-$pid" 2>/dev/null || kill -KILL "$pid" 2>/dev/null || true
 }
 stopped=0
 stop_all() {

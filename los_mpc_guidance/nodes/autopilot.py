@@ -286,7 +286,8 @@ class AutopilotNode(Node):
         if self._mu_stale:
             problems.append('mu timed out: mu = 0')
         level = WARN if problems else OK
-        self._diag_pub.publish(diagnostic_array(self, now, level, '; '.join(problems) or 'running', [
+        message = '; '.join(problems) or 'running'
+        self._diag_pub.publish(diagnostic_array(self, now, level, message, [
             ('delta', self._integ.delta), ('mu_applied', self.mu_applied),
             ('mu_commanded', self.mu_cmd), ('clamped_steps', self.clamped_steps),
             ('violations_at_steps', self._integ.violations), ('steps', self._integ.steps),

@@ -87,7 +87,8 @@ def time_msg(seconds: float) -> object:
 
 
 def diagnostic_array(node: Node, stamp_s: float, level: int, message: str,
-                     values: Sequence[tuple[str, object]], name_suffix: str = '') -> DiagnosticArray:
+                     values: Sequence[tuple[str, object]],
+                     name_suffix: str = '') -> DiagnosticArray:
     """A one-status DiagnosticArray named after the node's fully qualified name."""
     st = DiagnosticStatus(level=bytes([level]) if isinstance(level, int) else level,
                           name=node.get_fully_qualified_name() + name_suffix,

@@ -50,8 +50,8 @@ from ..core.model import VesselModel, VesselParams
 from ..core.mpc import LosMpc, MpcParams, MpcResult, MpcState, MpcStatus
 from ..core.stability import StabilityParams, StabilitySet
 from ..errors import InputError, ParameterError, SolverError
-from .common import (LATEST_QOS, OK, PUB_QOS, WARN, OdomCheck, diagnostic_array, now_seconds,
-                     odometry_state, run_node)
+from .common import (ERROR, LATEST_QOS, OK, PUB_QOS, WARN, OdomCheck, diagnostic_array,
+                     now_seconds, odometry_state, run_node)
 from .params import (GUIDANCE, MPC, PATH, STABILITY, VESSEL, Group, Meta, NodeParameters,
                      check_theorem1, finite_nonneg, finite_positive)
 
@@ -364,7 +364,8 @@ class MpcPlanner(Node):
             late = True
             inc = self._mpc.incumbent if job.solving else None
             if inc is not None and math.isfinite(inc[1]):
-                mu, status, msg = inc[0], MpcStatus.BEST_FEASIBLE, 'deadline: best feasible iterate so far'
+                mu, status = inc[0], MpcStatus.BEST_FEASIBLE
+                msg = 'deadline: best feasible iterate so far'
             else:
                 mu, status, msg = 0.0, MpcStatus.FALLBACK_ZERO, 'deadline: no feasible iterate yet'
             pred = job.state.delta + job.sample_time * mu * np.arange(n + 1, dtype=float)
@@ -404,8 +405,13 @@ class MpcPlanner(Node):
                 ('busy_ticks', self.busy_ticks), ('no_state_ticks', self.no_state_ticks),
                 ('odom_dropped', self.odom_dropped), ('rejected_mu', self.rejected),
                 ('tick_time', t_node), ('message', message)]
-        level = OK if status is MpcStatus.OPTIMAL or (
-            status is MpcStatus.BEST_FEASIBLE and 'deadline' not in message) else WARN
+        if message.startswith('mu failed check_mu'):
+            level = ERROR  # never expected: the solver's own check should have caught it
+        elif status is MpcStatus.OPTIMAL or (status is MpcStatus.BEST_FEASIBLE
+                                             and 'deadline' not in message):
+            level = OK
+        else:
+            level = WARN  # deadline hit, solver busy, no state, or no feasible iterate
         self._diag_pub.publish(diagnostic_array(self, t_node, level, message, values))
 
     def destroy_node(self) -> None:

@@ -60,7 +60,8 @@ class Group:
 
 _M = Meta
 VESSEL = Group('vessel', VesselParams, {
-    'm11': _M('M[0,0] surge mass incl. added mass, kg (original body frame, eq. 2)', read_only=True),
+    'm11': _M('M[0,0] surge mass incl. added mass, kg (original body frame, eq. 2)',
+              read_only=True),
     'm22': _M('M[1,1] sway mass incl. added mass, kg', read_only=True),
     'm23': _M('M[1,2] = M[2,1] sway-yaw coupling, kg m', read_only=True),
     'm33': _M('M[2,2] yaw inertia incl. added inertia, kg m^2', read_only=True),

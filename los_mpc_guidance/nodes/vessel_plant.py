@@ -70,7 +70,8 @@ class PlantSettings:
                      'wait_timeout'):
             finite_positive(name, getattr(self, name))
         if self.integrator not in STEPPERS:
-            raise ParameterError(f'integrator = {self.integrator!r} must be one of {sorted(STEPPERS)}')
+            raise ParameterError(
+                f'integrator = {self.integrator!r} must be one of {sorted(STEPPERS)}')
         n = 1.0 / (self.odom_rate * self.dt)
         if abs(n - round(n)) > 1e-6 or round(n) < 1:
             raise ParameterError(

@@ -20,7 +20,8 @@ from los_mpc_guidance.errors import InputError, ParameterError
 ])
 def test_yaw_to_psi_known_values(yaw_enu: float, psi_ned: float) -> None:
     assert frames.yaw_enu_to_psi_ned(yaw_enu) == pytest.approx(psi_ned, abs=1e-12)
-    assert frames.wrap_angle(frames.psi_ned_to_yaw_enu(psi_ned) - yaw_enu) == pytest.approx(0.0, abs=1e-12)
+    back = frames.psi_ned_to_yaw_enu(psi_ned)
+    assert frames.wrap_angle(back - yaw_enu) == pytest.approx(0.0, abs=1e-12)
 
 
 def test_positions_and_velocities_swap_and_flip() -> None:

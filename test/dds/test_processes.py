@@ -11,7 +11,8 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from dds_helpers import CONFIG, LIB, REPO, Observer, Processes, Spin, stack_argv, wait_for, write_overlay
+from dds_helpers import (CONFIG, LIB, REPO, Observer, Processes, Spin, stack_argv, wait_for,
+                         write_overlay)
 
 pytestmark = pytest.mark.dds
 
