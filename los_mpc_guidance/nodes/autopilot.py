@@ -210,8 +210,13 @@ class AutopilotNode(Node):
         else:
             dt = now - self._last_tick
             if dt <= 0.0:  # the clock did not advance (or jumped back): nothing to integrate
-                if dt < 0.0:
-                    self._last_tick = now
+                if dt < 0.0:  # a new time base (e.g. the /clock source restarted): inputs
+                    # received "in the future" of it are forgotten, Delta is kept
+                    self.get_logger().warning(
+                        f'the clock jumped back by {-dt:.3f} s: forgetting odometry and mu')
+                    self._last_tick = self._t_start = now
+                    self._odom = None
+                    self._mu = None
                 return
             self._last_tick = now
             dt = min(dt, 5.0 * self._period)

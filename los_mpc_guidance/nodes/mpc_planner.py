@@ -179,6 +179,7 @@ class MpcPlanner(Node):
         self._rate_window: collections.deque[tuple[float, float]] = collections.deque(maxlen=60)
         self._mu_prev = 0.0
         self._job: _Job | None = None
+        self._last_tick_time = -math.inf
         self.ticks = 0
         self.deadline_misses = 0
         self.fallbacks = 0
@@ -259,6 +260,12 @@ class MpcPlanner(Node):
             self._check = self._odom_check(self._cfg)
         cfg = self._cfg
         s = cfg.settings
+        if now < self._last_tick_time:  # a new time base (the /clock source restarted)
+            self.get_logger().warning('the clock jumped back: forgetting odometry and Delta')
+            self._odom = self._delta = None
+            self._rate_window.clear()
+            self._mu_prev = 0.0
+        self._last_tick_time = now
         with self._lock:
             self.ticks += 1
             tick = self.ticks
