@@ -649,6 +649,9 @@ def run_timing(rate: float, seconds: float, domain_id: int, workdir: Path,
           f'from) [paired via cross_track_error; {unpaired} unpaired]:')
     print(_dist('all commands       ', lat_all))
     print(_dist('first use per odom ', lat_first))
+    print('    (the autopilot ticks on its own timer, not on odometry: the p50 is mostly the phase '
+          'between the plant\'s and the autopilot\'s timers, set at start-up; spread and tail '
+          'are transport, scheduling and compute)')
     print(_dist('odom transport, plant publish -> DDS reception in the observer',
                 [(s.dds_recv - s.src) * 1e3 for s in odom]))
     print(f'  MPC: {plan["ticks"]} ticks, deadline misses {plan["deadline_misses"]:.0f}, '

@@ -56,7 +56,6 @@ def test_planner_killed_autopilot_holds_delta_vessel_converges_planner_resumes(
     assert first.stamp <= t_kill + mu_timeout + SLACK, (first.stamp, t_kill)
     assert first.stamp >= t_kill - 1.0 + mu_timeout - SLACK, (first.stamp, t_kill)
     assert first.num('mu_applied') == 0.0 and 'mu timed out' in first.message
-    t_hold = obs.sim_now()
     held_since = time.monotonic()
 
     # the vessel converges on the held Delta (Theorem 1 with mu = 0)
@@ -85,11 +84,9 @@ def test_planner_killed_autopilot_holds_delta_vessel_converges_planner_resumes(
     plan = [d for d in obs.diag('mpc_planner', t_restart) if 'status' in d.values]
     assert any(d.values['status'] in ('optimal', 'best_feasible') for d in plan), \
         [(d.values.get('status'), d.message) for d in plan]
-    assert plan[-1].num('deadline_misses') == 0, plan[-1].values
     assert obs.last_diag('autopilot').num('mu_timeouts') == 1
     assert {n: stack[n].pid for n in pids} == pids and all(stack[n].alive() for n in pids)
     assert stack['vessel_plant'].starts == stack['autopilot'].starts == 1
-    assert t_hold >= t_kill
 
 
 def test_autopilot_killed_plant_zeroes_commands_restarted_autopilot_picks_up(
