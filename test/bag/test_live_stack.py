@@ -216,9 +216,12 @@ def test_kill9_recorder_does_not_affect_the_stack(procs: Procs, tmp_path: Path) 
     assert len(after) >= (sim_s - t_kill * 1e-9) * 0.8, (len(after), t_kill)
     assert (full.topics['/cmd/surge'].last_ns or 0) >= (sim_s - 1.0) * 1e9
     # everything the victim has is also in the witness' bag (same stream, up to the kill)
-    victim_mu = [m.data for m in killed.messages(['/guidance/mu'])]
-    witness_mu = [m.data for m in full.messages(['/guidance/mu'])]
-    assert len(victim_mu) >= 10 and witness_mu[:len(victim_mu)] == victim_mu
+    # the same DDS samples (source timestamp + bytes) in both bags, up to the kill; only the
+    # first ticks may be missing in one of them (its subscription matched a bit later)
+    victim_mu = [(m.publish_time, m.data) for m in killed.messages(['/guidance/mu'])]
+    witness_mu = {(m.publish_time, m.data) for m in full.messages(['/guidance/mu'])}
+    missing = [v for v in victim_mu if v not in witness_mu]
+    assert len(victim_mu) >= 10 and missing == victim_mu[:len(missing)] and len(missing) <= 3
     r = subprocess.run([str(LIB / 'los_mpc_bag'), 'recover', str(victim_bag)],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
