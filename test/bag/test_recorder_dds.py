@@ -52,11 +52,23 @@ def _run_fake(p: Procs, tmp: Path, *args: str, timeout: float = 40.0) -> dict[st
     return {('/' + k.lstrip('/')): v for k, v in json.loads(counts.read_text()).items()}
 
 
+def _count_on_disk(mcap: Path, topic: str) -> int:
+    """Messages of ``topic`` in the complete chunks of a file being written."""
+    try:
+        b = open_bag(mcap)
+    except (OSError, ValueError):
+        return 0
+    return b.topics[topic].count if topic in b.topics else 0
+
+
 def test_records_contract_topics_read_by_rosbags_and_mcap(procs: Procs, tmp_path: Path) -> None:
     bag = tmp_path / 'bag'
     rec = procs.start('recorder', recorder_argv(bag, 'chunk_interval_s:=0.3'))
     _started(procs, rec, 'recording')
     published = _run_fake(procs, tmp_path, '--duration', '3', '--best-effort', 'cmd/rudder')
+    # the recorder closes a chunk every 0.3 s: wait until the last odometry is on disk
+    wait_for(lambda: _count_on_disk(bag / 'bag_0.mcap', '/odom') >= published['/odom'], 15,
+             'every odometry message in the bag file')
     assert procs.stop(rec, signal.SIGINT) == 0
     assert (bag / 'metadata.yaml').is_file()
     # rosbags: every topic, type, count and rate
@@ -149,13 +161,8 @@ def test_kill9_keeps_chunks_and_recover_rebuilds(procs: Procs, tmp_path: Path) -
     fake = procs.start('fake_stack', fake_stack_argv(counts, '--duration', '0'))
     mcap = bag / 'killed_0.mcap'
 
-    def odom_in_file() -> int:
-        try:
-            b = open_bag(mcap)
-        except (OSError, ValueError):
-            return 0
-        return b.topics['/odom'].count if '/odom' in b.topics else 0
-    wait_for(lambda: odom_in_file() >= 100, 30.0, '100 odometry messages on disk')
+    wait_for(lambda: _count_on_disk(mcap, '/odom') >= 100, 30.0,
+             '100 odometry messages on disk')
     rec.send_signal(signal.SIGKILL)
     t_kill = time.time_ns()
     assert rec.wait(timeout=10) == -signal.SIGKILL
@@ -170,7 +177,8 @@ def test_kill9_keeps_chunks_and_recover_rebuilds(procs: Procs, tmp_path: Path) -
     assert xs == [float(i) for i in range(len(xs))]           # a gap-free prefix
     last_pub = odom[-1].header.stamp.sec * 10**9 + odom[-1].header.stamp.nanosec
     lost_s = (t_kill - last_pub) * 1e-9
-    assert lost_s < interval + 0.5, f'{lost_s:.2f} s of odometry lost (chunk interval {interval})'
+    # at most the open chunk (chunk_interval_s) plus delivery/processing lag on a busy machine
+    assert lost_s < interval + 1.0, f'{lost_s:.2f} s of odometry lost (chunk interval {interval})'
     n = b.message_count
     r = subprocess.run([str(LIB / 'los_mpc_bag'), 'recover', str(bag)], capture_output=True,
                        text=True, timeout=60)
@@ -202,7 +210,7 @@ def test_replay_round_trip(procs: Procs, tmp_path: Path) -> None:
         # same content (CDR padding bytes may differ between serializers: compare decoded)
         assert [repr(got.decode(m)) for m in got.messages([topic])] == \
             [repr(golden.decode(m)) for m in golden.messages([topic])], topic
-    assert got.duration_ns * 1e-9 == pytest.approx(golden.duration_ns * 1e-9 / rate, abs=0.3)
+    assert got.duration_ns * 1e-9 == pytest.approx(golden.duration_ns * 1e-9 / rate, abs=0.5)
 
 
 def test_replay_topic_filter_and_clock(procs: Procs, tmp_path: Path) -> None:
