@@ -18,10 +18,11 @@ RTF = 5.0
 DURATION = 100.0
 DEADLINE = 0.25  # s (simulated) = 50 ms of wall time at x5
 DELAY = 0.1  # wall s before every SQP iteration: > the wall deadline, no iteration fits
-LATE_BOUND = 0.25  # s (simulated; 50 ms of wall time at x5) on top of the deadline
-# the planner's own publish delay may exceed the wall deadline by this (measured on an idle
-# 2-core machine: median 1 ms, max 8-15 ms; this bound holds with other suites running too)
+# the planner's own publish delay (tick to publish, wall clock) may exceed the wall deadline by
+# this (measured on an idle 2-core machine: median 1 ms, max 8-15 ms; the bound also holds with
+# other suites running)
 LATE_WALL_MS = 50.0
+OBSERVER_SLACK = 0.6  # s (simulated; 120 ms of wall time at x5)
 
 
 def test_slow_solver_still_publishes_on_time_and_converges(procs: Processes, spin: Spin,
@@ -37,11 +38,13 @@ def test_slow_solver_still_publishes_on_time_and_converges(procs: Processes, spi
     mu = obs.rec.mu
     times = np.array([t for t, _ in mu])
     assert len(mu) >= DURATION - 2, f'{len(mu)} mu messages in {DURATION} s'
-    # every period (ticks at whole simulated seconds), late by at most deadline + bound
+    # every period (ticks at whole simulated seconds). Seen from this process the receipt time
+    # also carries the observer's own executor lag (it takes ~750 messages/s at x5), so the
+    # bound here is loose; the tight one is the planner's own measurement below.
     gaps = np.diff(times[times > 0.5])
-    assert gaps.max() <= 1.0 + DEADLINE + LATE_BOUND, gaps.max()
+    assert gaps.max() <= 1.0 + DEADLINE + OBSERVER_SLACK, gaps.max()
     late = times[times > 0.5] - np.floor(times[times > 0.5])
-    assert late.max() <= DEADLINE + LATE_BOUND, late.max()
+    assert late.max() <= DEADLINE + OBSERVER_SLACK, late.max()
     # each mu lies in the admissible interval published at its tick (best feasible or 0)
     bounds = obs.rec.bounds
     for t, m in mu:
