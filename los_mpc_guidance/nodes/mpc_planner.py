@@ -21,8 +21,11 @@ Deadline and wall clock: ``deadline`` is in node-clock seconds. The solve's budg
 time, i.e. wall clock, so under ``use_sim_time`` it is scaled by the measured real-time factor
 (simulated seconds per wall second over the last 60 odometry messages; the tick on the first
 state waits until it is measured, and a timer tick before that uses 1):
-``wall deadline = deadline / rtf``, and the solver stops iterating at 90 % of it. Those two
-wall-clock waits are the only wall-clock calls; all control timing uses the node clock.
+``wall deadline = deadline / rtf``, and the solver stops iterating at 90 % of it. Wall-clock
+reads serve only this budget, the real-time-factor estimate and the ``publish_delay_ms``
+diagnostic; the ticks and every input's age use the node clock. The MPC state's ``mu_prev`` is
+the mu this node published last (the autopilot applies it, clamped per step). A clock that
+jumps back (a restarted /clock source) makes the planner forget its inputs.
 ``test.solve_delay_s`` (test only!) sleeps that many wall seconds before every SQP iteration so
 that deadline behaviour can be tested.
 """
