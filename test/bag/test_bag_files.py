@@ -539,3 +539,17 @@ def test_sqlite3_bag_is_refused_clearly(tmp_path: Path) -> None:
         w.write(c, 1, TS.serialize_cdr(TS.types[F64_TYPE](data=1.0), F64_TYPE))
     with pytest.raises(BagError, match="storage 'sqlite3' is not supported"):
         open_bag(path)
+
+
+def test_report_namespaces(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / 'two'
+    with BagWriter(path) as w:
+        for ns, y0 in (('/vessel1', 1.0), ('/vessel2', 3.0)):
+            w.add_topic(f'{ns}/guidance/cross_track_error', F64_TYPE)
+            for i in range(50):
+                w.write(f'{ns}/guidance/cross_track_error', i * 10**8, f64_cdr(y0 * 0.9 ** i))
+    assert bag_cli.main(['report', str(path), '--out', str(tmp_path / 'a')]) == 2
+    assert 'several topics end in guidance/cross_track_error' in capsys.readouterr().err
+    assert bag_cli.main(['report', str(path), '--out', str(tmp_path / 'b'), '--ns',
+                         'vessel2']) == 0
+    assert 'y(0) = 3.000 m' in capsys.readouterr().out
