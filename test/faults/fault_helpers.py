@@ -32,10 +32,13 @@ def sim_time_params(rtf: float = RTF, **nodes: dict[str, Any]) -> dict[str, dict
     return params
 
 
-def wait_or_fail(cond: Callable[[], bool], timeout: float, what: str, stack: Stack) -> None:
-    """Wait (bounded) for ``cond``; fail naming ``what``, with the tail of every node's log."""
+def wait_or_fail(cond: Callable[[], bool], timeout: float, what: str | Callable[[], str],
+                 stack: Stack) -> None:
+    """Wait (bounded) for ``cond``; fail naming ``what`` (a string, or a callable evaluated at
+    the failure), with the tail of every node's log."""
     if not wait_until(cond, timeout):
-        pytest.fail(f'{what}: not within {timeout:.1f} s\n{stack.logs()}')
+        text = what() if callable(what) else what
+        pytest.fail(f'{text}: not within {timeout:.1f} s\n{stack.logs()}')
 
 
 def wait_sim(obs: Observer, stack: Stack, t_sim: float, timeout: float) -> None:

@@ -34,11 +34,12 @@ def _read_odom_stamps(bag: Path) -> list[float]:
     return stamps
 
 
-def _tick_rate(obs: Observer, t_from: float, t_to: float) -> float:
-    """Autopilot ticks per simulated second between two of its diagnostics in [t_from, t_to]."""
-    d = [x for x in obs.diag('autopilot') if t_from <= x.stamp <= t_to]
-    assert len(d) >= 2, f'no autopilot diagnostics in [{t_from}, {t_to}]'
-    return (d[-1].num('ticks') - d[0].num('ticks')) / (d[-1].stamp - d[0].stamp)
+def _commands_per_odometry(obs: Observer, t_from: float, t_to: float) -> float:
+    """cmd/surge messages per odometry message received in the wall window [t_from, t_to]
+    (1.0 when the autopilot ticks at the plant's rate, whatever the real-time factor)."""
+    n_odom = len([s for s in obs.samples('odom', t_from) if s.recv <= t_to])
+    assert n_odom >= 20, f'{n_odom} odometry messages in [{t_from}, {t_to}]'
+    return len([s for s in obs.samples('cmd/surge', t_from) if s.recv <= t_to]) / n_odom
 
 
 def test_recorder_killed_nothing_else_affected_bag_readable_to_last_chunk(
@@ -58,17 +59,18 @@ def test_recorder_killed_nothing_else_affected_bag_readable_to_last_chunk(
     stack['mcap_recorder'].kill9()
     assert stack['mcap_recorder'].returncode() == -9
     t_kill = obs.sim_now()
+    killed = time.monotonic()
     n_mu = obs.count('guidance/mu')
     wait_sim(obs, stack, t_kill + 6.0, 3.0 * 6.0 / RTF + 10.0)
     t_after = obs.sim_now()
     span = t_after - t_kill
-    # the others go on as before: autopilot ticks per simulated second (its diagnostics) after
+    # the others go on as before: commands per odometry message after
     # the kill at least 80 % of those before it (load on a shared machine costs some ticks
     # either way); the planner one mu per simulated second (deadline misses are not counted
     # here: at x4 its wall deadline is 62 ms, which machine load alone can break)
-    before = _tick_rate(obs, 0.0, t_kill)
-    after = _tick_rate(obs, t_kill + 0.5, t_after)
-    assert after >= 0.8 * before and after >= 0.7 * 50.0, (before, after)
+    before = _commands_per_odometry(obs, killed - 1.5, killed)
+    after = _commands_per_odometry(obs, killed + 0.2, time.monotonic())
+    assert after >= 0.8 * before and after >= 0.7, (before, after)
     assert obs.count('guidance/mu') - n_mu >= int(span) - 1
     assert {n: stack[n].pid for n in others} == pids and stack.dead() == ['mcap_recorder'], \
         stack.logs()
