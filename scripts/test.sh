@@ -5,7 +5,10 @@ set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 "$here/scripts/setup.sh"
 cd "$here"
+set +u  # colcon's install/setup.sh reads unset variables
+# shellcheck disable=SC1091
 . scripts/env.sh
+set -u
 export ROS_HOME="${ROS_HOME:-$(mktemp -d -t lmg-ros-home.XXXXXX)}"
 set +e
 python -m pytest "$@"
