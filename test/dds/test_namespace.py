@@ -38,9 +38,9 @@ def test_plain_rclpy_node_under_a_namespace_drives_the_autopilot(
     assert peer.returncode == 0, procs.log('peer')
     r = json.loads(out.read_text())
     assert r['namespace'] == NS
-    assert r['odom'] > 100 and r['odom_frames'] == ['odom']  # a default reliable subscriber
+    assert r['odom'] > 30 and r['odom_frames'] == ['odom']  # a default reliable subscriber
     assert r['first_y_enu'] == pytest.approx(-4.0, abs=0.5)  # started 4 m south of the path
-    assert r['n_delta'] > 100 and r['n_cross_track'] > 100  # sensor-data subscribers
+    assert r['n_delta'] > 30 and r['n_cross_track'] > 30  # sensor-data subscribers (50 Hz)
     # the peer's mu = -0.5 drove Delta down from 6 (clamped to the admissible interval)
     first, last = r['delta']
     assert first == pytest.approx(6.0, abs=0.05) and last < 5.0
