@@ -63,3 +63,14 @@ def diag_where(obs: Observer, node: str, cond: Callable[[Any], bool],
         if cond(d):
             return d
     return None
+
+
+NODES = ('vessel_plant', 'autopilot', 'mpc_planner')
+
+
+def wait_running(obs: Observer, stack: Stack, timeout: float = 60.0) -> None:
+    """Wait (bounded) until the planner has published mu twice, the autopilot 50 commands and
+    every node its diagnostics."""
+    wait_or_fail(lambda: obs.count('guidance/mu') >= 2 and obs.count('cmd/surge') >= 50
+                 and all(obs.last_diag(n) is not None for n in NODES), timeout,
+                 'the stack running (mu, commands, diagnostics of every node)', stack)

@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 import pytest
-from fault_helpers import StackFactory, wait_or_fail
+from fault_helpers import StackFactory, wait_or_fail, wait_running
 
 from los_mpc_guidance.tools.stack_bench import NodeProcess, Observer, pair_commands
 
@@ -32,8 +32,7 @@ def test_foreign_bad_odometry_and_commands_are_dropped_counted_and_never_used(
     stack = make_stack()
     stack.start_all()
     obs = observer
-    wait_or_fail(lambda: obs.count('guidance/mu') >= 2 and obs.count('cmd/surge') >= 50, 60.0,
-                 'the stack running', stack)
+    wait_running(obs, stack)
     out = tmp_path / 'bad.json'
     bad = NodeProcess('bad_input', [sys.executable, str(HERE / 'bad_input.py'), '--rate', '100',
                                     '--duration', str(BAD_S), '--out', str(out)],

@@ -74,7 +74,8 @@ def test_recorder_killed_nothing_else_affected_bag_readable_to_last_chunk(
     assert obs.count('guidance/mu') - n_mu >= int(span) - 1
     assert {n: stack[n].pid for n in others} == pids and stack.dead() == ['mcap_recorder'], \
         stack.logs()
-    assert obs.last_diag('autopilot').message == 'running', obs.last_diag('autopilot')
+    ap = obs.last_diag('autopilot')
+    assert ap is not None and ap.message == 'running', ap
 
     # the bag: no summary, no metadata.yaml (killed); recover rebuilds them, keeps the chunks
     assert list(bag.glob('*.mcap')), f'no MCAP file in {bag}: {list(bag.iterdir())}'

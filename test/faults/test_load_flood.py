@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fault_helpers import StackFactory, config_value, wait_or_fail
+from fault_helpers import StackFactory, config_value, wait_or_fail, wait_running
 
 from los_mpc_guidance.tools.stack_bench import NodeProcess, Observer, period_jitter
 
@@ -49,8 +49,7 @@ def test_odom_flood_at_1khz_no_deadline_miss_autopilot_keeps_its_ticks(
     obs = observer
     rate = float(config_value(stack, 'autopilot', 'control_rate'))
     cmd_timeout = float(config_value(stack, 'vessel_plant', 'cmd_timeout'))
-    wait_or_fail(lambda: obs.count('guidance/mu') >= 2 and obs.count('cmd/surge') >= 50, 60.0,
-                 'the stack running', stack)
+    wait_running(obs, stack)
 
     out = tmp_path / 'flood.json'
     flood = NodeProcess('odom_flood', [sys.executable, str(HERE / 'odom_flood.py'), '--rate',
