@@ -1,7 +1,7 @@
 """``los_mpc_stack_bench``: timing, CPU and memory figures of the running stack over DDS.
 
 Starts ``vessel_plant``, ``autopilot`` and ``mpc_planner`` (and, in ``--soak`` mode, the
-``mcap_recorder`` if installed) as separate processes from config/guidance.yaml, in real time
+``mcap_recorder`` unless ``--no-record``) as separate processes from config/guidance.yaml, in real time
 (no /clock), over DDS on loopback (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``), a domain id of
 their own, ``OPENBLAS_NUM_THREADS=1``. An observer node in this process subscribes (reliable) to
 ``odom``, ``cmd/surge``, ``guidance/cross_track_error`` and ``/diagnostics`` and keeps the DDS
@@ -15,8 +15,9 @@ their own, ``OPENBLAS_NUM_THREADS=1``. An observer node in this process subscrib
   stamp(odom)``: plant publish -> DDS -> autopilot (waits for its timer) -> publish. Both stamps
   are taken by the same machine clock. Reported for all commands and for the first command per
   odometry message. The autopilot is timer-driven, so this includes the wait for its next tick
-  (up to one control period, uniformly distributed when plant and autopilot timers are not
-  phase-locked);
+  (up to one control period). Plant and autopilot timers keep the phase they got at start-up,
+  so the p50 mostly reflects that phase (it differs from run to run); spread and tail are
+  transport, scheduling and compute;
 - MPC: deadline misses and fallbacks over the run (``/diagnostics`` counters of the planner),
   solve-time distribution (``solve_time_ms``), publish delay after the tick, iterations,
   statuses;
@@ -144,14 +145,17 @@ class NodeProcess:
 
     @property
     def pid(self) -> int:
+        """Process id (= process group id) of the current process."""
         if self.popen is None:
             raise RuntimeError(f'{self.name} was never started')
         return self.popen.pid
 
     def alive(self) -> bool:
+        """Started and not exited."""
         return self.popen is not None and self.popen.poll() is None
 
     def returncode(self) -> int | None:
+        """Exit code (negative: killed by that signal), None while running."""
         return None if self.popen is None else self.popen.poll()
 
     def _signal_group(self, sig: int) -> None:
