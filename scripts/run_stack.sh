@@ -62,7 +62,9 @@ exe() {  # the command line that runs node $1
   if [ ${#launcher[@]} -gt 0 ]; then echo "${launcher[@]} $1"; else echo "$LMG_LIB/$1"; fi
 }
 have_exe() {
-  if [ ${#launcher[@]} -gt 0 ]; then ros2 pkg executables los_mpc_guidance 2>/dev/null | grep -qw "$1"
+  # (awk reads all of ros2's output: grep -q would close the pipe early, and pipefail fail)
+  if [ ${#launcher[@]} -gt 0 ]; then
+    ros2 pkg executables los_mpc_guidance 2>/dev/null | awk -v e="$1" '$2 == e {f = 1} END {exit !f}'
   else [ -x "$LMG_LIB/$1" ]; fi
 }
 
