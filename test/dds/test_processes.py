@@ -112,3 +112,36 @@ def test_run_stack_stops_its_children_on_sigint(ros_env: dict[str, str], tmp_pat
     for pid in pids:
         with pytest.raises(ProcessLookupError):
             os.kill(pid, 0)
+
+
+ROS2_STANDIN = """#!/usr/bin/env bash
+# stand-in for ros2cli: `ros2 pkg prefix|executables` and `ros2 run` as ros2cli does them
+prefix={prefix}
+case "$1 $2" in
+  "pkg prefix") echo "$prefix" ;;
+  "pkg executables") for f in "$prefix"/lib/los_mpc_guidance/*; do
+                       echo "los_mpc_guidance $(basename "$f")"; done ;;
+  "run los_mpc_guidance") shift 2; exe=$1; shift; echo "$exe" >> {calls}
+                          exec "$prefix/lib/los_mpc_guidance/$exe" "$@" ;;
+  *) exit 1 ;;
+esac
+"""
+
+
+def test_run_stack_uses_ros2_run_when_ros2_is_on_path(ros_env: dict[str, str],
+                                                      tmp_path: Path) -> None:
+    bin_dir, calls = tmp_path / 'bin', tmp_path / 'ros2_run_calls.txt'
+    bin_dir.mkdir()
+    shim = bin_dir / 'ros2'
+    shim.write_text(ROS2_STANDIN.format(prefix=LIB.parents[1], calls=calls))
+    shim.chmod(0o755)
+    env = dict(ros_env)
+    env.pop('ROS_LOG_DIR', None)
+    env['PATH'] = f'{bin_dir}:{env["PATH"]}'
+    out_dir = tmp_path / 'run'
+    p = subprocess.run([str(REPO / 'scripts' / 'run_stack.sh'), '--duration', '10', '--rtf', '10',
+                        '--no-record', '--out', str(out_dir)], env=env, capture_output=True,
+                       text=True, timeout=120, start_new_session=True)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert sorted(calls.read_text().split()) == ['autopilot', 'mpc_planner', 'vessel_plant']
+    assert 'simulated 10.000 s' in (out_dir / 'logs' / 'vessel_plant.log').read_text()
