@@ -67,7 +67,7 @@ autopilot:
 
 mpc_planner:
   ros__parameters:
-    deadline: 0.25       # s after each tick
+    deadline: 0.5        # s after each tick (node time; at x10 sim speed that is 50 ms of wall time)
     mpc:
       sample_time: 1.0   # s, T_s = the planner period
       horizon: 13        # H_p

@@ -33,7 +33,6 @@ that deadline behaviour can be tested.
 from __future__ import annotations
 
 import collections
-import dataclasses
 import math
 import queue
 import threading
@@ -65,7 +64,7 @@ NODE_NAME = 'mpc_planner'
 class PlannerSettings:
     """The planner node's own settings (s)."""
 
-    deadline: float = 0.25
+    deadline: float = 0.5
     odom_timeout: float = 1.0
     delta_timeout: float = 1.0
     odom_max_age: float = 1.0
@@ -147,8 +146,7 @@ class _Job:
     tick: int
     t_node: float  # node clock at the tick, s
     t_wall: float  # time.monotonic() at the tick, s
-    state: MpcState  # the measured state (every published mu is checked against it)
-    solve_state: MpcState  # what the solver starts from (Delta within the solver's margin)
+    state: MpcState  # the measured state (the solve starts from it; every mu is checked at it)
     stability: StabilitySet
     sample_time: float
     deadline_wall: float
@@ -289,22 +287,13 @@ class MpcPlanner(Node):
         state = MpcState(cross_track=y, psi_rel=path.relative_heading(st.psi), u=st.u, v=st.v,
                          r=st.r, delta=delta[0], mu_prev=self._mu_prev)
         sset = cfg.stability_set
-        # The solver tightens (11) by mpc.constraint_margin (1e-7 m), so a Delta the autopilot
-        # has clamped exactly onto Delta1 (it applies each mu a little after its tick) makes even
-        # mu = 0 "infeasible" for it and every solve falls back to zero. The solver therefore
-        # starts from Delta moved at most that margin inside [Delta1, Delta2]; the published mu
-        # is still checked at the true state (check_mu below).
-        m = cfg.mpc.constraint_margin
-        d_solve = min(max(delta[0], cfg.stability.delta1 + m), cfg.stability.delta2 - m)
-        solve_state = dataclasses.replace(state, delta=d_solve)
         iv = sset.admissible_mu(y, delta[0], cfg.mpc.sample_time)
         a = sset.params.alpha
         self._pub_bounds.publish(Float64MultiArray(
             data=[float(iv.low), float(iv.high), a * iv.lambda1, a * iv.lambda2]))
         rtf = self.real_time_factor() or 1.0  # unknown (no odometry yet): wall = node time
         deadline_wall = s.deadline / rtf
-        job = _Job(tick=tick, t_node=now, t_wall=t_wall, state=state, solve_state=solve_state,
-                   stability=sset,
+        job = _Job(tick=tick, t_node=now, t_wall=t_wall, state=state, stability=sset,
                    sample_time=cfg.mpc.sample_time, deadline_wall=deadline_wall,
                    budget_wall=0.9 * deadline_wall, delay_s=cfg.test.solve_delay_s,
                    generation=self._params.generation)
@@ -342,7 +331,7 @@ class MpcPlanner(Node):
                     if job.delay_s > 0.0:
                         time.sleep(job.delay_s)
 
-                job.result = self._mpc.solve(job.solve_state, budget_s=job.budget_wall,
+                job.result = self._mpc.solve(job.state, budget_s=job.budget_wall,
                                              clock=time.perf_counter, iteration_hook=hook)
             except SolverError as err:
                 self.get_logger().error(f'solve failed: {err}')

@@ -34,7 +34,7 @@ def test_config_file_loads_into_every_node(ros_context: Context) -> None:
         assert ap.get_parameter('delta0').value == 6.0
         assert ap.get_parameter('stability.delta1').value == 3.2
         assert planner.get_parameter('mpc.horizon').value == 13
-        assert planner.get_parameter('deadline').value == 0.25
+        assert planner.get_parameter('deadline').value == 0.5
         # the scenario starts 4 m to starboard: the plant's NED state is (0, -4 east ... )
         x, y = plant.state_ned()[:2]
         assert (x, y) == (-4.0, 0.0)  # NED: 4 m south of the path along east
