@@ -68,6 +68,9 @@ class Run:
     mu: Series = field(default_factory=_empty)
     bounds_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     bounds: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+    # publish times (DDS source timestamps, ns) of mu and bounds: the planner's own order
+    mu_pub: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    bounds_pub: np.ndarray = field(default_factory=lambda: np.zeros(0))
     surge: Series = field(default_factory=_empty)
     rudder: Series = field(default_factory=_empty)
     odom_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
@@ -133,6 +136,7 @@ def load_run(bag: Bag, name: str | None = None, ns: str | None = None,
     t0 = bag.start_ns or 0
     by_topic = {v: k for k, v in topics.items()}
     acc: dict[str, list[tuple[float, Any]]] = {k: [] for k in topics}
+    pub: dict[str, list[int]] = {'mu': [], 'bounds': []}
     bad = 0
     for raw in bag.messages(topics=list(by_topic), progress=progress):
         key = by_topic[raw.topic]
@@ -145,7 +149,10 @@ def load_run(bag: Bag, name: str | None = None, ns: str | None = None,
         if key == 'odom':
             p = msg.pose.pose.position
             acc[key].append((t, (p.x, p.y)))
-        elif key in ('bounds', 'predicted'):
+        elif key == 'bounds':
+            acc[key].append((t, list(msg.data)))
+            pub['bounds'].append(raw.publish_time)
+        elif key == 'predicted':
             acc[key].append((t, list(msg.data)))
         elif key == 'diag':
             acc[key].append((t, [{kv.key: kv.value for kv in s.values} for s in msg.status]))
@@ -153,6 +160,8 @@ def load_run(bag: Bag, name: str | None = None, ns: str | None = None,
             continue
         else:
             acc[key].append((t, float(msg.data)))
+            if key == 'mu':
+                pub['mu'].append(raw.publish_time)
     if bad:
         run.problems.append(f'{bag.path}: {bad} messages did not decode and were skipped')
 
@@ -162,7 +171,10 @@ def load_run(bag: Bag, name: str | None = None, ns: str | None = None,
                 np.array([r[1] for r in rows], dtype=float))
     run.y, run.delta, run.mu = series('y'), series('delta'), series('mu')
     run.surge, run.rudder = series('surge'), series('rudder')
-    rows = [r for r in acc.get('bounds', []) if len(r[1]) >= 4]
+    keep = [len(r[1]) >= 4 for r in acc.get('bounds', [])]
+    rows = [r for r, k in zip(acc.get('bounds', []), keep) if k]
+    run.mu_pub = np.array(pub['mu'], dtype=np.int64)
+    run.bounds_pub = np.array([p for p, k in zip(pub['bounds'], keep) if k], dtype=np.int64)
     if len(rows) != len(acc.get('bounds', [])):
         run.problems.append(f'{bag.path}: mu_bounds messages with fewer than 4 values skipped')
     run.bounds_t = np.array([r[0] for r in rows], dtype=float)
@@ -189,19 +201,42 @@ def load_run(bag: Bag, name: str | None = None, ns: str | None = None,
                 if v is not None:
                     run.violations_at_steps = max(v, run.violations_at_steps or 0)
     run.solve_t, run.solve_ms = np.array(solve_t), np.array(solve_ms)
-    run.violations_at_samples, run.unpaired_mu = sample_violations(run.mu, run.bounds_t,
-                                                                   run.bounds)
+    run.violations_at_samples, run.unpaired_mu = sample_violations(
+        run.mu, run.bounds_t, run.bounds, pub=(run.mu_pub, run.bounds_pub))
     return run
 
 
-def _pair(mu: Series, bounds_t: np.ndarray, window_s: float) -> tuple[np.ndarray, np.ndarray]:
+Pub = tuple[np.ndarray, np.ndarray]
+
+
+def _pair(mu: Series, bounds_t: np.ndarray, window_s: float,
+          pub: Pub | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(index of the bounds of each mu's tick, paired mask).
 
     The planner publishes a tick's ``mu_bounds`` when the tick starts and its ``mu`` after the
-    solve (within the deadline), so a mu belongs to the latest bounds logged before it
-    (:data:`PAIR_SLACK_S` allows for arrival-order jitter between topics); a mu with no bounds
-    within ``window_s`` before it is unpaired (e.g. a fallback at a tick without state)."""
+    solve (within the deadline), then nothing for that tick. With the publish times
+    (``pub = (mu_pub, bounds_pub)``, the DDS source timestamps of one process, so in the
+    planner's own order whatever the recorder's clock did) each mu pairs with the latest
+    bounds published before it, if no earlier mu took that bounds. Without them (publish
+    time 0), by log time: the latest bounds logged before the mu (:data:`PAIR_SLACK_S` allows
+    for arrival-order jitter between topics) within ``window_s``. A mu with no bounds of its
+    own (a fallback at a tick without state) is unpaired."""
     t = mu[0]
+    if pub is not None and pub[0].size == t.size and pub[1].size == bounds_t.size \
+            and t.size and bounds_t.size and pub[0].min() > 0 and pub[1].min() > 0:
+        mu_pub, b_pub = pub
+        b_order = np.argsort(b_pub, kind='stable')
+        b_sorted = b_pub[b_order]
+        nearest = np.zeros(t.size, dtype=int)
+        paired = np.zeros(t.size, dtype=bool)
+        used = -1
+        for i in np.argsort(mu_pub, kind='stable'):
+            k = int(np.searchsorted(b_sorted, mu_pub[i], side='right')) - 1
+            if k > used:
+                nearest[i], paired[i], used = b_order[k], True, k
+            else:
+                nearest[i] = b_order[max(k, 0)]
+        return nearest, paired
     idx = np.searchsorted(bounds_t, t + PAIR_SLACK_S, side='right') - 1
     ok = idx >= 0
     nearest = np.clip(idx, 0, max(bounds_t.size - 1, 0))
@@ -210,28 +245,29 @@ def _pair(mu: Series, bounds_t: np.ndarray, window_s: float) -> tuple[np.ndarray
 
 
 def _violating(mu: Series, bounds_t: np.ndarray, bounds: np.ndarray,
-               window_s: float = PAIR_WINDOW_S, tol: float = BOUND_TOL) -> np.ndarray:
+               window_s: float = PAIR_WINDOW_S, tol: float = BOUND_TOL,
+               pub: Pub | None = None) -> np.ndarray:
     """Mask of the mu samples outside [low, high] of their paired bounds."""
     if mu[0].size == 0 or bounds_t.size == 0:
         return np.zeros(mu[0].size, dtype=bool)
-    nearest, paired = _pair(mu, bounds_t, window_s)
+    nearest, paired = _pair(mu, bounds_t, window_s, pub)
     b = bounds[nearest]
     return paired & ((mu[1] < b[:, 0] - tol) | (mu[1] > b[:, 1] + tol))
 
 
 def sample_violations(mu: Series, bounds_t: np.ndarray, bounds: np.ndarray,
-                      window_s: float = PAIR_WINDOW_S,
-                      tol: float = BOUND_TOL) -> tuple[int | None, int]:
+                      window_s: float = PAIR_WINDOW_S, tol: float = BOUND_TOL,
+                      pub: Pub | None = None) -> tuple[int | None, int]:
     """``(violations, unpaired)``: mu samples outside ``[low, high]`` of their tick's
     mu_bounds (see :func:`_pair`), and mu samples without bounds.
     ``violations`` is None when no mu could be paired."""
     t = mu[0]
     if t.size == 0 or bounds_t.size == 0:
         return None, int(t.size)
-    _, paired = _pair(mu, bounds_t, window_s)
+    _, paired = _pair(mu, bounds_t, window_s, pub)
     if not paired.any():
         return None, int(t.size)
-    bad = _violating(mu, bounds_t, bounds, window_s, tol)
+    bad = _violating(mu, bounds_t, bounds, window_s, tol, pub)
     return int(np.count_nonzero(bad)), int(np.count_nonzero(~paired))
 
 
@@ -298,7 +334,8 @@ def plot_run(run: Run, out: Path) -> list[Path]:
                 a.step(run.mu[0], run.mu[1], where='post', color='k', lw=1.2, label='mu')
             ax.plot(run.mu[0], run.mu[1], 'k.', ms=4)
             if run.bounds_t.size:
-                bad = _violating(run.mu, run.bounds_t, run.bounds)
+                bad = _violating(run.mu, run.bounds_t, run.bounds,
+                                 pub=(run.mu_pub, run.bounds_pub))
                 if bad.any():
                     ax.plot(run.mu[0][bad], run.mu[1][bad], 'rx', ms=10, mew=2,
                             label='outside [low, high]')
