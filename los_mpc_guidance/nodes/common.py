@@ -137,6 +137,13 @@ def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = No
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # rclpy race on SIGINT/SIGTERM: the signal handler shuts the context down while the
+        # executor is taking a message, and the take raises "Unable to convert call argument"
+        # (seen under load; cf. ros/joint_state_publisher#117). A shutdown is what was asked
+        # for; anything else is a real error.
+        if rclpy.ok():
+            raise
     except NodeFinished as done:
         node.get_logger().info(str(done))
     finally:
