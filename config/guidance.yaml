@@ -59,6 +59,8 @@ vessel_plant:
 
 autopilot:
   ros__parameters:
+    trigger: timer       # own timer at control_rate; odom: on each odometry message (lower
+                         # latency, but a flood of foreign odometry starves it: see README)
     control_rate: 50.0   # Hz
     delta0: 6.0          # m
     clamp_per_step: true

@@ -55,6 +55,7 @@ class AutopilotSettings:
     frame_id: str = 'odom'
     child_frame_id: str = 'base_link'
     diagnostics_period: float = 1.0
+    trigger: str = 'timer'
 
     def __post_init__(self) -> None:
         for name in ('control_rate', 'delta0', 'mu_timeout', 'odom_timeout', 'odom_max_age',
@@ -62,6 +63,8 @@ class AutopilotSettings:
             finite_positive(name, getattr(self, name))
         if not self.frame_id:
             raise ParameterError('frame_id must not be empty')
+        if self.trigger not in ('timer', 'odom'):
+            raise ParameterError(f"trigger = {self.trigger!r} must be 'timer' or 'odom'")
 
 
 _M = Meta
@@ -82,6 +85,9 @@ AUTOPILOT = Group('', AutopilotSettings, {
     'child_frame_id': _M("expected odometry child_frame_id ('' accepts any)", read_only=True),
     'diagnostics_period': _M('period of the /diagnostics status, s (node clock)', 0.01, 3600.0,
                              read_only=True),
+    'trigger': _M("'timer': compute at control_rate on the node clock; 'odom': compute on each "
+                  'good odometry message, stepping Delta by the stamps (lowest latency; the '
+                  'timer then only watches for stale odometry)', read_only=True),
 })
 
 
@@ -148,7 +154,7 @@ class AutopilotNode(Node):
         self.create_subscription(Odometry, 'odom', self._on_odom, LATEST_QOS)
         self.create_subscription(Float64, 'guidance/mu', self._on_mu, RELIABLE_QOS)
         self._period = 1.0 / cfg.settings.control_rate
-        self._timer = self.create_timer(self._period, self._tick)
+        self._timer = self.create_timer(self._period, self._on_timer)
 
     # --- parameters ------------------------------------------------------------------------
     def _apply(self, cfg: AutopilotConfig) -> None:
@@ -184,6 +190,16 @@ class AutopilotNode(Node):
             self.odom_dropped += 1
             self._last_drop_reason = str(err)
             self.get_logger().warning(f'dropped odometry: {err}', throttle_duration_sec=2.0)
+            return
+        if self._cfg.settings.trigger == 'odom':
+            self._step(self._odom[1])  # the measurement's own stamp is the control instant
+
+    def _on_timer(self) -> None:
+        if self._cfg.settings.trigger == 'odom':
+            odom = self._odom
+            if odom is not None and now_seconds(self) - odom[1] <= self._cfg.settings.odom_timeout:
+                return  # odometry drives the control; the timer only watches for it going stale
+        self._step(now_seconds(self))
 
     def _on_mu(self, msg: Float64) -> None:
         if not math.isfinite(msg.data):
@@ -202,8 +218,8 @@ class AutopilotNode(Node):
     def violations_at_steps(self) -> int:
         return self._integ.violations
 
-    def _tick(self) -> None:
-        now = now_seconds(self)
+    def _step(self, now: float) -> None:
+        """One control step at node time ``now``: Delta integration, (4)-(6), commands."""
         if self._last_tick is None:
             self._last_tick = self._t_start = now
             dt = self._period

@@ -615,10 +615,11 @@ def _dist(name: str, v: Sequence[float], unit: str = 'ms') -> str:
 
 
 def run_timing(rate: float, seconds: float, domain_id: int, workdir: Path,
-               config: Path | None, warmup: float) -> dict[str, Any]:
-    """One timing run at autopilot rate ``rate``; prints and returns the figures."""
-    stack = Stack(domain_id, workdir / f'rate_{rate:g}', config,
-                  params={'autopilot': {'control_rate': float(rate)}})
+               config: Path | None, warmup: float, trigger: str = 'timer') -> dict[str, Any]:
+    """One timing run at autopilot rate ``rate`` (``trigger``: the autopilot's timer or each
+    odometry message); prints and returns the figures."""
+    stack = Stack(domain_id, workdir / f'rate_{rate:g}_{trigger}', config,
+                  params={'autopilot': {'control_rate': float(rate), 'trigger': trigger}})
     obs = Observer(domain_id)
     try:
         stack.start_all()
@@ -761,6 +762,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                                      description=(__doc__ or '').split('\n')[0])
     parser.add_argument('--rate', type=float, action='append',
                         help='autopilot control rate, Hz (repeatable; default: 50 and 100)')
+    parser.add_argument('--trigger', choices=['timer', 'odom'], default='timer',
+                        help="autopilot trigger: its own timer at --rate (default) or each "
+                             "odometry message ('odom': commands follow the plant's 50 Hz)")
     parser.add_argument('--seconds', type=float, default=60.0,
                         help='measurement window per rate, s (default 60)')
     parser.add_argument('--warmup', type=float, default=5.0,
@@ -802,7 +806,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                  args.warmup_s, args.leak_mb_per_min, not args.no_record)
         return 0
     for rate in rates:
-        run_timing(rate, args.seconds, domain, workdir, args.config, args.warmup)
+        run_timing(rate, args.seconds, domain, workdir, args.config, args.warmup, args.trigger)
         sys.stdout.flush()
     return 0
 

@@ -143,3 +143,28 @@ def test_plant_drops_non_finite_commands(spinner: Spinner) -> None:
     probe.surge.publish(Float64(data=3.0))
     wait_for(lambda: plant._thrust_value('surge') == 3.0, 5.0, 'the good command')  # noqa: SLF001
     assert plant.cmd_dropped == 6
+
+
+def test_odom_triggered_autopilot_commands_once_per_odometry(spinner: Spinner) -> None:
+    """trigger = odom: one command per good odometry message, computed from that message
+    (its cross-track error is that odometry's), and Delta stepped by the stamps."""
+    ap = spinner.add(AutopilotNode(context=spinner.ctx, cli_args=[
+        '--ros-args', '--params-file', str(CONFIG)],
+        parameter_overrides=[Parameter('trigger', value='odom'),
+                             Parameter('control_rate', value=2.0)]))  # the timer only watches
+    probe = spinner.add(Probe(spinner.ctx))
+    ys: list[float] = []
+    probe.create_subscription(Float64, 'guidance/cross_track_error',
+                              lambda m: ys.append(m.data), 10)
+    wait_for(lambda: probe.odom.get_subscription_count() > 0, 10.0, 'discovery')
+    probe.odom.publish(_odom(probe, y_enu=-3.0))  # from now on odometry is fresh
+    wait_for(lambda: 3.0 in [round(y, 6) for y in ys], 2.0, 'the first odometry-driven step')
+    ticks0 = ap.ticks
+    for i in range(20):
+        probe.odom.publish(_odom(probe, y_enu=-4.0 - 0.1 * i))
+        wait_for(lambda n=i: ap.ticks - ticks0 >= n + 1, 2.0, 'a command for this odometry')
+    assert ap.ticks - ticks0 == 20  # the slow timer added none while odometry was fresh
+    wait_for(lambda: len([y for y in ys if y > 0.0]) >= 20, 2.0, 'the cross-track errors')
+    # ENU y = -4 - 0.1 i is 4 + 0.1 i m to starboard of the path along +x
+    assert [round(y, 6) for y in ys if y > 0.0][-20:] == [round(4.0 + 0.1 * i, 6) for i in range(20)]
+    assert probe.cmds[-1][1] < 0.0  # turning to port, towards the path
