@@ -43,6 +43,10 @@ def publisher_qos(info: TopicInfo, depth: int = 100) -> QoSProfile:
                       durability=dur)
 
 
+#: seconds to wait after every publisher has a subscriber, before the first message
+MATCH_SETTLE_S = 0.3
+
+
 def replay(bag: Bag, *, rate: float = 1.0, topics: Sequence[str] | None = None,
            loop: bool = False, clock_hz: float = 0.0, delay_s: float = 0.0,
            wait_for_subscribers_s: float = 0.0, context: Context | None = None,
@@ -92,6 +96,9 @@ def replay(bag: Bag, *, rate: float = 1.0, topics: Sequence[str] | None = None,
             while time.monotonic() < end and not stop() and \
                     not all(p.get_subscription_count() > 0 for p in pubs.values()):
                 time.sleep(0.02)
+            # the writer side of a DDS match completes before the reader side: a sample sent
+            # at once can still miss a reader that has not matched this writer yet
+            time.sleep(MATCH_SETTLE_S)
         if delay_s > 0:
             time.sleep(delay_s)
         t_bag0 = bag.start_ns or 0
