@@ -113,7 +113,7 @@ def test_bad_state_falls_back_to_zero(mpc: LosMpc) -> None:
     assert r.status is MpcStatus.FALLBACK_ZERO and 'Delta' in r.message
 
 
-def test_backends_and_discretisations_agree(model: LosMpc) -> None:
+def test_backends_and_discretisations_agree(model: VesselModel) -> None:
     results = {}
     for name, prm in [('default', MpcParams()), ('osqp', MpcParams(qp_solver='osqp')),
                       ('rk4', MpcParams(integrator='rk4', substep=0.2)),

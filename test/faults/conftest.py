@@ -10,7 +10,7 @@ from __future__ import annotations
 import itertools
 import random
 from pathlib import Path
-from typing import Iterator
+from typing import Any, Iterator
 
 import pytest
 
