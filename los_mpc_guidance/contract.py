@@ -1,0 +1,146 @@
+"""The topic contract of the stack, in one place (no ROS import: names, types, layouts, keys).
+
+Every topic name here is relative (a namespace moves a whole vessel) except ``/diagnostics`` and
+``/clock``. Nodes, the recorder, the bag report, the benchmarks and the tests take names from here.
+
+Stamped records
+---------------
+Three ``std_msgs/Float64MultiArray`` topics carry values together with the simulated (node
+clock) time they belong to, so that two messages can be paired exactly and the lockstep
+handshake needs no ordering between topics. Element 0 is always ``stamp_s`` (s, the node clock:
+simulated under ``use_sim_time``); ``layout.dim[0].label`` names every element, space-separated.
+The plain ``Float64`` topics stay as they are for other stacks.
+
+=====================  ===================================================================
+``guidance/state``     autopilot, on every odometry step: ``[stamp_s, delta_m, mu_prev_mps,
+                       cross_track_m]`` - Delta at the odometry's stamp (before this step's
+                       mu) and the mu applied over the interval that ended there: what the
+                       planner solves from.
+``cmd/stamped``        autopilot, every step: ``[stamp_s, thrust_surge_n, thrust_rudder_nm,
+                       mu_applied_mps, delta_m]`` - the commands computed from the odometry
+                       stamped ``stamp_s``: what the plant integrates in lockstep.
+``guidance/mu_stamped`` planner, every tick: ``[stamp_s, mu_mps, low_mps, high_mps]`` - the
+                       tick's mu and the admissible interval it was checked against.
+=====================  ===================================================================
+
+Readiness
+---------
+``stack/ready`` (``std_msgs/String``, reliable, transient local, keep last 1 per writer): a node
+publishes ``format_ready(name, ready, matched)`` when its readiness changes. A stack node is
+ready when its inputs and outputs of the lockstep handshake are matched; the recorder is ready
+when every publisher of every topic it records is matched, and lists the nodes whose publishers
+those are. The plant's start hold (``wait_for_ready``) waits for it.
+
+Diagnostics
+-----------
+Every node's ``DiagnosticStatus`` carries ``published.<topic>`` (resolved topic name, e.g.
+``published./odom``) = how many messages the node published on that topic before this status
+(``/diagnostics`` included: the arrays before this one). The bag audit compares them with the bag.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+ODOM = 'odom'
+CLOCK = '/clock'
+DIAGNOSTICS = '/diagnostics'
+CMD_SURGE = 'cmd/surge'
+CMD_RUDDER = 'cmd/rudder'
+CMD_STAMPED = 'cmd/stamped'
+DELTA = 'guidance/delta'
+CROSS_TRACK = 'guidance/cross_track_error'
+GUIDANCE_STATE = 'guidance/state'
+MU = 'guidance/mu'
+MU_STAMPED = 'guidance/mu_stamped'
+MU_BOUNDS = 'guidance/mu_bounds'
+PREDICTED_DELTA = 'guidance/predicted_delta'
+READY = 'stack/ready'
+
+#: relative (or absolute) topic name -> ROS type, of everything the stack publishes
+TYPES: dict[str, str] = {
+    ODOM: 'nav_msgs/msg/Odometry',
+    CLOCK: 'rosgraph_msgs/msg/Clock',
+    DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
+    CMD_SURGE: 'std_msgs/msg/Float64',
+    CMD_RUDDER: 'std_msgs/msg/Float64',
+    CMD_STAMPED: 'std_msgs/msg/Float64MultiArray',
+    DELTA: 'std_msgs/msg/Float64',
+    CROSS_TRACK: 'std_msgs/msg/Float64',
+    GUIDANCE_STATE: 'std_msgs/msg/Float64MultiArray',
+    MU: 'std_msgs/msg/Float64',
+    MU_STAMPED: 'std_msgs/msg/Float64MultiArray',
+    MU_BOUNDS: 'std_msgs/msg/Float64MultiArray',
+    PREDICTED_DELTA: 'std_msgs/msg/Float64MultiArray',
+    READY: 'std_msgs/msg/String',
+}
+
+#: what the recorder records by default (the readiness topic is not part of a run)
+RECORDED: tuple[str, ...] = (
+    ODOM, CMD_SURGE, CMD_RUDDER, CMD_STAMPED, MU, MU_STAMPED, DELTA, CROSS_TRACK,
+    GUIDANCE_STATE, PREDICTED_DELTA, MU_BOUNDS, DIAGNOSTICS, CLOCK)
+
+#: element labels of the stamped records (``layout.dim[0].label``, space-separated)
+LAYOUTS: dict[str, tuple[str, ...]] = {
+    GUIDANCE_STATE: ('stamp_s', 'delta_m', 'mu_prev_mps', 'cross_track_m'),
+    CMD_STAMPED: ('stamp_s', 'thrust_surge_n', 'thrust_rudder_nm', 'mu_applied_mps', 'delta_m'),
+    MU_STAMPED: ('stamp_s', 'mu_mps', 'low_mps', 'high_mps'),
+}
+
+#: which node publishes which topics (names of the executables)
+PUBLISHERS: dict[str, tuple[str, ...]] = {
+    'vessel_plant': (ODOM, CLOCK, DIAGNOSTICS, READY),
+    'autopilot': (CMD_SURGE, CMD_RUDDER, CMD_STAMPED, DELTA, CROSS_TRACK, GUIDANCE_STATE,
+                  DIAGNOSTICS, READY),
+    'mpc_planner': (MU, MU_STAMPED, MU_BOUNDS, PREDICTED_DELTA, DIAGNOSTICS, READY),
+}
+
+#: prefix of the per-topic publish counters in every node's diagnostics
+PUBLISHED_PREFIX = 'published.'
+
+#: two stamps (s) closer than this are the same instant (stamps are whole nanoseconds; a float
+#: of a wall-clock stamp is exact to about 0.2 us)
+STAMP_TOL_S = 1e-6
+
+
+def published_key(resolved_topic: str) -> str:
+    """The diagnostics key of the publish counter of ``resolved_topic`` (e.g. ``/odom``)."""
+    return PUBLISHED_PREFIX + resolved_topic
+
+
+def layout_label(topic: str) -> str:
+    """``layout.dim[0].label`` of a stamped record."""
+    return ' '.join(LAYOUTS[topic])
+
+
+def same_stamp(a: float, b: float) -> bool:
+    """True if two stamps (s) are the same instant."""
+    return abs(a - b) <= STAMP_TOL_S
+
+
+@dataclass(frozen=True)
+class Ready:
+    """One ``stack/ready`` announcement: who, whether ready, and (recorder) whose publishers it
+    has matched."""
+
+    node: str
+    ready: bool
+    matched: tuple[str, ...] = ()
+
+
+def format_ready(node: str, ready: bool, matched: tuple[str, ...] = ()) -> str:
+    """``"<node> ready"`` / ``"<node> waiting"``, then ``" matched: a,b,c"`` if ``matched``."""
+    text = f'{node} {"ready" if ready else "waiting"}'
+    if matched:
+        text += ' matched: ' + ','.join(sorted(matched))
+    return text
+
+
+def parse_ready(text: str) -> Ready | None:
+    """Inverse of :func:`format_ready` (None for a string of another shape)."""
+    head, _, tail = text.partition(' matched: ')
+    parts = head.split()
+    if len(parts) != 2 or parts[1] not in ('ready', 'waiting'):
+        return None
+    matched = tuple(n for n in tail.split(',') if n) if tail else ()
+    return Ready(parts[0], parts[1] == 'ready', matched)
