@@ -37,6 +37,12 @@
       x0: 0.0          # m
       y0: 0.0          # m
       course: 0.0      # rad, CCW from odom +x
+    lockstep:          # scripts/run_stack.sh turns it on (its default mode); README, "Two modes"
+      enabled: false
+      mu_period: 1.0   # s, = mpc.sample_time of the planner
+      with_planner: true
+      timeout: 10.0    # wall s the plant waits for a node
+      on_timeout: stop # or free_run
 
 vessel_plant:
   ros__parameters:

@@ -3,10 +3,14 @@
 # if installed, the MCAP recorder, each its own process, all from config/guidance.yaml.
 #
 #   scripts/run_stack.sh [--duration SIM_SECONDS] [--rtf FACTOR] [--out DIR] [--no-record]
+#                        [--on-timeout stop|free_run]
 #
 #   --duration S   simulated seconds to run (default 100, the paper's experiment)
-#   --rtf F        real-time factor: the plant publishes /clock F times faster than real time and
-#                  the other nodes use use_sim_time (default 10; 1 runs in real time)
+#   (default)      lockstep: simulated time advances only when every node has answered the
+#                  current step; a run equals its headless twin and repeats to the byte
+#   --rtf F        free-running instead: the plant publishes /clock F times faster than real
+#                  time (1 = real time); the planner's deadline then depends on the machine
+#   --on-timeout   lockstep: what happens when a node stops answering (default stop)
 #   --out DIR      output directory (default runs/<UTC timestamp>): logs/<node>.log, bag/, report/
 #   --no-record    do not start the recorder
 #
@@ -20,23 +24,29 @@
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 duration=100
-rtf=10
+rtf=""
 out=""
 record=1
+on_timeout=stop
 while [ $# -gt 0 ]; do
   case "$1" in
     --duration) duration="$2"; shift 2 ;;
     --rtf) rtf="$2"; shift 2 ;;
     --out) out="$2"; shift 2 ;;
     --no-record) record=0; shift ;;
-    -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
+    --on-timeout) on_timeout="$2"; shift 2 ;;
+    -h|--help) sed -n '2,22p' "$0"; exit 0 ;;
     *) echo "run_stack.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
 done
 is_number() { [[ "$1" =~ ^[0-9]+([.][0-9]+)?$ ]]; }
 is_number "$duration" || { echo "run_stack.sh: --duration must be a positive number" >&2; exit 2; }
+lockstep=1
+[ -n "$rtf" ] && lockstep=0
+[ -z "$rtf" ] && rtf=1
 is_number "$rtf" || { echo "run_stack.sh: --rtf must be a positive number" >&2; exit 2; }
 awk "BEGIN{exit !($rtf > 0 && $duration > 0)}" || { echo "run_stack.sh: --rtf and --duration must be > 0" >&2; exit 2; }
+case "$on_timeout" in stop|free_run) ;; *) echo "run_stack.sh: --on-timeout must be stop or free_run" >&2; exit 2 ;; esac
 # floats for ROS parameters ("10" would be an integer parameter)
 rtf_f=$(awk "BEGIN{printf \"%.6f\", $rtf}")
 
@@ -84,14 +94,26 @@ if [ "$record" = 1 ] && have_exe mcap_recorder; then wait_nodes="mcap_recorder,$
 overlay="$out/run_params.yaml"
 {
   echo "# written by scripts/run_stack.sh, applied on top of $config"
+  if [ "$lockstep" = 1 ]; then
+    echo "/**:"
+    echo "  ros__parameters:"
+    echo "    lockstep:"
+    echo "      enabled: true"
+    echo "      on_timeout: $on_timeout"
+  fi
   echo "vessel_plant:"
   echo "  ros__parameters:"
   echo "    publish_clock: true"
   echo "    real_time_factor: $rtf_f"
-  echo "    wait_for_nodes: \"$wait_nodes\""
+  if [ "$lockstep" = 1 ]; then
+    echo "    wait_for_ready: \"$wait_nodes\""
+  else
+    echo "    wait_for_nodes: \"$wait_nodes\""
+  fi
   echo "    duration: $(awk "BEGIN{printf \"%.6f\", $duration}")"
 } >"$overlay"
 plant_args=(--params-file "$overlay")
+sim_args+=(--params-file "$overlay")
 
 pids=()
 names=()
@@ -144,8 +166,13 @@ start mpc_planner "${sim_args[@]}"
 
 # run until the plant has simulated --duration seconds (it exits then), a node exits early, or
 # Ctrl-C; bounded by 3 x the expected wall time + 60 s
-wall=$(awk "BEGIN{printf \"%.1f\", $duration / $rtf}")
-echo "[run_stack] running ${duration} s of simulated time at x${rtf} (about ${wall} s of wall time); Ctrl-C stops"
+if [ "$lockstep" = 1 ]; then
+  wall=$(awk "BEGIN{printf \"%.1f\", $duration / 8}")  # lockstep runs at about x12 here
+  echo "[run_stack] running ${duration} s of simulated time in lockstep (every node answers every step); Ctrl-C stops"
+else
+  wall=$(awk "BEGIN{printf \"%.1f\", $duration / $rtf}")
+  echo "[run_stack] running ${duration} s of simulated time free-running at x${rtf} (about ${wall} s of wall time); Ctrl-C stops"
+fi
 end=$(awk "BEGIN{printf \"%d\", $(date +%s) + 3 * $wall + 60}")
 plant_pid=${pids[$((${#pids[@]}-3))]}
 while [ "$(date +%s)" -lt "$end" ]; do

@@ -129,3 +129,35 @@ class EnuPath:
         ``(x0_ned, y0_ned) = (y0, x0)``, ``course_ned = pi/2 - course``."""
         x, y = enu_to_ned_position(self.x0, self.y0)
         return StraightPath(x0=x, y0=y, course=yaw_enu_to_psi_ned(self.course))
+
+
+@dataclass(frozen=True)
+class OdometryFields:
+    """The fields of a ``nav_msgs/Odometry`` the stack fills: pose in ENU ``odom``, twist in FLU
+    ``base_link`` (m, unit quaternion, m/s, rad/s)."""
+
+    x: float
+    y: float
+    qx: float
+    qy: float
+    qz: float
+    qw: float
+    u: float
+    v: float
+    r: float
+
+    def to_ned(self) -> NedState:
+        """What a receiving node makes of these fields (:func:`enu_odometry_to_ned`)."""
+        return enu_odometry_to_ned(self.x, self.y, self.qx, self.qy, self.qz, self.qw,
+                                   self.u, self.v, self.r)
+
+
+def odometry_fields(state_ned: object) -> OdometryFields:
+    """The odometry fields of a NED/FRD plant state ``[x, y, psi, u, v, r]`` (what the plant
+    publishes; the headless twin passes its state through this and :meth:`OdometryFields.to_ned`
+    as the wire does)."""
+    x, y, psi, u, v, r = (float(c) for c in state_ned)  # type: ignore[attr-defined]
+    xe, ye = ned_to_enu_position(x, y)
+    q = yaw_to_quaternion(psi_ned_to_yaw_enu(psi))
+    uf, vf, rf = frd_to_flu_velocity(u, v, r)
+    return OdometryFields(xe, ye, q[0], q[1], q[2], q[3], uf, vf, rf)

@@ -163,6 +163,8 @@ class MpcResult:
     max_violation: float = 0.0  # of the returned sequence, in the solver's own constraints
     deadline_hit: bool = False
     message: str = ''
+    rejected: bool = False  # the mu failed the final check_mu and was replaced by 0
+    error: str = ''  # the solver raised this (the tick fell back to 0)
 
 
 @dataclass
@@ -305,10 +307,11 @@ class LosMpc:
 
     def solve(self, state: MpcState, budget_s: float | None = None,
               clock: Callable[[], float] = time.perf_counter,
-              iteration_hook: Callable[[int], None] | None = None) -> MpcResult:
-        """Solve (23) from ``state``; return within ``budget_s`` seconds of ``clock`` (None: no
-        limit, deterministic). ``iteration_hook(k)`` runs before iteration k (tests inject
-        slowness through it)."""
+              iteration_hook: Callable[[int], None] | None = None,
+              should_stop: Callable[[], bool] | None = None) -> MpcResult:
+        """Solve (23) from ``state``; stop iterating once ``budget_s`` seconds of ``clock`` have
+        passed or ``should_stop()`` is true (both checked between iterations; neither: no limit,
+        deterministic). ``iteration_hook(k)`` runs before iteration k."""
         t0 = clock()
         p = self.params
         n = p.horizon
@@ -338,7 +341,8 @@ class LosMpc:
                     self._incumbent = (float(e.w[0]), e.cost)
 
         def out_of_time() -> bool:
-            return budget_s is not None and clock() - t0 >= budget_s
+            return ((budget_s is not None and clock() - t0 >= budget_s)
+                    or (should_stop is not None and should_stop()))
 
         e = self._evaluate(w0, par, True)
         consider(e)

@@ -1,12 +1,20 @@
-"""Deterministic headless closed-loop simulation: plant + autopilot + (MPC or constant Delta).
+"""Deterministic headless closed loop: the core's Plant, GuidanceController and anytime MPC.
+
+:func:`simulate` composes exactly the objects the nodes wrap (:class:`~.plant.Plant` for
+``vessel_plant``, :class:`~.controller.GuidanceController` for ``autopilot``,
+:class:`~.planner.Planner` and :class:`~.planner.AnytimeMpc` for ``mpc_planner``) under a
+simulated clock. Per control instant ``t_k`` (as in the stack): odometry of the plant state,
+Delta advanced to ``t_k``, at each MPC sample the planner's solve from that odometry and the
+guidance snapshot, the commands, then the plant integrates one control period with them held.
 
 The paper's settings by default (Section 5): y(0) = 4 m, psi = 0, u = u_d, v = r = 0, 100 s,
-Euler with 0.005-s steps for the plant and the control law, MPC at T_s = 1 s with H_p = 13.
-Every setting can be overridden; the plant may use other vessel parameters than the autopilot
-and the MPC (model mismatch), and an ocean current.
+Euler with 0.005-s steps, control at every step (200 Hz), MPC at T_s = 1 s with H_p = 13.
+:meth:`SimConfig.stack_twin` is the headless twin of the DDS stack instead: commands held for
+the autopilot's period (50 Hz), odometry through the wire's ENU/FLU fields and back, the
+stack's times to the nanosecond (:mod:`.timebase`); a lockstep run over DDS equals it.
 
-Time is simulated (``t = k dt``); the MPC runs without a wall-clock budget unless one is given,
-so a run is reproducible to the bit on one machine.
+Time is simulated; the MPC runs without a wall-clock budget unless one is given, so a run is
+reproducible to the bit on one machine.
 """
 
 from __future__ import annotations
@@ -19,12 +27,17 @@ from typing import Callable
 import numpy as np
 
 from ..errors import ParameterError
-from .guidance import Autopilot, GuidanceParams, StraightPath
-from .integrators import LIST_STEPPERS, STEPPERS
+from . import timebase
+from .controller import ControllerSettings, GuidanceController
+from .frames import NedState, odometry_fields
+from .guidance import GuidanceParams, StraightPath
+from .integrators import STEPPERS
 from .metrics import run_metrics
-from .model import VesselModel, VesselParams, plant_rhs
-from .mpc import LosMpc, MpcParams, MpcResult, MpcState, MpcStatus
-from .stability import DeltaIntegrator, StabilityParams, StabilitySet
+from .model import VesselModel, VesselParams
+from .mpc import LosMpc, MpcParams, MpcResult, MpcStatus
+from .plant import Plant
+from .planner import AnytimeMpc, Planner
+from .stability import StabilityParams
 
 Progress = Callable[[float, float], None]
 
@@ -54,6 +67,29 @@ class SimConfig:
     stability: StabilityParams = field(default_factory=StabilityParams)
     mpc: MpcParams = field(default_factory=MpcParams)
     mpc_budget_s: float | None = None
+    #: Hz; None: every plant step (1/dt, the paper's). The autopilot's rate in the stack.
+    control_rate: float | None = None
+    #: pass the odometry through the wire's ENU/FLU fields and back, as the nodes do
+    wire_frames: bool = False
+    #: initial plant state [x, y, psi, u, v, r] (NED/FRD); None: from y0, along0, psi_rel0, ...
+    initial_ned: tuple[float, float, float, float, float, float] | None = None
+    mu_timeout: float = 2.5  # s, the autopilot's
+    odom_timeout: float = 0.5  # s, the autopilot's
+
+    @property
+    def control_period(self) -> float:
+        """The autopilot's period, s."""
+        return self.dt if self.control_rate is None else 1.0 / self.control_rate
+
+    @staticmethod
+    def stack_twin(**changes: object) -> 'SimConfig':
+        """The headless twin of ``scripts/run_stack.sh`` with config/guidance.yaml's values:
+        50-Hz control and odometry, commands held between them, the wire's frames. ``changes``
+        override fields (e.g. ``initial_ned``, ``path`` from a parameter file: see
+        :func:`los_mpc_guidance.tools.twin.twin_config`)."""
+        args: dict[str, object] = {'control_rate': 50.0, 'wire_frames': True}
+        args.update(changes)
+        return SimConfig(**args)  # type: ignore[arg-type]
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.duration) and self.duration > 0.0):
@@ -65,11 +101,19 @@ class SimConfig:
         if self.plant_integrator not in STEPPERS:
             raise ParameterError(
                 f'sim.plant_integrator = {self.plant_integrator!r} must be one of {sorted(STEPPERS)}')
+        if self.control_rate is not None:
+            if not (math.isfinite(self.control_rate) and self.control_rate > 0.0):
+                raise ParameterError(f'sim.control_rate = {self.control_rate} must be > 0')
+            n = self.control_period / self.dt
+            if abs(n - round(n)) > 1e-6 or round(n) < 1:
+                raise ParameterError(f'sim.dt = {self.dt} must divide the control period '
+                                     f'1/control_rate = {self.control_period}')
         if self.delta_mode == 'mpc':
-            n = self.mpc.sample_time / self.dt
+            n = self.mpc.sample_time / self.control_period
             if abs(n - round(n)) > 1e-6:
                 raise ParameterError(
-                    f'sim.dt = {self.dt} must divide mpc.sample_time = {self.mpc.sample_time}')
+                    f'the control period {self.control_period} must divide mpc.sample_time = '
+                    f'{self.mpc.sample_time}')
         if not (math.isfinite(self.delta0) and self.delta0 > 0.0):
             raise ParameterError(f'sim.delta0 = {self.delta0} must be > 0 (LOS needs Delta > 0)')
 
@@ -116,71 +160,68 @@ def simulate(config: SimConfig | None = None, progress: Progress | None = None,
     cfg = config if config is not None else SimConfig()
     wall0 = time.perf_counter()
     nominal = VesselModel(cfg.vessel)
-    plant = nominal if cfg.plant_vessel is None else VesselModel(cfg.plant_vessel)
-    autopilot = Autopilot(nominal, cfg.guidance)
-    step = LIST_STEPPERS[cfg.plant_integrator]
+    plant_model = nominal if cfg.plant_vessel is None else VesselModel(cfg.plant_vessel)
     use_mpc = cfg.delta_mode == 'mpc'
-    stability: StabilitySet | None = None
-    integ: DeltaIntegrator | None = None
+    anytime: AnytimeMpc | None = None
+    planner: Planner | None = None
     if use_mpc:
         if mpc is None:
             mpc = LosMpc(nominal, cfg.guidance, cfg.stability, cfg.mpc)
         else:
             mpc.reset()
-        stability = mpc.stability
-        integ = DeltaIntegrator(stability, cfg.delta0, clamp=cfg.clamp_per_step)
-    n_steps = int(round(cfg.duration / cfg.dt))
-    per_sample = int(round(cfg.mpc.sample_time / cfg.dt)) if use_mpc else 0
-    path = cfg.path
-    # initial pose from the path-frame start
-    c, s = math.cos(path.course), math.sin(path.course)
-    x0 = path.x0 + cfg.along0 * c - cfg.y0 * s
-    y0 = path.y0 + cfg.along0 * s + cfg.y0 * c
-    u0 = cfg.guidance.u_d if cfg.u0 is None else cfg.u0
-    state = [float(x0), float(y0), path.course + cfg.psi_rel0, float(u0), cfg.v0, cfg.r0]
-    current = cfg.current_ned
+        anytime = AnytimeMpc(mpc)
+        planner = Planner(mpc.stability, cfg.path, cfg.mpc.sample_time, cfg.mpc.horizon)
+    h = cfg.control_period
+    ctl = GuidanceController(
+        nominal, cfg.guidance, mpc.stability if mpc is not None else None, cfg.path, cfg.delta0,
+        ControllerSettings(period=h, clamp_per_step=cfg.clamp_per_step,
+                           mu_timeout=cfg.mu_timeout, odom_timeout=cfg.odom_timeout))
+    plant = Plant(plant_model, _initial_state(cfg), cfg.dt, cfg.plant_integrator,
+                  cfg.current_ned)
+    steps_per_control = plant.steps_in(h)
+    tick_ns = timebase.period_ns(1.0 / h)
+    n_ticks = int(round(cfg.duration / h))
+    per_sample = int(round(cfg.mpc.sample_time / h)) if use_mpc else 0
 
-    rec = np.empty((n_steps + 1, 12))
+    rec = np.empty((n_ticks + 1, 12))
     samples: list[tuple[float, float, float, float]] = []
     statuses: list[str] = []
     solve_ms: list[float] = []
     results: list[MpcResult] = []
     viol_samples = 0
-    mu_cmd = 0.0
-    mu_applied = 0.0
-    delta = cfg.delta0
-    t_u = t_r = 0.0
     next_progress = 0.0
-
-    for k in range(n_steps + 1):
-        t = k * cfg.dt
-        _, e = path.errors(state[0], state[1])
-        psi_rel = path.relative_heading(state[2])
-        if use_mpc:
-            assert mpc is not None and integ is not None and stability is not None
-            delta = integ.delta
-            if k % per_sample == 0 and k < n_steps:
-                res = mpc.solve(MpcState(e, psi_rel, state[3], state[4], state[5], delta,
-                                         mu_applied), budget_s=cfg.mpc_budget_s)
-                mu_cmd = res.mu
-                l1, l2 = stability.lambdas(e, delta)
-                samples.append((t, mu_cmd, l1, l2))
-                statuses.append(res.status.value)
-                solve_ms.append(res.solve_time_s * 1e3)
-                results.append(res)
-                if not stability.check_mu(e, delta, mu_cmd, cfg.mpc.sample_time):
-                    viol_samples += 1
-            if k < n_steps:
-                mu_applied = integ.step(mu_cmd, e, cfg.dt)
-        out = autopilot.compute(e, psi_rel, state[3], state[4], state[5], delta,
-                                mu_applied if use_mpc else 0.0, path.course)
-        t_u, t_r = out.thrust_u, out.thrust_r
-        rec[k] = (t, state[0], state[1], state[2], state[3], state[4], state[5], e, delta,
-                  mu_applied if use_mpc else 0.0, t_u, t_r)
-        if k == n_steps:
+    for k in range(n_ticks + 1):
+        t = timebase.ns_seconds(k * tick_ns)
+        xv = plant.state
+        st = odometry_fields(xv).to_ned() if cfg.wire_frames else NedState(*(float(c) for c in xv))
+        ctl.on_odometry(st, t)
+        snap = ctl.advance(t)
+        if use_mpc and k % per_sample == 0 and k < n_ticks:
+            assert planner is not None and anytime is not None and mpc is not None
+            req = planner.request(t, ctl.odometry, snap)
+            if isinstance(req, MpcResult):
+                res = req
+                l1 = l2 = math.nan
+            else:
+                got = anytime.solve(req, budget_s=cfg.mpc_budget_s)
+                assert got is not None  # nothing cuts a headless solve
+                res = got
+                l1, l2 = req.bounds.lambda1, req.bounds.lambda2
+            ctl.on_mu(res.mu, t)
+            samples.append((t, res.mu, l1, l2))
+            statuses.append(res.status.value)
+            solve_ms.append(res.solve_time_s * 1e3)
+            results.append(res)
+            assert snap is not None
+            if not mpc.stability.check_mu(snap.cross_track, snap.delta, res.mu,
+                                          cfg.mpc.sample_time):
+                viol_samples += 1
+        out = ctl.control(t)
+        rec[k] = (t, xv[0], xv[1], xv[2], xv[3], xv[4], xv[5], out.cross_track, out.delta,
+                  out.mu_applied, out.thrust_u, out.thrust_r)
+        if k == n_ticks:
             break
-        thrust = (t_u, t_r)
-        state = step(lambda xv: plant_rhs(plant, xv, thrust, current), state, cfg.dt)
+        plant.advance_steps(steps_per_control, (out.thrust_u, out.thrust_r))
         if progress is not None and t >= next_progress:
             progress(t, cfg.duration)
             next_progress += 1.0
@@ -195,8 +236,19 @@ def simulate(config: SimConfig | None = None, progress: Progress | None = None,
         sample_lambda1=smp[:, 2], sample_lambda2=smp[:, 3], sample_status=statuses,
         solve_ms=np.array(solve_ms),
         violations_at_samples=viol_samples if use_mpc else None,
-        violations_at_steps=integ.violations if integ is not None else None,
+        violations_at_steps=ctl.violations_at_steps if use_mpc else None,
         wall_time_s=time.perf_counter() - wall0, mpc_results=results)
+
+
+def _initial_state(cfg: SimConfig) -> list[float]:
+    """``[x, y, psi, u, v, r]`` NED/FRD: ``initial_ned``, or the path-frame start."""
+    if cfg.initial_ned is not None:
+        return [float(c) for c in cfg.initial_ned]
+    path = cfg.path
+    c, s = math.cos(path.course), math.sin(path.course)
+    u0 = cfg.guidance.u_d if cfg.u0 is None else cfg.u0
+    return [path.x0 + cfg.along0 * c - cfg.y0 * s, path.y0 + cfg.along0 * s + cfg.y0 * c,
+            path.course + cfg.psi_rel0, float(u0), cfg.v0, cfg.r0]
 
 
 def status_counts(result: SimResult) -> dict[str, int]:

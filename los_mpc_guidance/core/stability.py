@@ -239,12 +239,23 @@ class DeltaIntegrator:
         self.steps = 0
         self.violations = 0
 
-    def step(self, mu_cmd: float, y: float, dt: float) -> float:
-        """Advance Delta by ``dt`` with the commanded mu; returns the mu applied."""
+    def choose(self, mu_cmd: float, y: float, dt: float) -> float:
+        """The mu to apply over the next ``dt`` from (y, Delta): ``mu_cmd`` clamped to the
+        admissible interval (``clamp``) or as commanded (paper-faithful); counts the step and
+        whether it violates (11)-(12). Delta does not move (see :meth:`advance`)."""
         interval = self.stability.admissible_mu(y, self.delta, dt)
         mu = interval.clamp(mu_cmd) if self.clamp else mu_cmd
         self.steps += 1
         if not interval.contains(mu):
             self.violations += 1
+        return mu
+
+    def advance(self, dt: float, mu: float) -> None:
+        """``Delta += dt mu`` (22b in continuous form)."""
         self.delta += dt * mu
+
+    def step(self, mu_cmd: float, y: float, dt: float) -> float:
+        """:meth:`choose` then :meth:`advance` by ``dt``; returns the mu applied."""
+        mu = self.choose(mu_cmd, y, dt)
+        self.advance(dt, mu)
         return mu

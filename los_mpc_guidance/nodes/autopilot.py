@@ -1,20 +1,23 @@
-"""``autopilot``: integrates Delta and applies the LOS autopilot (4)-(6) at the control rate.
+"""``autopilot``: LOS guidance (6) + the feedback-linearising autopilot (4)-(5), a thin node.
 
-Every ``1 / control_rate`` s of the node clock (honours ``use_sim_time``) it takes the newest
-good odometry (converted to NED/FRD in core/frames.py), the planner's mu (``guidance/mu``),
-integrates ``Delta_dot = mu`` with the core's :class:`DeltaIntegrator` (per-step clamp to the
-admissible interval of Theorem 1 by default; ``clamp_per_step: false`` is the paper-faithful
-mode), evaluates (4)-(5) with the core's :class:`Autopilot` and publishes ``cmd/surge`` (T_u, N)
-and ``cmd/rudder`` (T_r, N m, positive turns the bow to starboard), ``guidance/delta`` (the
-Delta after this step, m) and ``guidance/cross_track_error`` (the paper's y, m, positive to
-starboard of the path direction).
+All per-step logic is the core's :class:`~los_mpc_guidance.core.controller.GuidanceController`
+(Delta integration with the per-step clamp of Theorem 1, input freshness, clock jumps); this
+node declares its parameters, converts messages (core/frames.py), calls it and publishes:
 
-Faults: a mu older than ``mu_timeout`` is replaced by mu = 0 (Delta held: still stable by
-Theorem 1), with a throttled warning and the ``mu_timeouts`` counter. Odometry that is not
-finite, has a zero/non-unit quaternion, a stamp more than ``odom_max_age`` old or
-``odom_max_future`` ahead, or unexpected frame ids is dropped (``odom_dropped``); when the last
-good odometry is older than ``odom_timeout`` the autopilot publishes zero commands and holds
-Delta (``odom_timeouts``).
+- ``cmd/surge`` (T_u, N), ``cmd/rudder`` (T_r, N m, positive turns the bow to starboard),
+  ``guidance/delta`` (Delta after this step's mu is applied, m), ``guidance/cross_track_error``
+  (the paper's y, m, positive to starboard of the path direction), as ``Float64``;
+- the stamped records ``guidance/state`` and ``cmd/stamped`` (``contract.py``).
+
+Triggers: ``timer`` (default, free-running: a step at ``control_rate`` on the node clock),
+``odom`` (a step on each good odometry message, at its stamp) and lockstep
+(``lockstep.enabled``: like ``odom``, and at each multiple of ``lockstep.mu_period`` the step
+waits for that tick's ``guidance/mu_stamped`` before commanding; a newer odometry ends the wait).
+
+Faults (the controller's): mu older than ``mu_timeout`` -> mu = 0 (Delta held, still stable);
+odometry that is not finite, has a bad quaternion, a stamp outside [now - ``odom_max_age``,
+now + ``odom_max_future``] or unexpected frames is dropped and counted; no good odometry for
+``odom_timeout`` -> zero commands, Delta held.
 """
 
 from __future__ import annotations
@@ -26,17 +29,20 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Float64MultiArray
 
-from ..core.frames import EnuPath, NedState
-from ..core.guidance import Autopilot, GuidanceParams, StraightPath
+from .. import contract as c
+from ..core.controller import ControllerSettings, ControlOutput, GuidanceController
+from ..core.frames import EnuPath
+from ..core.guidance import GuidanceParams, StraightPath
 from ..core.model import VesselModel, VesselParams
-from ..core.stability import DeltaIntegrator, StabilityParams, StabilitySet
+from ..core.stability import StabilityParams, StabilitySet
 from ..errors import InputError, ParameterError
-from .common import (LATEST_QOS, OK, PUB_QOS, RELIABLE_QOS, WARN, OdomCheck, diagnostic_array,
-                     now_seconds, odometry_state, run_node)
-from .params import (GUIDANCE, PATH, STABILITY, VESSEL, Group, Meta, NodeParameters,
-                     check_theorem1, finite_positive)
+from .common import (LATEST_QOS, LOCKSTEP_QOS, OK, RELIABLE_QOS, WARN, OdomCheck, Outputs,
+                     Readiness, diagnostic_array, now_seconds, odometry_state, run_node,
+                     stamped_record)
+from .params import (GUIDANCE, LOCKSTEP, PATH, STABILITY, VESSEL, Group, LockstepParams, Meta,
+                     NodeParameters, check_theorem1, finite_positive)
 
 NODE_NAME = 'autopilot'
 
@@ -98,18 +104,25 @@ class AutopilotConfig:
     stability: StabilityParams
     path: EnuPath
     settings: AutopilotSettings
+    lockstep: LockstepParams
     stability_set: StabilitySet
 
     @property
     def path_ned(self) -> StraightPath:
         return self.path.to_ned()
 
+    def controller_settings(self) -> ControllerSettings:
+        s, ls = self.settings, self.lockstep
+        return ControllerSettings(period=1.0 / s.control_rate, clamp_per_step=s.clamp_per_step,
+                                  mu_timeout=s.mu_timeout, odom_timeout=s.odom_timeout,
+                                  mu_period=ls.mu_period if ls.enabled else None)
+
 
 def _build(get: Any) -> AutopilotConfig:
     vessel, guidance, stability = get(VESSEL), get(GUIDANCE), get(STABILITY)
     settings = get(AUTOPILOT)
     sset = check_theorem1(vessel, guidance, stability)
-    return AutopilotConfig(vessel, guidance, stability, get(PATH), settings, sset)
+    return AutopilotConfig(vessel, guidance, stability, get(PATH), settings, get(LOCKSTEP), sset)
 
 
 class AutopilotNode(Node):
@@ -117,55 +130,56 @@ class AutopilotNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        self._params = NodeParameters(self, [VESSEL, GUIDANCE, STABILITY, PATH, AUTOPILOT],
-                                      _build, live_check=self._live_check)
-        cfg = self._params.config
+        self._params = NodeParameters(self, [VESSEL, GUIDANCE, STABILITY, PATH, AUTOPILOT,
+                                             LOCKSTEP], _build, live_check=self._live_check)
+        cfg = self._cfg = self._params.config
         st = cfg.stability
         if not cfg.stability_set.delta_in_bounds(cfg.settings.delta0, 0.0):  # start-up only
             raise ParameterError(
                 f'delta0 = {cfg.settings.delta0} must lie in [stability.delta1, '
                 f'stability.delta2] = [{st.delta1}, {st.delta2}] (11)')
-        self._apply(cfg)
         self._generation = 0
-        self._integ = DeltaIntegrator(cfg.stability_set, cfg.settings.delta0,
-                                      clamp=cfg.settings.clamp_per_step)
-        self._odom: tuple[NedState, float] | None = None
-        self._mu: tuple[float, float] | None = None  # (mu, receipt time on the node clock)
-        self._t_start: float | None = None
-        self._last_tick: float | None = None
-        self._mu_stale = False
-        self._odom_stale = True
-        self.mu_applied = 0.0
-        self.mu_cmd = 0.0
-        self.clamped_steps = 0
-        self.mu_timeouts = 0
-        self.mu_dropped = 0
+        self._ctl = GuidanceController(VesselModel(cfg.vessel), cfg.guidance, cfg.stability_set,
+                                       cfg.path_ned, cfg.settings.delta0,
+                                       cfg.controller_settings())
+        self._check = self._odom_check(cfg)
+        self._lockstep = cfg.lockstep.enabled
+        self._trigger = 'odom' if self._lockstep else cfg.settings.trigger
+        self._pending: float | None = None  # lockstep: the stamp whose mu is awaited
         self.odom_dropped = 0
-        self.odom_timeouts = 0
-        self.ticks = 0
         self._last_drop_reason = ''
         self._last_diag = -math.inf
 
-        self._pub_surge = self.create_publisher(Float64, 'cmd/surge', PUB_QOS)
-        self._pub_rudder = self.create_publisher(Float64, 'cmd/rudder', PUB_QOS)
-        self._pub_delta = self.create_publisher(Float64, 'guidance/delta', PUB_QOS)
-        self._pub_y = self.create_publisher(Float64, 'guidance/cross_track_error', PUB_QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', PUB_QOS)
-        self.create_subscription(Odometry, 'odom', self._on_odom, LATEST_QOS)
-        self.create_subscription(Float64, 'guidance/mu', self._on_mu, RELIABLE_QOS)
+        self.out = Outputs(self)
+        for topic, typ in ((c.CMD_SURGE, Float64), (c.CMD_RUDDER, Float64),
+                           (c.CMD_STAMPED, Float64MultiArray), (c.DELTA, Float64),
+                           (c.CROSS_TRACK, Float64), (c.GUIDANCE_STATE, Float64MultiArray),
+                           (c.DIAGNOSTICS, DiagnosticArray)):
+            self.out.add(topic, typ)
+        odom_sub = self.create_subscription(Odometry, c.ODOM, self._on_odom,
+                                            LOCKSTEP_QOS if self._lockstep else LATEST_QOS)
+        if self._lockstep:
+            mu_sub = self.create_subscription(Float64MultiArray, c.MU_STAMPED,
+                                              self._on_mu_stamped, LOCKSTEP_QOS)
+            self.ready = Readiness(self, [odom_sub] + ([mu_sub] if cfg.lockstep.with_planner
+                                                       else []),
+                                   [self.out.publisher(c.CMD_STAMPED)]
+                                   + ([self.out.publisher(c.GUIDANCE_STATE)]
+                                      if cfg.lockstep.with_planner else []))
+        else:
+            self.create_subscription(Float64, c.MU, self._on_mu, RELIABLE_QOS)
+            self.ready = Readiness(self, [odom_sub], [self.out.publisher(c.CMD_SURGE)])
         self._period = 1.0 / cfg.settings.control_rate
         self._timer = self.create_timer(self._period, self._on_timer)
 
-    # --- parameters ------------------------------------------------------------------------
-    def _apply(self, cfg: AutopilotConfig) -> None:
-        self._cfg = cfg
-        self._path = cfg.path_ned
-        self._autopilot = Autopilot(VesselModel(cfg.vessel), cfg.guidance)
+    @staticmethod
+    def _odom_check(cfg: AutopilotConfig) -> OdomCheck:
         s = cfg.settings
-        self._check = OdomCheck(s.frame_id, s.child_frame_id, s.odom_max_age, s.odom_max_future)
+        return OdomCheck(s.frame_id, s.child_frame_id, s.odom_max_age, s.odom_max_future)
 
+    # --- parameters ------------------------------------------------------------------------
     def _live_check(self, cfg: AutopilotConfig) -> None:
-        delta = self._integ.delta
+        delta = self._ctl.delta
         if not cfg.stability_set.delta_in_bounds(delta, 0.0):
             raise ParameterError(
                 f'the current Delta = {delta:.4f} m would lie outside the new [stability.delta1, '
@@ -175,147 +189,133 @@ class AutopilotNode(Node):
         if self._params.generation == self._generation:
             return
         self._generation = self._params.generation
-        cfg = self._params.config
-        self._apply(cfg)
-        old = self._integ
-        self._integ = DeltaIntegrator(cfg.stability_set, old.delta,
-                                      clamp=cfg.settings.clamp_per_step)
-        self._integ.steps, self._integ.violations = old.steps, old.violations
+        cfg = self._cfg = self._params.config
+        self._ctl.reconfigure(VesselModel(cfg.vessel), cfg.guidance, cfg.stability_set,
+                              cfg.path_ned, cfg.controller_settings())
+        self._check = self._odom_check(cfg)
 
     # --- inputs ----------------------------------------------------------------------------
     def _on_odom(self, msg: Odometry) -> None:
         try:
-            self._odom = odometry_state(msg, now_seconds(self), self._check)
+            state, stamp = odometry_state(msg, now_seconds(self), self._check)
         except InputError as err:
             self.odom_dropped += 1
             self._last_drop_reason = str(err)
             self.get_logger().warning(f'dropped odometry: {err}', throttle_duration_sec=2.0)
             return
-        if self._cfg.settings.trigger == 'odom':
-            self._step(self._odom[1])  # the measurement's own stamp is the control instant
+        self._ctl.on_odometry(state, stamp)
+        if self._trigger == 'odom':
+            if self._pending is not None and not c.same_stamp(self._pending, stamp):
+                self._pending = None  # a newer odometry ends the wait for an older step's mu
+            self._run(stamp)  # the measurement's own stamp is the control instant
 
     def _on_timer(self) -> None:
-        if self._cfg.settings.trigger == 'odom':
-            odom = self._odom
+        if self._trigger == 'odom':
+            odom = self._ctl.odometry
             if odom is not None and now_seconds(self) - odom[1] <= self._cfg.settings.odom_timeout:
                 return  # odometry drives the control; the timer only watches for it going stale
-        self._step(now_seconds(self))
+            if self._lockstep and odom is not None:
+                return  # lockstep: the plant holds time until this node answers
+        self._run(now_seconds(self))
 
     def _on_mu(self, msg: Float64) -> None:
-        if not math.isfinite(msg.data):
-            self.mu_dropped += 1
-            self.get_logger().warning(f'dropped a non-finite mu ({msg.data})',
-                                      throttle_duration_sec=2.0)
+        try:
+            self._ctl.on_mu(msg.data, now_seconds(self))
+        except InputError as err:
+            self.get_logger().warning(f'dropped mu: {err}', throttle_duration_sec=2.0)
+
+    def _on_mu_stamped(self, msg: Float64MultiArray) -> None:
+        if len(msg.data) < 2:
+            self._ctl.status.mu_dropped += 1
             return
-        self._mu = (float(msg.data), now_seconds(self))
+        stamp, mu = float(msg.data[0]), float(msg.data[1])
+        try:
+            self._ctl.on_mu(mu, stamp)
+        except InputError as err:
+            self.get_logger().warning(f'dropped mu: {err}', throttle_duration_sec=2.0)
+            return
+        if self._pending is not None and c.same_stamp(self._pending, stamp):
+            self._pending = None
+            self._command(stamp)
 
     # --- control ---------------------------------------------------------------------------
     @property
     def delta(self) -> float:
-        return self._integ.delta
+        return self._ctl.delta
 
     @property
     def violations_at_steps(self) -> int:
-        return self._integ.violations
+        return self._ctl.violations_at_steps
 
-    def _step(self, now: float) -> None:
-        """One control step at node time ``now``: Delta integration, (4)-(6), commands."""
-        if self._last_tick is None:
-            self._last_tick = self._t_start = now
-            dt = self._period
-        else:
-            dt = now - self._last_tick
-            if dt <= 0.0:  # the clock did not advance (or jumped back): nothing to integrate
-                if dt < 0.0:  # a new time base (e.g. the /clock source restarted): inputs
-                    # received "in the future" of it are forgotten, Delta is kept
-                    self.get_logger().warning(
-                        f'the clock jumped back by {-dt:.3f} s: forgetting odometry and mu')
-                    self._last_tick = self._t_start = now
-                    self._odom = None
-                    self._mu = None
-                return
-            self._last_tick = now
-            dt = min(dt, 5.0 * self._period)
+    @property
+    def ticks(self) -> int:
+        return self._ctl.status.ticks
+
+    @property
+    def odom_timeouts(self) -> int:
+        return self._ctl.status.odom_timeouts
+
+    def _run(self, now: float) -> None:
+        """One control instant at ``now``: Delta to ``now``, the state record, the commands
+        (or, in lockstep at a planner instant, the wait for its mu)."""
         self._maybe_reconfigure()
-        self.ticks += 1
-        s = self._cfg.settings
-        odom = self._odom
-        if odom is None or now - odom[1] > s.odom_timeout:
-            if not self._odom_stale:
-                self.odom_timeouts += 1
-            self._odom_stale = True
-            if self.ticks > 1:
-                self.get_logger().warning(
-                    f'no good odometry for more than odom_timeout = {s.odom_timeout} s: zero '
-                    'commands, Delta held', throttle_duration_sec=2.0)
-            self._publish(0.0, 0.0, math.nan)
-            self._maybe_diagnostics(now)
+        snap = self._ctl.advance(now)
+        self._log_events()
+        if snap is None:
             return
-        self._odom_stale = False
-        state = odom[0]
-        mu_cmd = self._current_mu(now, s.mu_timeout)
-        along, y = self._path.errors(state.x, state.y)
-        del along
-        psi_rel = self._path.relative_heading(state.psi)
-        delta = self._integ.delta
-        mu = self._integ.step(mu_cmd, y, dt)
-        if abs(mu - mu_cmd) > 1e-12:
-            self.clamped_steps += 1
-        self.mu_cmd, self.mu_applied = mu_cmd, mu
-        out = self._autopilot.compute(y, psi_rel, state.u, state.v, state.r, delta, mu,
-                                      self._path.course)
-        if not (math.isfinite(out.thrust_u) and math.isfinite(out.thrust_r)):
-            self.get_logger().error('the control law gave a non-finite command: publishing 0',
-                                    throttle_duration_sec=2.0)
-            self._publish(0.0, 0.0, y)
-        else:
-            self._publish(out.thrust_u, out.thrust_r, y)
+        self.out.publish(c.GUIDANCE_STATE, stamped_record(
+            c.GUIDANCE_STATE, (snap.stamp, snap.delta, snap.mu_prev, snap.cross_track)))
+        if self._lockstep and self._cfg.lockstep.with_planner and self._ctl.mu_due(now):
+            self._pending = now
+            return
+        self._command(now)
+
+    def _command(self, now: float) -> None:
+        out = self._ctl.control(now)
+        self._log_events()
+        self._publish(out)
         self._maybe_diagnostics(now)
 
-    def _current_mu(self, now: float, timeout: float) -> float:
-        ref = self._mu[1] if self._mu is not None else self._t_start
-        assert ref is not None
-        if now - ref > timeout:
-            if not self._mu_stale:
-                self.mu_timeouts += 1
-                self.get_logger().warning(
-                    f'no mu for more than mu_timeout = {timeout} s: using mu = 0 (Delta held, '
-                    'stable by Theorem 1)')
-            else:
-                self.get_logger().warning('still no fresh mu: mu = 0', throttle_duration_sec=5.0)
-            self._mu_stale = True
-            return 0.0
-        if self._mu_stale and self._mu is not None:
-            self.get_logger().info('mu is arriving again')
-        self._mu_stale = False
-        return self._mu[0] if self._mu is not None else 0.0
+    def _publish(self, out: ControlOutput) -> None:
+        self.out.publish(c.CMD_SURGE, Float64(data=out.thrust_u))
+        self.out.publish(c.CMD_RUDDER, Float64(data=out.thrust_r))
+        delta_next = out.delta + (self._period * out.mu_applied)
+        self.out.publish(c.CMD_STAMPED, stamped_record(c.CMD_STAMPED, (
+            out.stamp, out.thrust_u, out.thrust_r, out.mu_applied, out.delta)))
+        self.out.publish(c.DELTA, Float64(data=delta_next))
+        if math.isfinite(out.cross_track):
+            self.out.publish(c.CROSS_TRACK, Float64(data=out.cross_track))
 
-    def _publish(self, t_u: float, t_r: float, y: float) -> None:
-        self._pub_surge.publish(Float64(data=t_u))
-        self._pub_rudder.publish(Float64(data=t_r))
-        self._pub_delta.publish(Float64(data=self._integ.delta))
-        if math.isfinite(y):
-            self._pub_y.publish(Float64(data=y))
+    def _log_events(self) -> None:
+        log = self.get_logger()
+        for text in self._ctl.status.take_events():
+            if 'arriving again' in text:
+                log.info(text)
+            else:
+                log.warning(text, throttle_duration_sec=2.0)
 
     def _maybe_diagnostics(self, now: float) -> None:
         if now - self._last_diag < self._cfg.settings.diagnostics_period:
             return
         self._last_diag = now
+        st = self._ctl.status
         problems = []
-        if self._odom_stale:
+        if st.odom_stale:
             problems.append('no good odometry: zero commands')
-        if self._mu_stale:
+        if st.mu_stale:
             problems.append('mu timed out: mu = 0')
         level = WARN if problems else OK
         message = '; '.join(problems) or 'running'
-        self._diag_pub.publish(diagnostic_array(self, now, level, message, [
-            ('delta', self._integ.delta), ('mu_applied', self.mu_applied),
-            ('mu_commanded', self.mu_cmd), ('clamped_steps', self.clamped_steps),
-            ('violations_at_steps', self._integ.violations), ('steps', self._integ.steps),
-            ('mu_timeouts', self.mu_timeouts), ('mu_dropped', self.mu_dropped),
-            ('odom_dropped', self.odom_dropped), ('odom_timeouts', self.odom_timeouts),
-            ('last_odom_drop', self._last_drop_reason or '-'), ('ticks', self.ticks),
-        ]))
+        values: list[tuple[str, object]] = [
+            ('delta', self._ctl.delta), ('mu_applied', st.mu_applied),
+            ('mu_commanded', st.mu_commanded), ('clamped_steps', st.clamped_steps),
+            ('violations_at_steps', self._ctl.violations_at_steps), ('steps', self._ctl.steps),
+            ('mu_timeouts', st.mu_timeouts), ('mu_dropped', st.mu_dropped),
+            ('odom_dropped', self.odom_dropped), ('odom_timeouts', st.odom_timeouts),
+            ('clock_jumps', st.clock_jumps), ('delta_clamped', st.delta_clamped),
+            ('last_odom_drop', self._last_drop_reason or '-'), ('ticks', st.ticks)]
+        values += self.out.counters()
+        self.out.publish(c.DIAGNOSTICS, diagnostic_array(self, now, level, message, values))
 
 
 def main(args: list[str] | None = None) -> int:

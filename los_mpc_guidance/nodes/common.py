@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 import sys
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -24,8 +24,11 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.clock import Clock, ClockType
 from rclpy.time import Time
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
+from .. import contract
 from ..core.frames import NedState, enu_odometry_to_ned
 from ..errors import InputError, ParameterError
 
@@ -111,6 +114,11 @@ WARN = DiagnosticStatus.WARN
 ERROR = DiagnosticStatus.ERROR
 
 
+class RunFailed(Exception):
+    """Raised from a callback when a node must end the run with an error (exit 1), e.g. the
+    lockstep plant that gave up waiting for a node; the message says why."""
+
+
 class NodeFinished(Exception):
     """Raised from a callback when a node has done its job (e.g. the plant simulated its
     ``duration``); :func:`run_node` then exits with code 0."""
@@ -133,6 +141,7 @@ def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = No
         rclpy.logging.get_logger(name).error(f'refusing to start: {err}')
         rclpy.try_shutdown()
         return EXIT_BAD_PARAMETERS
+    code = 0
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -146,7 +155,81 @@ def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = No
             raise
     except NodeFinished as done:
         node.get_logger().info(str(done))
+    except RunFailed as err:
+        node.get_logger().error(str(err))
+        code = 1
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return code
+
+
+#: subscription QoS of the lockstep handshake's inputs: reliable, every message (no drops)
+LOCKSTEP_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST,
+                          depth=100)
+#: ``stack/ready``: the latest announcement of every node reaches late joiners
+READY_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                       history=HistoryPolicy.KEEP_LAST, depth=1)
+
+
+class Outputs:
+    """A node's publishers, each counting what it sent (``published.<topic>`` in diagnostics)."""
+
+    def __init__(self, node: Node) -> None:
+        self._node = node
+        self._pubs: dict[str, Any] = {}
+        self._counts: dict[str, int] = {}
+
+    def add(self, topic: str, msg_type: type, qos: QoSProfile = PUB_QOS) -> None:
+        pub = self._node.create_publisher(msg_type, topic, qos)
+        self._pubs[topic] = pub
+        self._counts[topic] = 0
+
+    def publisher(self, topic: str) -> Any:
+        return self._pubs[topic]
+
+    def publish(self, topic: str, msg: object) -> None:
+        self._pubs[topic].publish(msg)
+        self._counts[topic] += 1
+
+    def counters(self) -> list[tuple[str, object]]:
+        """``(published.<resolved topic>, count)`` for every publisher."""
+        return [(contract.published_key(p.topic_name), self._counts[t])
+                for t, p in self._pubs.items()]
+
+
+def stamped_record(topic: str, values: Sequence[float]) -> Float64MultiArray:
+    """A stamped record of the contract (element 0 = stamp in s) with its labelled layout."""
+    msg = Float64MultiArray()
+    dim = MultiArrayDimension(label=contract.layout_label(topic), size=len(values),
+                              stride=len(values))
+    msg.layout.dim = [dim]
+    msg.data = [float(v) for v in values]
+    return msg
+
+
+class Readiness:
+    """Announces on ``stack/ready`` whether the node's handshake inputs and outputs are matched:
+    every listed subscription sees a publisher, every listed publisher a subscriber."""
+
+    def __init__(self, node: Node, subscriptions: Sequence[Any], publishers: Sequence[Any]
+                 ) -> None:
+        self._node = node
+        self._subs = list(subscriptions)
+        self._pubs = list(publishers)
+        self._pub = node.create_publisher(String, contract.READY, READY_QOS)
+        self.ready: bool | None = None
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._timer = node.create_timer(0.05, self.check, clock=steady)
+
+    def check(self) -> bool:
+        ready = (all(s.get_publisher_count() > 0 for s in self._subs)
+                 and all(p.get_subscription_count() > 0 for p in self._pubs))
+        if ready != self.ready:
+            self.ready = ready
+            self._pub.publish(String(data=contract.format_ready(self._node.get_name(), ready)))
+            if ready:
+                self._node.get_logger().info('ready: handshake inputs and outputs matched')
+        return ready

@@ -1,38 +1,28 @@
-"""``mpc_planner``: the anytime MPC of mu = Delta_dot (paper eqs. 18-23), on time, every tick.
+"""``mpc_planner``: the anytime MPC of mu = Delta_dot (paper eqs. 18-23), a thin node.
 
-A timer on the node clock (honours ``use_sim_time``) ticks every ``mpc.sample_time`` s (T_s,
-default 1 s). At each tick the planner snapshots the newest good odometry (core/frames.py), the
-autopilot's Delta (``guidance/delta``) and the mu it published last, publishes the admissible
-interval ``guidance/mu_bounds = [low, high, alpha lambda1, alpha lambda2]`` at that state, and
-hands the solve to a worker thread (never the timer's thread). ``guidance/mu`` is published as
-soon as the solve finishes or at the deadline, whichever comes first:
+Per tick the core's :class:`~los_mpc_guidance.core.planner.Planner` builds the request from the
+newest good odometry and the autopilot's ``guidance/state`` (Delta and the mu applied, stamped),
+or a ``fallback_zero`` when an input is missing or stale; the core's
+:class:`~los_mpc_guidance.core.planner.AnytimeMpc` solves it. This node publishes, per tick:
+``guidance/mu_bounds`` ``[low, high, alpha lambda1, alpha lambda2]`` at the tick's state (when the
+tick starts), then ``guidance/mu`` (m/s), ``guidance/mu_stamped`` ``[stamp, mu, low, high]``,
+``guidance/predicted_delta`` (H_p + 1 values, m) and a ``/diagnostics`` status.
 
-- the solve's mu (status ``optimal`` or ``best_feasible``) if it finished in time;
-- else the best feasible iterate of the solve under way (``LosMpc.incumbent``, status
-  ``best_feasible``);
-- else 0.0 (``fallback_zero``; always admissible while Delta is in [Delta1, Delta2]).
+Free-running (default): a timer on the node clock (``use_sim_time`` honoured) ticks every
+``mpc.sample_time``; the solve runs on a worker thread (never the timer's), and a one-shot timer
+``deadline`` s of node time after the tick is the deadline: if the solve has not returned, the
+mu published is :meth:`AnytimeMpc.cut`'s (the best feasible iterate so far, else 0) and the solve
+stops at its next iteration - one deadline mechanism. If the previous solve still runs at a tick,
+0 is published at once. Lockstep (``lockstep.enabled``): a tick on each odometry stamped at a
+multiple of ``mpc.sample_time`` once ``guidance/state`` of the same stamp is there, solved to the
+end (no deadline: the plant waits), so a run is deterministic.
 
-If the previous solve is still running at a tick, 0.0 is published at once (counted in
-``fallbacks`` and ``deadline_misses``). Every mu is checked with ``StabilitySet.check_mu`` at the
-tick's state before it leaves; one that fails is replaced by 0. ``guidance/predicted_delta``
-(H_p + 1 values, m) and a ``/diagnostics`` status follow every published mu.
-
-Deadline and wall clock: ``deadline`` is in node-clock seconds. The solve's budget is compute
-time, i.e. wall clock, so under ``use_sim_time`` it is scaled by the measured real-time factor
-(simulated seconds per wall second over the last 60 odometry messages; the tick on the first
-state waits until it is measured, and a timer tick before that uses 1):
-``wall deadline = deadline / rtf``, and the solver stops iterating at 90 % of it. Wall-clock
-reads serve only this budget, the real-time-factor estimate and the ``publish_delay_ms``
-diagnostic; the ticks and every input's age use the node clock. The MPC state's ``mu_prev`` is
-the mu this node published last (the autopilot applies it, clamped per step). A clock that
-jumps back (a restarted /clock source) makes the planner forget its inputs.
-``test.solve_delay_s`` (test only!) sleeps that many wall seconds before every SQP iteration so
-that deadline behaviour can be tested.
+Every mu passes ``check_mu`` at the tick's state before it leaves (the core's final gate).
+``test.solve_delay_s`` (test only) sleeps that many wall seconds before every SQP iteration.
 """
 
 from __future__ import annotations
 
-import collections
 import math
 import queue
 import threading
@@ -46,16 +36,19 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from std_msgs.msg import Float64, Float64MultiArray
 
+from .. import contract as c
+from ..core.controller import GuidanceSnapshot
 from ..core.frames import EnuPath, NedState
 from ..core.guidance import GuidanceParams, StraightPath
 from ..core.model import VesselModel, VesselParams
-from ..core.mpc import LosMpc, MpcParams, MpcResult, MpcState, MpcStatus
+from ..core.mpc import LosMpc, MpcParams, MpcResult, MpcStatus
+from ..core.planner import AnytimeMpc, Planner, PlannerTimeouts, PlanRequest, zero_result
 from ..core.stability import StabilityParams, StabilitySet
 from ..errors import InputError, ParameterError, SolverError
-from .common import (ERROR, LATEST_QOS, OK, PUB_QOS, WARN, OdomCheck, diagnostic_array,
-                     now_seconds, odometry_state, run_node)
-from .params import (GUIDANCE, MPC, PATH, STABILITY, VESSEL, Group, Meta, NodeParameters,
-                     check_theorem1, finite_nonneg, finite_positive)
+from .common import (ERROR, LATEST_QOS, LOCKSTEP_QOS, OK, WARN, OdomCheck, Outputs, Readiness,
+                     diagnostic_array, now_seconds, odometry_state, run_node, stamped_record)
+from .params import (GUIDANCE, LOCKSTEP, MPC, PATH, STABILITY, VESSEL, Group, LockstepParams,
+                     Meta, NodeParameters, check_theorem1, finite_nonneg, finite_positive)
 
 NODE_NAME = 'mpc_planner'
 
@@ -94,7 +87,7 @@ PLANNER = Group('', PlannerSettings, {
     'deadline': _M('mu is published at most this long after a tick, s (node clock; must be '
                    'shorter than mpc.sample_time)', 0.0, 100.0),
     'odom_timeout': _M('odometry older than this at a tick: publish mu = 0, s', 0.0, 3600.0),
-    'delta_timeout': _M('guidance/delta older than this at a tick: publish mu = 0, s',
+    'delta_timeout': _M('guidance/state (Delta) older than this at a tick: publish mu = 0, s',
                         0.0, 3600.0),
     'odom_max_age': _M('odometry stamped more than this before the node clock is dropped, s',
                        0.0, 3600.0),
@@ -121,6 +114,7 @@ class PlannerConfig:
     path: EnuPath
     settings: PlannerSettings
     test: TestSettings
+    lockstep: LockstepParams
     stability_set: StabilitySet
 
     @property
@@ -135,28 +129,24 @@ def _build(get: Any) -> PlannerConfig:
         raise ParameterError(
             f'deadline = {settings.deadline} s must be shorter than the planner period '
             f'mpc.sample_time = {mpc.sample_time} s (mu is due before the next tick)')
+    lockstep = get(LOCKSTEP)
+    if lockstep.enabled and abs(lockstep.mu_period - mpc.sample_time) > 1e-9:
+        raise ParameterError(
+            f'lockstep.mu_period = {lockstep.mu_period} s must equal mpc.sample_time = '
+            f'{mpc.sample_time} s (the autopilot and plant wait for the planner at its period)')
     return PlannerConfig(vessel, guidance, stability, mpc, get(PATH), settings, get(TEST),
-                         check_theorem1(vessel, guidance, stability))
+                         lockstep, check_theorem1(vessel, guidance, stability))
 
 
 @dataclass
 class _Job:
-    """One tick's solve: the snapshot, and who published its mu."""
+    """One tick's solve on the worker thread."""
 
-    tick: int
-    t_node: float  # node clock at the tick, s
-    t_wall: float  # time.monotonic() at the tick, s
-    state: MpcState  # the measured state (the solve starts from it; every mu is checked at it)
-    stability: StabilitySet
-    sample_time: float
-    deadline_wall: float
-    budget_wall: float
+    req: PlanRequest
+    anytime: AnytimeMpc
+    t_wall: float  # time.monotonic() at the tick
     delay_s: float
-    generation: int
-    solving: bool = False
-    published: bool = False
     done: threading.Event = field(default_factory=threading.Event)
-    result: MpcResult | None = None
 
 
 class MpcPlanner(Node):
@@ -165,55 +155,88 @@ class MpcPlanner(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._params = NodeParameters(self, [VESSEL, GUIDANCE, STABILITY, MPC, PATH, PLANNER,
-                                             TEST], _build)
-        cfg = self._params.config
-        try:
-            self._mpc = LosMpc(VesselModel(cfg.vessel), cfg.guidance, cfg.stability, cfg.mpc)
-        except SolverError as err:
-            raise ParameterError(f'mpc: {err}') from err
-        self._mpc_generation = 0
-        self._cfg = cfg
+                                             TEST, LOCKSTEP], _build)
+        cfg = self._cfg = self._params.config
+        self._generation = 0
+        self._anytime = self._build_mpc(cfg)
+        self._planner = self._build_planner(cfg)
         self._check = self._odom_check(cfg)
+        self._lockstep = cfg.lockstep.enabled
         self._lock = threading.Lock()
         self._odom: tuple[NedState, float] | None = None
-        self._delta: tuple[float, float] | None = None
-        self._rate_window: collections.deque[tuple[float, float]] = collections.deque(maxlen=60)
-        self._mu_prev = 0.0
+        self._snap: GuidanceSnapshot | None = None
         self._job: _Job | None = None
         self._last_tick_time = -math.inf
-        self.ticks = 0
+        self._last_lockstep_stamp = -math.inf
         self.deadline_misses = 0
         self.fallbacks = 0
         self.busy_ticks = 0
-        self.no_state_ticks = 0
         self.odom_dropped = 0
-        self.rejected = 0
         self.last_status = ''
         self._solve_q: queue.Queue[_Job | None] = queue.Queue()
-        self._watch_q: queue.Queue[_Job | None] = queue.Queue()
 
-        self._pub_mu = self.create_publisher(Float64, 'guidance/mu', PUB_QOS)
-        self._pub_pred = self.create_publisher(Float64MultiArray, 'guidance/predicted_delta',
-                                               PUB_QOS)
-        self._pub_bounds = self.create_publisher(Float64MultiArray, 'guidance/mu_bounds', PUB_QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', PUB_QOS)
-        self.create_subscription(Odometry, 'odom', self._on_odom, LATEST_QOS)
-        self.create_subscription(Float64, 'guidance/delta', self._on_delta, LATEST_QOS)
+        self.out = Outputs(self)
+        for topic, typ in ((c.MU, Float64), (c.MU_STAMPED, Float64MultiArray),
+                           (c.PREDICTED_DELTA, Float64MultiArray),
+                           (c.MU_BOUNDS, Float64MultiArray), (c.DIAGNOSTICS, DiagnosticArray)):
+            self.out.add(topic, typ)
+        qos = LOCKSTEP_QOS if self._lockstep else LATEST_QOS
+        odom_sub = self.create_subscription(Odometry, c.ODOM, self._on_odom, qos)
+        state_sub = self.create_subscription(Float64MultiArray, c.GUIDANCE_STATE, self._on_state,
+                                             qos)
+        self.ready = Readiness(self, [odom_sub, state_sub],
+                               [self.out.publisher(c.MU_STAMPED if self._lockstep else c.MU)])
         self._solver = threading.Thread(target=self._solver_loop, name='mpc_solver', daemon=True)
-        self._watchdog = threading.Thread(target=self._watch_loop, name='mpc_deadline',
-                                          daemon=True)
         self._solver.start()
-        self._watchdog.start()
-        self._timer = self.create_timer(cfg.mpc.sample_time, self._tick)
+        self._timer = None if self._lockstep else self.create_timer(cfg.mpc.sample_time,
+                                                                    self._tick)
+        self._deadline_timer: Any = None
         self.get_logger().info(
-            f'MPC: T_s = {cfg.mpc.sample_time} s, H_p = {cfg.mpc.horizon}, deadline '
-            f'{cfg.settings.deadline} s' + (f', TEST solve delay {cfg.test.solve_delay_s} s per '
-                                            'iteration' if cfg.test.solve_delay_s else ''))
+            f'MPC: T_s = {cfg.mpc.sample_time} s, H_p = {cfg.mpc.horizon}, '
+            + ('lockstep (solved to the end at every sample)' if self._lockstep else
+               f'deadline {cfg.settings.deadline} s')
+            + (f', TEST solve delay {cfg.test.solve_delay_s} s per iteration'
+               if cfg.test.solve_delay_s else ''))
+
+    # --- configuration -----------------------------------------------------------------------
+    @staticmethod
+    def _build_mpc(cfg: PlannerConfig) -> AnytimeMpc:
+        try:
+            return AnytimeMpc(LosMpc(VesselModel(cfg.vessel), cfg.guidance, cfg.stability,
+                                     cfg.mpc))
+        except SolverError as err:
+            raise ParameterError(f'mpc: {err}') from err
+
+    @staticmethod
+    def _build_planner(cfg: PlannerConfig) -> Planner:
+        s = cfg.settings
+        return Planner(cfg.stability_set, cfg.path_ned, cfg.mpc.sample_time, cfg.mpc.horizon,
+                       PlannerTimeouts(s.odom_timeout, s.delta_timeout))
 
     @staticmethod
     def _odom_check(cfg: PlannerConfig) -> OdomCheck:
         s = cfg.settings
         return OdomCheck(s.frame_id, s.child_frame_id, s.odom_max_age, s.odom_max_future)
+
+    def _maybe_reconfigure(self) -> None:
+        """A live parameter change: new planner and checks now; a new solver (built here, on
+        the timer's thread, between ticks) when an MPC setting changed."""
+        if self._params.generation == self._generation:
+            return
+        self._generation = self._params.generation
+        old, cfg = self._cfg, self._params.config
+        self._cfg = cfg
+        ticks = self._planner.ticks
+        self._planner = self._build_planner(cfg)
+        self._planner.ticks = ticks
+        self._check = self._odom_check(cfg)
+        if (old.mpc, old.vessel, old.guidance, old.stability) != (cfg.mpc, cfg.vessel,
+                                                                  cfg.guidance, cfg.stability):
+            self._anytime = self._build_mpc(cfg)
+
+    @property
+    def ticks(self) -> int:
+        return self._planner.ticks
 
     # --- inputs ----------------------------------------------------------------------------
     def _on_odom(self, msg: Odometry) -> None:
@@ -223,202 +246,157 @@ class MpcPlanner(Node):
             self.odom_dropped += 1
             self.get_logger().warning(f'dropped odometry: {err}', throttle_duration_sec=2.0)
             return
-        w = self._rate_window
-        if w and self._odom[1] <= w[-1][0]:  # time stood still (a held start) or went back
-            w.clear()
-        w.append((self._odom[1], time.monotonic()))
-        self._maybe_first_tick()
+        self._after_input()
 
-    def _on_delta(self, msg: Float64) -> None:
-        if math.isfinite(msg.data):
-            self._delta = (float(msg.data), now_seconds(self))
-            self._maybe_first_tick()
+    def _on_state(self, msg: Float64MultiArray) -> None:
+        d = msg.data
+        if len(d) < 4 or not all(math.isfinite(v) for v in d[:3]):
+            return
+        self._snap = GuidanceSnapshot(float(d[0]), float(d[1]), float(d[2]), float(d[3]))
+        self._after_input()
 
-    def _maybe_first_tick(self) -> None:
-        if (self.ticks == 0 and self._cfg.settings.tick_on_first_state
-                and self._odom is not None and self._delta is not None
-                and self.real_time_factor() is not None):
+    def _after_input(self) -> None:
+        if self._lockstep:
+            self._maybe_lockstep_tick()
+        elif (self.ticks == 0 and self._cfg.settings.tick_on_first_state
+              and self._odom is not None and self._snap is not None):
             self._tick()
 
-    def real_time_factor(self) -> float | None:
-        """Simulated seconds per wall second over the recent odometry (at least 0.06 s of
-        simulated time, else None: unknown); 1 without ``use_sim_time``."""
-        if not self.get_parameter('use_sim_time').value:
-            return 1.0
-        if len(self._rate_window) < 3:
-            return None
-        (s0, w0), (s1, w1) = self._rate_window[0], self._rate_window[-1]
-        if s1 - s0 < 0.06 or w1 - w0 <= 0.0:
-            return None
-        return min(max((s1 - s0) / (w1 - w0), 1e-3), 1e4)
+    def _maybe_lockstep_tick(self) -> None:
+        odom, snap = self._odom, self._snap
+        if odom is None or snap is None or not c.same_stamp(odom[1], snap.stamp):
+            return
+        t = odom[1]
+        n = t / self._cfg.mpc.sample_time
+        if abs(n - round(n)) > 1e-6 or c.same_stamp(t, self._last_lockstep_stamp):
+            return
+        self._last_lockstep_stamp = t
+        self._maybe_reconfigure()
+        req = self._planner.request(t, odom, snap)
+        if isinstance(req, MpcResult):
+            self.fallbacks += 1
+            self._publish(None, req, t, time.monotonic(), snap.delta)
+            return
+        self._publish_bounds(req)
+        res = self._anytime.solve(req)
+        assert res is not None
+        self._publish(req, res, t, time.monotonic(), req.state.delta)
 
-    # --- the tick --------------------------------------------------------------------------
+    # --- the free-running tick ---------------------------------------------------------------
     def _tick(self) -> None:
         t_wall = time.monotonic()
         now = now_seconds(self)
-        if self._params.generation != self._mpc_generation:
-            self._cfg = self._params.config
-            self._check = self._odom_check(self._cfg)
-        cfg = self._cfg
-        s = cfg.settings
+        self._maybe_reconfigure()
         if now < self._last_tick_time:  # a new time base (the /clock source restarted)
             self.get_logger().warning('the clock jumped back: forgetting odometry and Delta')
-            self._odom = self._delta = None
-            self._rate_window.clear()
-            self._mu_prev = 0.0
+            self._odom = self._snap = None
         self._last_tick_time = now
-        with self._lock:
-            self.ticks += 1
-            tick = self.ticks
-        odom, delta = self._odom, self._delta
-        if odom is None or now - odom[1] > s.odom_timeout or delta is None \
-                or now - delta[1] > s.delta_timeout:
-            why = ('no fresh odometry' if odom is None or now - odom[1] > s.odom_timeout
-                   else 'no fresh guidance/delta')
-            with self._lock:
-                self.no_state_ticks += 1
-                self.fallbacks += 1
-            self.get_logger().warning(f'{why}: publishing mu = 0', throttle_duration_sec=5.0)
-            self._publish_mu(None, 0.0, MpcStatus.FALLBACK_ZERO, why, t_wall, now, None, 0, 0.0,
-                             np.full(cfg.mpc.horizon + 1, delta[0] if delta else math.nan))
+        req = self._planner.request(now, self._odom, self._snap)
+        if isinstance(req, MpcResult):
+            self.fallbacks += 1
+            self.get_logger().warning(f'{req.message}: publishing mu = 0',
+                                      throttle_duration_sec=5.0)
+            self._publish(None, req, now, t_wall, req.predicted_delta[0])
             return
-        st, path = odom[0], cfg.path_ned
-        _, y = path.errors(st.x, st.y)
-        state = MpcState(cross_track=y, psi_rel=path.relative_heading(st.psi), u=st.u, v=st.v,
-                         r=st.r, delta=delta[0], mu_prev=self._mu_prev)
-        sset = cfg.stability_set
-        iv = sset.admissible_mu(y, delta[0], cfg.mpc.sample_time)
-        a = sset.params.alpha
-        self._pub_bounds.publish(Float64MultiArray(
-            data=[float(iv.low), float(iv.high), a * iv.lambda1, a * iv.lambda2]))
-        rtf = self.real_time_factor() or 1.0  # unknown (no odometry yet): wall = node time
-        deadline_wall = s.deadline / rtf
-        job = _Job(tick=tick, t_node=now, t_wall=t_wall, state=state, stability=sset,
-                   sample_time=cfg.mpc.sample_time, deadline_wall=deadline_wall,
-                   budget_wall=0.9 * deadline_wall, delay_s=cfg.test.solve_delay_s,
-                   generation=self._params.generation)
+        self._publish_bounds(req)
         prev = self._job
         if prev is not None and not prev.done.is_set():
-            with self._lock:
-                self.busy_ticks += 1
-                self.fallbacks += 1
-                self.deadline_misses += 1
+            self.busy_ticks += 1
+            self.fallbacks += 1
+            self.deadline_misses += 1
             self.get_logger().warning(
-                f'tick {tick}: the previous solve (tick {prev.tick}) is still running: mu = 0',
-                throttle_duration_sec=5.0)
-            self._publish_mu(job, 0.0, MpcStatus.FALLBACK_ZERO, 'solver busy', t_wall, now, None,
-                             0, 0.0, np.full(cfg.mpc.horizon + 1, delta[0]), count=False)
+                f'tick {req.tick}: the previous solve (tick {prev.req.tick}) is still running: '
+                'mu = 0', throttle_duration_sec=5.0)
+            res = zero_result(req.state.delta, self._cfg.mpc.horizon, 'solver busy')
+            self._publish(req, res, now, t_wall, req.state.delta, count=False)
             return
+        job = _Job(req, self._anytime, t_wall, self._cfg.test.solve_delay_s)
         self._job = job
+        if self._deadline_timer is not None:
+            self.destroy_timer(self._deadline_timer)
+        self._deadline_timer = self.create_timer(self._cfg.settings.deadline,
+                                                 lambda job=job: self._on_deadline(job))
         self._solve_q.put(job)
-        self._watch_q.put(job)
 
-    # --- worker threads --------------------------------------------------------------------
+    def _on_deadline(self, job: _Job) -> None:
+        if self._deadline_timer is not None:
+            self.destroy_timer(self._deadline_timer)
+            self._deadline_timer = None
+        res = job.anytime.cut(job.req, time.monotonic() - job.t_wall)
+        if res is not None:  # the solve had not returned: publish its incumbent (or 0)
+            self.deadline_misses += 1
+            self._publish(job.req, res, job.req.stamp, job.t_wall, job.req.state.delta)
+
     def _solver_loop(self) -> None:
         while True:
             job = self._solve_q.get()
             if job is None:
                 return
-            try:
-                if job.generation != self._mpc_generation:
-                    cfg = self._params.config
-                    self._mpc = LosMpc(VesselModel(cfg.vessel), cfg.guidance, cfg.stability,
-                                       cfg.mpc)
-                    self._mpc_generation = job.generation
 
-                def hook(k: int, job: _Job = job) -> None:
-                    job.solving = True
-                    if job.delay_s > 0.0:
-                        time.sleep(job.delay_s)
-
-                job.result = self._mpc.solve(job.state, budget_s=job.budget_wall,
-                                             clock=time.perf_counter, iteration_hook=hook)
-            except SolverError as err:
-                self.get_logger().error(f'solve failed: {err}')
-                job.result = None
+            def hook(_k: int, job: _Job = job) -> None:
+                if job.delay_s > 0.0:
+                    time.sleep(job.delay_s)
+            res = job.anytime.solve(job.req, iteration_hook=hook)
             job.done.set()
-            self._finish(job, from_solver=True)
-
-    def _watch_loop(self) -> None:
-        while True:
-            job = self._watch_q.get()
-            if job is None:
-                return
-            remaining = job.deadline_wall - (time.monotonic() - job.t_wall)
-            job.done.wait(max(0.0, remaining))
-            self._finish(job, from_solver=False)
-
-    def _finish(self, job: _Job, from_solver: bool) -> None:
-        with self._lock:
-            if job.published:
-                return
-            job.published = True
-        res = job.result
-        n = self._cfg.mpc.horizon
-        if res is not None and job.done.is_set():
-            late = res.deadline_hit
-            mu, status, msg = res.mu, res.status, res.message
-            pred, iters, solve_s = res.predicted_delta, res.iterations, res.solve_time_s
-        else:  # the deadline came first: best feasible iterate so far, else zero
-            late = True
-            inc = self._mpc.incumbent if job.solving else None
-            if inc is not None and math.isfinite(inc[1]):
-                mu, status = inc[0], MpcStatus.BEST_FEASIBLE
-                msg = 'deadline: best feasible iterate so far'
-            else:
-                mu, status, msg = 0.0, MpcStatus.FALLBACK_ZERO, 'deadline: no feasible iterate yet'
-            pred = job.state.delta + job.sample_time * mu * np.arange(n + 1, dtype=float)
-            iters, solve_s = -1, time.monotonic() - job.t_wall
-        with self._lock:
-            if late:
-                self.deadline_misses += 1
-        self._publish_mu(job, mu, status, msg, job.t_wall, job.t_node, job.stability, iters,
-                         solve_s, np.asarray(pred, dtype=float))
+            if res is not None:
+                if res.deadline_hit:
+                    self.deadline_misses += 1
+                self._publish(job.req, res, job.req.stamp, job.t_wall, job.req.state.delta)
 
     # --- output ----------------------------------------------------------------------------
-    def _publish_mu(self, job: _Job | None, mu: float, status: MpcStatus, message: str,
-                    t_wall: float, t_node: float, sset: StabilitySet | None, iterations: int,
-                    solve_s: float, predicted: np.ndarray, count: bool = True) -> None:
-        if sset is not None and job is not None and not sset.check_mu(
-                job.state.cross_track, job.state.delta, mu, job.sample_time):
-            with self._lock:
-                self.rejected += 1
-            self.get_logger().error(f'mu = {mu} fails the stability check at the tick state: '
-                                    'publishing 0')
-            mu, status, message = 0.0, MpcStatus.FALLBACK_ZERO, 'mu failed check_mu: 0'
-            predicted = np.full(len(predicted), job.state.delta)
-        self._pub_mu.publish(Float64(data=float(mu)))
-        self._mu_prev = float(mu)
-        delay_ms = (time.monotonic() - t_wall) * 1e3
-        self._pub_pred.publish(Float64MultiArray(data=[float(x) for x in predicted]))
+    def _publish_bounds(self, req: PlanRequest) -> None:
+        b, a = req.bounds, self._cfg.stability_set.params.alpha
+        self.out.publish(c.MU_BOUNDS, Float64MultiArray(
+            data=[float(b.low), float(b.high), a * b.lambda1, a * b.lambda2]))
+
+    def _publish(self, req: PlanRequest | None, res: MpcResult, t_node: float, t_wall: float,
+                 delta: float, count: bool = True) -> None:
+        mu = float(res.mu)
         with self._lock:
-            if status is MpcStatus.FALLBACK_ZERO and count and job is not None:
+            self.out.publish(c.MU, Float64(data=mu))
+            low, high = (req.bounds.low, req.bounds.high) if req is not None else (0.0, 0.0)
+            self.out.publish(c.MU_STAMPED, stamped_record(c.MU_STAMPED, (t_node, mu, low, high)))
+            pred = np.asarray(res.predicted_delta, dtype=float)
+            if not np.all(np.isfinite(pred)):
+                pred = np.full(self._cfg.mpc.horizon + 1, delta)
+            self.out.publish(c.PREDICTED_DELTA, Float64MultiArray(data=[float(x) for x in pred]))
+            delay_ms = (time.monotonic() - t_wall) * 1e3
+            node_delay_ms = (now_seconds(self) - t_node) * 1e3
+            if res.status is MpcStatus.FALLBACK_ZERO and count and req is not None:
                 self.fallbacks += 1
-            self.last_status = status.value
+            self.last_status = res.status.value
+            if res.rejected or res.error:
+                level = ERROR
+                self.get_logger().error(res.message)
+            elif res.status is MpcStatus.OPTIMAL or (res.status is MpcStatus.BEST_FEASIBLE
+                                                     and not res.deadline_hit):
+                level = OK
+            else:
+                level = WARN  # deadline hit, solver busy, no state, or no feasible iterate
             values: list[tuple[str, object]] = [
-                ('status', status.value), ('mu', float(mu)), ('solve_time_ms', solve_s * 1e3),
-                ('iterations', iterations), ('deadline_misses', self.deadline_misses),
-                ('fallbacks', self.fallbacks), ('ticks', self.ticks),
-                ('publish_delay_ms', delay_ms),
-                ('deadline_ms', (job.deadline_wall if job else self._cfg.settings.deadline) * 1e3),
-                ('busy_ticks', self.busy_ticks), ('no_state_ticks', self.no_state_ticks),
-                ('odom_dropped', self.odom_dropped), ('rejected_mu', self.rejected),
-                ('tick_time', t_node), ('message', message)]
-        if message.startswith('mu failed check_mu'):
-            level = ERROR  # never expected: the solver's own check should have caught it
-        elif status is MpcStatus.OPTIMAL or (status is MpcStatus.BEST_FEASIBLE
-                                             and 'deadline' not in message):
-            level = OK
-        else:
-            level = WARN  # deadline hit, solver busy, no state, or no feasible iterate
-        self._diag_pub.publish(diagnostic_array(self, t_node, level, message, values))
+                ('status', res.status.value), ('mu', mu),
+                ('solve_time_ms', res.solve_time_s * 1e3), ('iterations', res.iterations),
+                ('deadline_misses', self.deadline_misses), ('fallbacks', self.fallbacks),
+                ('ticks', self.ticks), ('publish_delay_ms', delay_ms),
+                ('publish_delay_node_ms', node_delay_ms),
+                ('deadline_ms', self._cfg.settings.deadline * 1e3),
+                ('busy_ticks', self.busy_ticks),
+                ('no_state_ticks', self._planner.no_state_ticks),
+                ('odom_dropped', self.odom_dropped),
+                ('rejected_mu', self._anytime.rejected),
+                ('solver_errors', self._anytime.solver_errors),
+                ('tick_time', t_node), ('message', res.message)]
+            values += self.out.counters()
+            self.out.publish(c.DIAGNOSTICS, diagnostic_array(self, t_node, level, res.message,
+                                                            values))
 
     def destroy_node(self) -> None:
-        """Stop the worker threads (bounded joins), then destroy the node."""
+        """Stop the worker thread (bounded join), then destroy the node."""
         self._solve_q.put(None)
-        self._watch_q.put(None)
-        self._watchdog.join(timeout=2.0)
-        self._solver.join(timeout=2.0 + 10.0 * self._cfg.test.solve_delay_s)
+        job = self._job
+        if job is not None:
+            job.anytime.cut(job.req, 0.0)  # a solve under way stops at its next iteration
+        self._solver.join(timeout=2.0 + 2.0 * self._cfg.test.solve_delay_s)
         super().destroy_node()
 
 

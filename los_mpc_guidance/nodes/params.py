@@ -267,3 +267,42 @@ def finite_nonneg(name: str, value: float) -> None:
     """Raise :class:`ParameterError` unless ``value`` is finite and >= 0."""
     if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
         raise ParameterError(f'{name} = {value!r} must be a finite number >= 0')
+
+
+@dataclass(frozen=True)
+class LockstepParams:
+    """Lockstep: simulated time advances only when every node has done its step (README).
+
+    ``mu_period`` is the planner's period (must equal ``mpc.sample_time``): at each of its
+    multiples the autopilot and the plant wait for that tick's ``guidance/mu_stamped``
+    (``with_planner``). After ``timeout`` wall seconds without an answer the plant stops the run
+    (``on_timeout: stop``, exit 1, naming the node) or runs on freely (``free_run``: zero
+    commands after ``cmd_timeout``, mu = 0 after ``mu_timeout``).
+    """
+
+    enabled: bool = False
+    mu_period: float = 1.0
+    with_planner: bool = True
+    timeout: float = 10.0
+    on_timeout: str = 'stop'
+
+    def __post_init__(self) -> None:
+        finite_positive('lockstep.mu_period', self.mu_period)
+        finite_positive('lockstep.timeout', self.timeout)
+        if self.on_timeout not in ('stop', 'free_run'):
+            raise ParameterError(
+                f"lockstep.on_timeout = {self.on_timeout!r} must be 'stop' or 'free_run'")
+
+
+LOCKSTEP = Group('lockstep', LockstepParams, {
+    'enabled': Meta('lockstep: time advances only when every node answered the current step',
+                    read_only=True),
+    'mu_period': Meta('the planner period the autopilot and plant wait on, s (= '
+                      'mpc.sample_time)', 0.001, 3600.0, read_only=True),
+    'with_planner': Meta('the plant also waits for every planner tick (guidance/mu_stamped)',
+                         read_only=True),
+    'timeout': Meta('wall seconds the plant waits for a node before on_timeout', 0.01, 3600.0,
+                    read_only=True),
+    'on_timeout': Meta("'stop': end the run with an error naming the node; 'free_run': go on "
+                       'without it (zero commands after cmd_timeout, mu = 0)', read_only=True),
+})

@@ -1,47 +1,54 @@
-"""``vessel_plant``: the simulated Cybership II, the full 3-DOF model (1)-(2) of the core.
+"""``vessel_plant``: the simulated Cybership II, a thin node over the core's :class:`Plant`.
 
-Integrates ``plant_rhs`` (core/model.py) at a fixed step ``dt`` (default the paper's 0.005 s,
-Euler) and publishes ``odom`` (nav_msgs/Odometry, ``odom`` -> ``base_link``, pose ENU, twist
-FLU, REP-103/105; converted in core/frames.py) at ``odom_rate``. Subscribes to ``cmd/surge``
-(T_u, N) and ``cmd/rudder`` (T_r, N m, the paper's B-matrix input; positive turns the bow to
-starboard); a command older than ``cmd_timeout`` is replaced by 0 with a warning, a NaN/inf
-command is dropped. The twist is the velocity relative to the water (nu of the model); with the
-default zero ``current`` it is also the velocity over ground.
+The core's :class:`~los_mpc_guidance.core.plant.Plant` integrates the full 3-DOF model (1)-(2) at
+``dt`` (default the paper's 0.005 s, Euler); this node publishes ``odom`` (nav_msgs/Odometry,
+``odom`` -> ``base_link``, pose ENU, twist FLU, REP-103/105, core/frames.py) at ``odom_rate`` and
+takes ``cmd/surge`` (T_u, N) and ``cmd/rudder`` (T_r, N m, positive turns the bow to starboard)
+through the core's :class:`~los_mpc_guidance.core.plant.CommandHold` (older than ``cmd_timeout``
+-> 0, NaN/inf dropped). The twist is the velocity relative to the water (nu of the model).
 
-Time. With ``publish_clock: false`` the plant follows its node clock (honours
-``use_sim_time``): every tick it integrates the elapsed node-clock time in whole ``dt`` steps and
-stamps with the node clock. With ``publish_clock: true`` the plant *is* the clock: a steady
-(wall) timer ticks every ``1 / (odom_rate * real_time_factor)`` s, each tick integrates exactly
-``1 / odom_rate`` simulated seconds, publishes ``/clock`` and then ``odom``, both stamped with the
-simulated time (starting at 0); the other nodes run with ``use_sim_time: true``. The simulated
-clock thus advances in steps of ``1 / odom_rate`` (other nodes' timers get that resolution).
-``wait_for_subscribers: N`` and ``wait_for_nodes: "autopilot,mpc_planner"`` hold simulated time
-at 0 (publishing ``/clock`` 0 and the initial odometry) until ``odom`` has N subscribers and
-each named node subscribes to it, or ``wait_timeout`` (wall s) has passed, so a whole stack
-starts from the same instant.
+Time. ``publish_clock: false``: the plant follows its node clock (honours ``use_sim_time``),
+integrating the elapsed time in whole ``dt`` steps. ``publish_clock: true``: the plant *is* the
+clock; each step integrates ``1 / odom_rate`` simulated seconds, publishes ``/clock`` then
+``odom`` stamped with the simulated time (from 0, :mod:`~los_mpc_guidance.core.timebase`):
+
+- free-running: a steady timer ticks every ``1 / (odom_rate * real_time_factor)`` wall s;
+- lockstep (``lockstep.enabled``): the next step happens when ``cmd/stamped`` for the current
+  odometry stamp has arrived and, at each multiple of ``lockstep.mu_period``, that tick's
+  ``guidance/mu_stamped`` (``with_planner``). A node that does not answer is named in the log and
+  in ``/diagnostics``; after ``lockstep.timeout`` wall s the run stops (exit 1) or goes on
+  free-running (``on_timeout``).
+
+Start hold: simulated time stays at 0 (``/clock`` 0 and the initial odometry are published)
+until ``odom`` has ``wait_for_subscribers`` subscribers, each of ``wait_for_nodes`` subscribes
+to it and each of ``wait_for_ready`` has announced ``ready`` on ``stack/ready`` (the recorder:
+with every other named node's publishers matched), or ``wait_timeout`` wall s have passed.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Float64MultiArray, String
 
-from ..core import frames
+from .. import contract as c
+from ..core import frames, timebase
 from ..core.integrators import STEPPERS
-from ..core.model import VesselModel, VesselParams, plant_rhs
-from ..errors import ParameterError
-from .common import (LATEST_QOS, OK, PUB_QOS, WARN, NodeFinished, diagnostic_array, now_seconds,
-                     run_node, time_msg)
-from .params import VESSEL, Group, Meta, NodeParameters, finite_nonneg, finite_positive
+from ..core.model import VesselModel, VesselParams
+from ..core.plant import CommandHold, Plant
+from ..errors import InputError, ParameterError
+from .common import (ERROR, LATEST_QOS, LOCKSTEP_QOS, OK, READY_QOS, WARN, NodeFinished, Outputs,
+                     RunFailed, diagnostic_array, now_seconds, run_node, time_msg)
+from .params import (LOCKSTEP, VESSEL, Group, LockstepParams, Meta, NodeParameters, finite_nonneg,
+                     finite_positive)
 
 NODE_NAME = 'vessel_plant'
 
@@ -58,6 +65,7 @@ class PlantSettings:
     real_time_factor: float = 1.0
     wait_for_subscribers: int = 0
     wait_for_nodes: str = ''
+    wait_for_ready: str = ''
     wait_timeout: float = 30.0
     frame_id: str = 'odom'
     child_frame_id: str = 'base_link'
@@ -138,6 +146,9 @@ PLANT = Group('', PlantSettings, {
     'wait_for_nodes': _M('with publish_clock: hold simulated time at 0 until each of these nodes '
                          '(comma-separated names, e.g. "autopilot,mpc_planner") subscribes to odom',
                          read_only=True),
+    'wait_for_ready': _M('with publish_clock: hold simulated time at 0 until each of these nodes '
+                         '(comma-separated, e.g. "autopilot,mpc_planner,mcap_recorder") has '
+                         'announced ready on stack/ready', read_only=True),
     'wait_timeout': _M('give up waiting for subscribers after this long (wall clock), s',
                        0.0, 3600.0, read_only=True),
     'frame_id': _M('odometry header.frame_id (REP-105 odom frame, ENU)', read_only=True),
@@ -167,6 +178,11 @@ class PlantConfig:
     settings: PlantSettings
     initial: InitialState
     current: Current
+    lockstep: LockstepParams
+
+
+#: wall s between the start barrier and the first step (see ``_lockstep_watch``)
+SETTLE_S = 0.3
 
 
 class VesselPlant(Node):
@@ -175,89 +191,274 @@ class VesselPlant(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._params = NodeParameters(
-            self, [VESSEL, PLANT, INITIAL, CURRENT],
-            lambda get: PlantConfig(get(VESSEL), get(PLANT), get(INITIAL), get(CURRENT)))
+            self, [VESSEL, PLANT, INITIAL, CURRENT, LOCKSTEP],
+            lambda get: PlantConfig(get(VESSEL), get(PLANT), get(INITIAL), get(CURRENT),
+                                    get(LOCKSTEP)))
         cfg = self._params.config
         s = self._settings = cfg.settings
-        self._model = VesselModel(cfg.vessel)
-        self._step = STEPPERS[s.integrator]
-        self._current_ned = self._current_of(cfg.current)
+        self._ls = cfg.lockstep
+        if self._ls.enabled and not s.publish_clock:
+            raise ParameterError('lockstep.enabled needs publish_clock: true (the plant holds '
+                                 'the clock while it waits)')
         ini = cfg.initial
         x, y = frames.enu_to_ned_position(ini.x, ini.y)
         u, v, r = frames.flu_to_frd_velocity(ini.u, ini.v, ini.r)
-        self._state = np.array([x, y, frames.yaw_enu_to_psi_ned(ini.yaw), u, v, r])
-        self._cmd: dict[str, tuple[float, float] | None] = {'surge': None, 'rudder': None}
-        self._stale = {'surge': True, 'rudder': True}
-        self.cmd_timeouts = 0
-        self.cmd_dropped = 0
+        self.plant = Plant(VesselModel(cfg.vessel), [x, y, frames.yaw_enu_to_psi_ned(ini.yaw),
+                                                     u, v, r],
+                           s.dt, s.integrator, self._current_of(cfg.current))
+        self.hold = CommandHold(s.cmd_timeout)
         self.ticks = 0
         self._generation = 0
+        self._period_ns = timebase.period_ns(s.odom_rate)
+        self._sim_ns = 0
+        self._finished = False
 
-        self._odom_pub = self.create_publisher(Odometry, 'odom', PUB_QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', PUB_QOS)
-        self.create_subscription(Float64, 'cmd/surge', lambda m: self._on_cmd('surge', m),
+        self.out = Outputs(self)
+        self.out.add(c.ODOM, Odometry)
+        self.out.add(c.DIAGNOSTICS, DiagnosticArray)
+        self.create_subscription(Float64, c.CMD_SURGE, lambda m: self._on_cmd('surge', m),
                                  LATEST_QOS)
-        self.create_subscription(Float64, 'cmd/rudder', lambda m: self._on_cmd('rudder', m),
+        self.create_subscription(Float64, c.CMD_RUDDER, lambda m: self._on_cmd('rudder', m),
                                  LATEST_QOS)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         period = 1.0 / s.odom_rate
+        self._last_diag = -math.inf
         if s.publish_clock:
-            self._clock_pub = self.create_publisher(ClockMsg, '/clock', PUB_QOS)
-            self._sim_t = 0.0
-            self._wait_nodes = {n.strip() for n in s.wait_for_nodes.split(',') if n.strip()}
-            self._waiting = s.wait_for_subscribers > 0 or bool(self._wait_nodes)
-            self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-            self._wait_start = self._steady.now().nanoseconds * 1e-9
-            self._timer = self.create_timer(period / s.real_time_factor, self._tick_clock,
-                                            clock=self._steady)
+            self.out.add(c.CLOCK, ClockMsg)
+            self._wait_nodes = _names(s.wait_for_nodes)
+            self._wait_ready = _names(s.wait_for_ready)
+            self._ready: dict[str, c.Ready] = {}
+            if self._wait_ready:
+                self.create_subscription(String, c.READY, self._on_ready, READY_QOS)
+            self._waiting = (s.wait_for_subscribers > 0 or bool(self._wait_nodes)
+                             or bool(self._wait_ready))
+            self._wait_start = time.monotonic()
+            self._lockstep_on = self._ls.enabled
+            # lockstep: what the current step waits for (stamp, commands, mu arrived)
+            self._await_cmd: tuple[float, float] | None = None
+            self._await_mu = False
+            self._await_since = time.monotonic()
+            self._settle_until: float | None = None
+            self._cmd_for_step: tuple[float, float] | None = None
+            self._blamed = ''
+            self._known_pubs: dict[str, list[str]] = {}
+            if self._ls.enabled:
+                self._cmd_sub = self.create_subscription(
+                    Float64MultiArray, c.CMD_STAMPED, self._on_cmd_stamped, LOCKSTEP_QOS)
+                self._mu_sub = self.create_subscription(
+                    Float64MultiArray, c.MU_STAMPED, self._on_mu_stamped, LOCKSTEP_QOS)
+                self._timer = self.create_timer(0.05, self._lockstep_watch, clock=self._steady)
+            else:
+                self._timer = self.create_timer(period / s.real_time_factor, self._tick_clock,
+                                                clock=self._steady)
         else:
             self._last_t = self._t0 = now_seconds(self)
             self._carry = 0.0
             self._timer = self.create_timer(period, self._tick_follow)
-        self._last_diag = -math.inf
         self.get_logger().info(
             f'plant: dt={s.dt} s ({s.integrator}), odom {s.odom_rate} Hz, '
-            + (f'publishing /clock at x{s.real_time_factor}' if s.publish_clock
+            + ('lockstep, publishing /clock' if self._ls.enabled else
+               f'publishing /clock at x{s.real_time_factor}' if s.publish_clock
                else 'following the node clock'))
 
     @staticmethod
-    def _current_of(c: Current) -> tuple[float, float] | None:
-        if c.x == 0.0 and c.y == 0.0:
+    def _current_of(cur: Current) -> tuple[float, float] | None:
+        if cur.x == 0.0 and cur.y == 0.0:
             return None
-        return frames.enu_to_ned_position(c.x, c.y)
+        return frames.enu_to_ned_position(cur.x, cur.y)
 
     # --- time ------------------------------------------------------------------------------
     def sim_time(self) -> float:
         """Simulated time of the state, s (the node clock unless publishing /clock)."""
-        return self._sim_t if self._settings.publish_clock else now_seconds(self)
+        if self._settings.publish_clock:
+            return timebase.ns_seconds(self._sim_ns)
+        return now_seconds(self)
+
+    def _on_ready(self, msg: String) -> None:
+        r = c.parse_ready(msg.data)
+        if r is not None:
+            self._ready[r.node] = r
+
+    def _start_hold(self) -> bool:
+        """True while simulated time is held at 0 (the start barrier)."""
+        if not self._waiting:
+            return False
+        s = self._settings
+        topic = self.out.publisher(c.ODOM).topic_name
+        n = self.count_subscribers(topic)
+        present = {i.node_name for i in self.get_subscriptions_info_by_topic(topic)}
+        missing = sorted(self._wait_nodes - present)
+        not_ready = sorted(self._not_ready())
+        waited = time.monotonic() - self._wait_start
+        ready = n >= s.wait_for_subscribers and not missing and not not_ready
+        if ready or waited > s.wait_timeout:
+            self._waiting = False
+            if not ready:
+                self.get_logger().warning(
+                    f'starting after {waited:.1f} s with {n} of {s.wait_for_subscribers} '
+                    f'odom subscribers; missing nodes: {missing}; not ready: {not_ready}')
+            else:
+                self.get_logger().info(
+                    f'{n} odom subscribers ({", ".join(sorted(present))}); ready: '
+                    f'{", ".join(sorted(self._wait_ready)) or "-"}: simulated time starts')
+            return False
+        return True
+
+    def _not_ready(self) -> list[str]:
+        out = []
+        others = (self._wait_ready | {self.get_name()}) - {'mcap_recorder'}
+        for name in self._wait_ready:
+            r = self._ready.get(name)
+            if r is None or not r.ready:
+                out.append(name)
+            elif name == 'mcap_recorder' and not others <= set(r.matched):
+                out.append(f'{name} (matched {",".join(r.matched) or "-"})')
+        if self._ls.enabled:
+            odom_subs = self.out.publisher(c.ODOM).get_subscription_count()
+            if odom_subs < len(self._wait_ready):
+                out.append(f'odom matched by {odom_subs} of {len(self._wait_ready)} readers')
+            if self._cmd_sub.get_publisher_count() == 0:
+                out.append('cmd/stamped publisher')
+            if self._ls.with_planner and self._mu_sub.get_publisher_count() == 0:
+                out.append('guidance/mu_stamped publisher')
+        return out
 
     def _tick_clock(self) -> None:
-        s = self._settings
-        if self._waiting:
-            topic = self._odom_pub.topic_name
-            n = self.count_subscribers(topic)
-            present = {i.node_name for i in self.get_subscriptions_info_by_topic(topic)}
-            missing = sorted(self._wait_nodes - present)
-            waited = self._steady.now().nanoseconds * 1e-9 - self._wait_start
-            ready = n >= s.wait_for_subscribers and not missing
-            if ready or waited > s.wait_timeout:
-                self._waiting = False
-                if not ready:
-                    self.get_logger().warning(
-                        f'starting after {waited:.1f} s with {n} of {s.wait_for_subscribers} '
-                        f'odom subscribers; missing nodes: {missing}')
-                else:
-                    self.get_logger().info(f'{n} odom subscribers ({", ".join(sorted(present))}):'
-                                           ' simulated time starts')
-            self._clock_pub.publish(ClockMsg(clock=time_msg(self._sim_t)))
-            self._publish_odom(self._sim_t)
+        """Free-running on /clock: one odometry period per timer tick."""
+        if self._start_hold():
+            self._publish_clock_and_odom()
             return
-        self._advance(s.steps_per_tick, self._sim_t)
-        self._sim_t = (self.ticks + 1) * (1.0 / s.odom_rate)
+        self._step(self.hold.thrust(self.sim_time())[0])
+
+    def _step(self, thrust: tuple[float, float]) -> None:
+        """Integrate one odometry period with ``thrust``, publish /clock and odom."""
+        self._integrate(thrust)
+        self._after_step()
+
+    def _integrate(self, thrust: tuple[float, float]) -> None:
+        self._maybe_reconfigure()
+        self.plant.advance_steps(self._settings.steps_per_tick, thrust)
         self.ticks += 1
-        self._clock_pub.publish(ClockMsg(clock=time_msg(self._sim_t)))
-        self._publish_odom(self._sim_t)
-        self._maybe_diagnostics(self._sim_t)
-        self._maybe_finish(self._sim_t)
+        self._sim_ns = self.ticks * self._period_ns
+
+    def _after_step(self) -> None:
+        self._publish_clock_and_odom()
+        t = self.sim_time()
+        self._maybe_diagnostics(t)
+        self._maybe_finish(t)
+
+    def _publish_clock_and_odom(self) -> None:
+        t = self.sim_time()
+        self.out.publish(c.CLOCK, ClockMsg(clock=time_msg(t)))
+        self._publish_odom(t)
+
+    # --- lockstep ----------------------------------------------------------------------------
+    def _lockstep_watch(self) -> None:
+        """Steady timer: the start barrier, then who the step waits for, and the timeout."""
+        if self._finished or not self._lockstep_on:
+            return
+        if self._await_cmd is None:  # not started: no odometry before the barrier
+            if self._start_hold():
+                self.out.publish(c.CLOCK, ClockMsg(clock=time_msg(0.0)))
+                return
+            if self._settle_until is None:
+                # every handshake reader has matched its writer; give the writers' side of
+                # those matches a moment too (a DDS match completes on both sides separately)
+                self._settle_until = time.monotonic() + SETTLE_S
+            if time.monotonic() < self._settle_until:
+                return
+            for topic in (c.CMD_STAMPED, c.MU_STAMPED):
+                self._node_of(topic, '')  # remember who answers, to name them if they die
+            self._begin_step()
+            self._publish_clock_and_odom()
+            return
+        waited = time.monotonic() - self._await_since
+        who = self._waiting_for()
+        if not who:
+            return
+        if waited > 1.0 and who != self._blamed:
+            self._blamed = who
+            self.get_logger().warning(f'lockstep: waiting {waited:.1f} s for {who}')
+            self._diagnostics(self.sim_time(), waiting=who)
+        if waited > self._ls.timeout:
+            text = (f'lockstep: no answer from {who} within lockstep.timeout = '
+                    f'{self._ls.timeout} s (wall)')
+            self._diagnostics(self.sim_time(), waiting=who, level=ERROR)
+            if self._ls.on_timeout == 'stop':
+                self._finished = True
+                self._timer.cancel()
+                raise RunFailed(text + ': stopping the run')
+            self.get_logger().error(text + ': running on freely (zero commands after '
+                                    f'cmd_timeout = {self._settings.cmd_timeout} s)')
+            self._lockstep_on = False
+            self._waiting = False
+            self.destroy_timer(self._timer)
+            period = 1.0 / (self._settings.odom_rate * self._settings.real_time_factor)
+            self._timer = self.create_timer(period, self._tick_clock, clock=self._steady)
+
+    def _waiting_for(self) -> str:
+        """The node the current step waits for ('' if nothing)."""
+        if self._await_cmd is None:
+            return ''
+        stamp, _ = self._await_cmd
+        if not math.isnan(self._await_cmd[1]):
+            if self._await_mu:
+                return ''
+            return self._node_of(c.MU_STAMPED, f'guidance/mu_stamped for t = {stamp:.2f} s')
+        return self._node_of(c.CMD_STAMPED, f'cmd/stamped for t = {stamp:.2f} s')
+
+    def _node_of(self, topic: str, what: str) -> str:
+        """Who publishes ``topic`` (the last publishers seen, if they have left the graph)."""
+        pubs = self.get_publishers_info_by_topic(self.resolve_topic_name(topic))
+        names = sorted({i.node_name for i in pubs if i.node_name != self.get_name()})
+        if names:
+            self._known_pubs[topic] = names
+            return f'{", ".join(names)} ({what})'
+        known = self._known_pubs.get(topic)
+        if known:
+            return f'{", ".join(known)} ({what}; it has left the graph)'
+        return f'a publisher of {topic} (none seen; {what})'
+
+    def _begin_step(self) -> None:
+        """Wait for the answers to the odometry of the current simulated time."""
+        self._await_since = time.monotonic()
+        self._blamed = ''
+        self._cmd_for_step = None
+        t = self.sim_time()
+        n = t / self._ls.mu_period
+        self._await_mu = not (self._ls.with_planner and abs(n - round(n)) <= 1e-6)
+        self._await_cmd = (t, math.nan)
+
+    def _on_cmd_stamped(self, msg: Float64MultiArray) -> None:
+        d = msg.data
+        if not self._lockstep_on or self._await_cmd is None or len(d) < 3:
+            return
+        if not c.same_stamp(float(d[0]), self._await_cmd[0]):
+            return
+        t_u, t_r = float(d[1]), float(d[2])
+        if not (math.isfinite(t_u) and math.isfinite(t_r)):
+            self.hold.dropped += 1
+            t_u = t_r = 0.0
+        self._cmd_for_step = (t_u, t_r)
+        self._await_cmd = (self._await_cmd[0], 0.0)
+        self._maybe_advance()
+
+    def _on_mu_stamped(self, msg: Float64MultiArray) -> None:
+        d = msg.data
+        if not self._lockstep_on or self._await_cmd is None or len(d) < 2:
+            return
+        if c.same_stamp(float(d[0]), self._await_cmd[0]):
+            self._await_mu = True
+            self._maybe_advance()
+
+    def _maybe_advance(self) -> None:
+        if self._await_cmd is None or math.isnan(self._await_cmd[1]) or not self._await_mu:
+            return
+        thrust = self._cmd_for_step
+        assert thrust is not None
+        self._integrate(thrust)
+        self._begin_step()  # before publishing: the answers to it may come at once
+        self._after_step()
 
     def _tick_follow(self) -> None:
         t = now_seconds(self)
@@ -270,7 +471,8 @@ class VesselPlant(Node):
         total = min(self._carry + elapsed, 1.0)  # at most 1 s of catch-up after a stall
         n = int(total / dt + 1e-9)
         self._carry = total - n * dt
-        self._advance(n, t)
+        self._maybe_reconfigure()
+        self.plant.advance_steps(n, self.hold.thrust(t)[0])
         self.ticks += 1
         self._publish_odom(t)
         self._maybe_diagnostics(t)
@@ -279,83 +481,83 @@ class VesselPlant(Node):
     def _maybe_finish(self, elapsed: float) -> None:
         d = self._settings.duration
         if d > 0.0 and elapsed >= d - 1e-9:
+            self._finished = True
             self._timer.cancel()
+            self._diagnostics(self.sim_time())
             raise NodeFinished(f'simulated {elapsed:.3f} s (duration = {d} s): stopping')
 
     # --- physics ---------------------------------------------------------------------------
-    def _thrust(self, t: float) -> tuple[float, float]:
-        out = []
-        for key in ('surge', 'rudder'):
-            c = self._cmd[key]
-            fresh = c is not None and t - c[1] <= self._settings.cmd_timeout
-            if not fresh and not self._stale[key]:
-                self.cmd_timeouts += 1
-                self.get_logger().warning(
-                    f'cmd/{key} older than cmd_timeout = {self._settings.cmd_timeout} s: using 0',
-                    throttle_duration_sec=2.0)
-            self._stale[key] = not fresh
-            out.append(c[0] if fresh and c is not None else 0.0)
-        return out[0], out[1]
-
-    def _advance(self, n_steps: int, t: float) -> None:
+    def _maybe_reconfigure(self) -> None:
         if self._params.generation != self._generation:  # live change (current, cmd_timeout)
             self._generation = self._params.generation
-            self._settings = self._params.config.settings
-            self._current_ned = self._current_of(self._params.config.current)
-        thrust = self._thrust(t)
-        current = self._current_ned
-        model = self._model
-        dt = self._settings.dt
-        for _ in range(n_steps):
-            self._state = self._step(
-                lambda xv: np.asarray(plant_rhs(model, xv, thrust, current)), self._state, dt)
+            cfg = self._params.config
+            self._settings = cfg.settings
+            self.hold.timeout = cfg.settings.cmd_timeout
+            self.plant.current_ned = self._current_of(cfg.current)
 
     def _on_cmd(self, key: str, msg: Float64) -> None:
-        if not math.isfinite(msg.data):
-            self.cmd_dropped += 1
-            self.get_logger().warning(f'dropped a non-finite cmd/{key} ({msg.data})',
-                                      throttle_duration_sec=2.0)
-            return
-        self._cmd[key] = (float(msg.data), self.sim_time())
+        try:
+            self.hold.put(key, msg.data, self.sim_time())
+        except InputError as err:
+            self.get_logger().warning(f'dropped a {err}', throttle_duration_sec=2.0)
+
+    @property
+    def cmd_dropped(self) -> int:
+        return self.hold.dropped
+
+    @property
+    def cmd_timeouts(self) -> int:
+        return self.hold.timeouts
 
     # --- output ----------------------------------------------------------------------------
-    def state_ned(self) -> np.ndarray:
+    def state_ned(self) -> Any:
         """``[x, y, psi, u, v, r]`` NED/FRD (a copy)."""
-        return self._state.copy()
+        return self.plant.state.copy()
 
     def _publish_odom(self, t: float) -> None:
-        x, y, psi, u, v, r = (float(c) for c in self._state)
+        f = frames.odometry_fields(self.plant.state)
         msg = Odometry()
         msg.header.stamp = time_msg(t)
         msg.header.frame_id = self._settings.frame_id
         msg.child_frame_id = self._settings.child_frame_id
-        xe, ye = frames.ned_to_enu_position(x, y)
-        msg.pose.pose.position.x, msg.pose.pose.position.y = xe, ye
-        q = frames.yaw_to_quaternion(frames.psi_ned_to_yaw_enu(psi))
+        msg.pose.pose.position.x, msg.pose.pose.position.y = f.x, f.y
         o = msg.pose.pose.orientation
-        o.x, o.y, o.z, o.w = q
-        uf, vf, rf = frames.frd_to_flu_velocity(u, v, r)
-        msg.twist.twist.linear.x, msg.twist.twist.linear.y = uf, vf
-        msg.twist.twist.angular.z = rf
-        self._odom_pub.publish(msg)
+        o.x, o.y, o.z, o.w = f.qx, f.qy, f.qz, f.qw
+        msg.twist.twist.linear.x, msg.twist.twist.linear.y = f.u, f.v
+        msg.twist.twist.angular.z = f.r
+        self.out.publish(c.ODOM, msg)
 
     def _maybe_diagnostics(self, t: float) -> None:
-        if t - self._last_diag < self._settings.diagnostics_period:
-            return
+        if t - self._last_diag >= self._settings.diagnostics_period:
+            self._diagnostics(t)
+
+    def _diagnostics(self, t: float, waiting: str = '',
+                     level: int | None = None) -> None:
         self._last_diag = t
-        stale = [k for k, v in self._stale.items() if v]
-        level = WARN if stale and self.ticks > 0 else OK
-        msg = ('no fresh command on ' + ', '.join(f'cmd/{k}' for k in stale) + ' (using 0)'
-               if stale else 'running')
-        self._diag_pub.publish(diagnostic_array(self, t, level, msg, [
-            ('sim_time', t), ('ticks', self.ticks), ('cmd_timeouts', self.cmd_timeouts),
-            ('cmd_dropped', self.cmd_dropped), ('thrust_surge', self._thrust_value('surge')),
-            ('thrust_rudder', self._thrust_value('rudder')),
-        ]))
+        stale = self.hold.stale() if not (self._settings.publish_clock and self._lockstep_on) \
+            else []
+        lvl = WARN if (stale and self.ticks > 0) or waiting else OK
+        if level is not None:
+            lvl = level
+        if waiting:
+            msg = f'lockstep: waiting for {waiting}'
+        elif stale:
+            msg = 'no fresh command on ' + ', '.join(f'cmd/{k}' for k in stale) + ' (using 0)'
+        else:
+            msg = 'running'
+        values: list[tuple[str, object]] = [
+            ('sim_time', t), ('ticks', self.ticks), ('cmd_timeouts', self.hold.timeouts),
+            ('cmd_dropped', self.hold.dropped), ('thrust_surge', self.hold.value('surge')),
+            ('thrust_rudder', self.hold.value('rudder')), ('waiting_for', waiting or '-')]
+        values += self.out.counters()
+        self.out.publish(c.DIAGNOSTICS, diagnostic_array(self, t, lvl, msg, values))
 
     def _thrust_value(self, key: str) -> float:
-        c = self._cmd[key]
-        return 0.0 if c is None or self._stale[key] else c[0]
+        return self.hold.value(key)
+
+
+def _names(text: str) -> set[str]:
+    return {n.strip() for n in text.split(',') if n.strip()}
 
 
 def main(args: list[str] | None = None) -> int:

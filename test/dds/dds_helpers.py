@@ -30,14 +30,17 @@ LIB = REPO / 'install' / 'los_mpc_guidance' / 'lib' / 'los_mpc_guidance'
 CONFIG = REPO / 'config' / 'guidance.yaml'
 
 
-def wait_for(cond: Callable[[], bool], timeout: float, what: str, poll: float = 0.02) -> None:
-    """Poll ``cond`` until true; fail after ``timeout`` s."""
+def wait_for(cond: Callable[[], bool], timeout: float, what: str | Callable[[], str],
+             poll: float = 0.02) -> None:
+    """Poll ``cond`` until true; fail after ``timeout`` s (``what`` may be a callable, evaluated
+    at the failure)."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if cond():
             return
         time.sleep(poll)
-    raise AssertionError(f'timed out after {timeout} s waiting for {what}')
+    text = what() if callable(what) else what
+    raise AssertionError(f'timed out after {timeout} s waiting for {text}')
 
 
 class Processes:

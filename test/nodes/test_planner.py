@@ -24,14 +24,15 @@ CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'guidance.yaml'
 
 
 class Feed(Node):
-    """Publishes a fixed odometry (4 m to starboard of the path) and Delta at 50 Hz; records
+    """Publishes a fixed odometry (4 m to starboard of the path) and the guidance state (Delta =
+    6) at 50 Hz; records
     the planner's outputs."""
 
     def __init__(self, context: object) -> None:
         super().__init__('feed', context=context)
         self.bad = False
         self.odom = self.create_publisher(Odometry, 'odom', 10)
-        self.delta = self.create_publisher(Float64, 'guidance/delta', 10)
+        self.state = self.create_publisher(Float64MultiArray, 'guidance/state', 10)
         self.mu: list[float] = []
         self.bounds: list[list[float]] = []
         self.pred: list[list[float]] = []
@@ -60,7 +61,9 @@ class Feed(Node):
             o.w = 0.0
         m.twist.twist.linear.x = 0.2
         self.odom.publish(m)
-        self.delta.publish(Float64(data=6.0))
+        # the autopilot's guidance/state: [stamp, Delta, mu applied, cross-track error]
+        t = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+        self.state.publish(Float64MultiArray(data=[t, 6.0, 0.0, 4.0]))
 
 
 def _planner(spinner: Spinner) -> MpcPlanner:

@@ -1,0 +1,317 @@
+"""The guidance controller: LOS (6) + autopilot (4)-(5) + Delta integration, one step at a time.
+
+:class:`GuidanceController` holds everything the autopilot does between two control instants,
+with time passed as an argument (the node clock's seconds, or a stamp): the newest odometry and
+mu with their times, Delta and the mu applied, input freshness (``odom_timeout``,
+``mu_timeout``), clock jumps and the per-step clamp of Theorem 1. The ``autopilot`` node wraps it
+(converting messages, publishing what :meth:`~GuidanceController.control` returns); the headless
+simulation calls the same methods, so a fault case (stale odometry, a stale mu, a clock jump) is a
+deterministic core test.
+
+One control instant ``t_k`` is two calls:
+
+1. :meth:`~GuidanceController.advance` moves Delta to ``t_k`` with the mu applied over
+   ``(t_{k-1}, t_k)`` (``Delta_k = Delta_{k-1} + (t_k - t_{k-1}) mu_{k-1}``, (22b)) and returns
+   the :class:`GuidanceSnapshot` at ``t_k`` - what the planner solves from;
+2. :meth:`~GuidanceController.control` picks ``mu_k`` (the newest fresh mu, 0 after
+   ``mu_timeout``, clamped to the admissible interval of (11)-(12) for one nominal period unless
+   paper-faithful) and evaluates (4)-(6) at ``(y_k, Delta_k, mu_k)``.
+
+In lockstep (``mu_period`` set) :meth:`~GuidanceController.mu_due` says when a planner tick's mu
+must arrive before step 2. Delta also stays in [Delta1, Delta2] by a hard clamp (it only bites
+in paper-faithful mode, counted in ``delta_clamped``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from ..errors import InputError, ParameterError
+from .frames import NedState
+from .guidance import Autopilot, GuidanceParams, StraightPath
+from .model import VesselModel
+from .stability import DeltaIntegrator, StabilitySet
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """Timing of the controller (s).
+
+    ``period`` is the nominal control period: the per-step clamp keeps Delta + period mu inside
+    [Delta1, Delta2], and a step after a stall integrates at most ``max_catch_up`` periods.
+    ``mu_period`` (lockstep only) is the planner's period: a mu stamped with each multiple of it
+    is awaited before that instant's commands.
+    """
+
+    period: float = 0.02
+    clamp_per_step: bool = True
+    mu_timeout: float = 2.5
+    odom_timeout: float = 0.5
+    max_catch_up: int = 5
+    mu_period: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ('period', 'mu_timeout', 'odom_timeout'):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and v > 0.0 and not math.isnan(v)):
+                raise ParameterError(f'{name} = {v!r} must be a number > 0')
+        if self.mu_period is not None and not (math.isfinite(self.mu_period)
+                                               and self.mu_period > 0.0):
+            raise ParameterError(f'mu_period = {self.mu_period!r} must be > 0')
+
+
+@dataclass(frozen=True)
+class GuidanceSnapshot:
+    """The guidance state at ``stamp``: Delta there (m), the mu applied over the interval that
+    ended there (m/s) and the cross-track error of the odometry in use (m; NaN without one).
+    The payload of ``guidance/state``."""
+
+    stamp: float
+    delta: float
+    mu_prev: float
+    cross_track: float
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """One control instant's result. ``commanded`` is False when there was no fresh odometry
+    (then the thrusts are 0 and Delta is held)."""
+
+    stamp: float
+    thrust_u: float  # N
+    thrust_r: float  # N m
+    delta: float  # m, the Delta of (6) at this instant
+    mu_applied: float  # m/s, over the next interval
+    mu_commanded: float  # m/s, before the clamp
+    cross_track: float  # m (NaN without odometry)
+    commanded: bool
+    odom_stamp: float  # stamp of the odometry used (NaN without one)
+
+
+@dataclass
+class ControllerStatus:
+    """Counters and flags for diagnostics."""
+
+    ticks: int = 0
+    clamped_steps: int = 0
+    delta_clamped: int = 0
+    mu_timeouts: int = 0
+    mu_dropped: int = 0
+    odom_timeouts: int = 0
+    clock_jumps: int = 0
+    nonfinite_commands: int = 0
+    mu_stale: bool = False
+    odom_stale: bool = True
+    mu_applied: float = 0.0
+    mu_commanded: float = 0.0
+    events: list[str] = field(default_factory=list)
+
+    def take_events(self) -> list[str]:
+        """What happened since the last call (for the node's log): transitions, clock jumps."""
+        out, self.events = self.events, []
+        return out
+
+
+class GuidanceController:
+    """LOS guidance with the MPC's Delta and the feedback-linearising autopilot, per step.
+
+    Args:
+        model: the autopilot's (nominal) vessel model.
+        guidance: u_d and the gains of (4)-(5).
+        stability: Theorem 1's set; None runs a constant Delta = ``delta0`` (mu ignored; the
+            paper's constant-Delta comparison, which may lie outside the set).
+        path: the straight path (NED).
+        delta0: Delta(0), m (in [Delta1, Delta2] unless ``stability`` is None).
+        settings: timing.
+    """
+
+    def __init__(self, model: VesselModel, guidance: GuidanceParams,
+                 stability: StabilitySet | None, path: StraightPath, delta0: float,
+                 settings: ControllerSettings) -> None:
+        if not (math.isfinite(delta0) and delta0 > 0.0):
+            raise ParameterError(f'delta0 = {delta0!r} must be > 0 (LOS needs Delta > 0)')
+        self.autopilot = Autopilot(model, guidance)
+        self.path = path
+        self.settings = settings
+        self.stability = stability
+        self._integ = (DeltaIntegrator(stability, delta0, clamp=settings.clamp_per_step)
+                       if stability is not None else None)
+        self._delta_fixed = float(delta0)
+        self._odom: tuple[NedState, float] | None = None
+        self._mu: tuple[float, float] | None = None
+        self._t_last: float | None = None
+        self._t_start: float | None = None
+        self.status = ControllerStatus()
+
+    # --- configuration ---------------------------------------------------------------------
+    def reconfigure(self, model: VesselModel, guidance: GuidanceParams,
+                    stability: StabilitySet | None, path: StraightPath,
+                    settings: ControllerSettings) -> None:
+        """Apply new parameters at the next step; Delta, counters and inputs are kept.
+
+        Raises:
+            ParameterError: the current Delta lies outside the new [Delta1, Delta2].
+        """
+        if stability is not None and self._integ is not None and \
+                not stability.delta_in_bounds(self._integ.delta, 0.0):
+            p = stability.params
+            raise ParameterError(
+                f'the current Delta = {self._integ.delta:.4f} m would lie outside the new '
+                f'[stability.delta1, stability.delta2] = [{p.delta1}, {p.delta2}] (11)')
+        self.autopilot = Autopilot(model, guidance)
+        self.path = path
+        self.settings = settings
+        if stability is not None and self._integ is not None:
+            old = self._integ
+            self._integ = DeltaIntegrator(stability, old.delta, clamp=settings.clamp_per_step)
+            self._integ.steps, self._integ.violations = old.steps, old.violations
+        self.stability = stability
+
+    # --- state -------------------------------------------------------------------------------
+    @property
+    def delta(self) -> float:
+        """Delta now, m."""
+        return self._integ.delta if self._integ is not None else self._delta_fixed
+
+    @property
+    def steps(self) -> int:
+        """Steps at which mu was chosen (the per-step check of (11)-(12))."""
+        return self._integ.steps if self._integ is not None else 0
+
+    @property
+    def violations_at_steps(self) -> int:
+        """Steps whose applied mu left the admissible interval (paper-faithful mode only)."""
+        return self._integ.violations if self._integ is not None else 0
+
+    @property
+    def odometry(self) -> tuple[NedState, float] | None:
+        """The newest usable odometry and its stamp."""
+        return self._odom
+
+    # --- inputs ------------------------------------------------------------------------------
+    def on_odometry(self, state: NedState, stamp: float) -> None:
+        """A usable (already checked) odometry stamped ``stamp`` s."""
+        self._odom = (state, stamp)
+
+    def on_mu(self, mu: float, t: float) -> None:
+        """The planner's mu, received (or stamped, in lockstep) at ``t`` s.
+
+        Raises:
+            InputError: ``mu`` is not finite (counted in ``mu_dropped``; nothing changes).
+        """
+        if not math.isfinite(mu):
+            self.status.mu_dropped += 1
+            raise InputError(f'non-finite mu ({mu})')
+        self._mu = (float(mu), t)
+
+    def mu_due(self, stamp: float) -> bool:
+        """Lockstep: True if ``stamp`` is a planner instant whose mu has not arrived yet."""
+        period = self.settings.mu_period
+        if period is None or self.stability is None:
+            return False
+        n = stamp / period
+        if abs(n - round(n)) > 1e-6:
+            return False
+        return self._mu is None or abs(self._mu[1] - stamp) > 1e-6
+
+    # --- the step ----------------------------------------------------------------------------
+    def advance(self, now: float) -> GuidanceSnapshot | None:
+        """Move Delta to ``now`` (s); None if time did not advance (nothing to do at ``now``).
+
+        A clock that went back (a restarted ``/clock`` source) starts a new time base: the
+        odometry and mu received on the old one are forgotten, Delta is kept.
+        """
+        st = self.status
+        if self._t_last is not None:
+            dt = now - self._t_last
+            if dt < 0.0:
+                st.clock_jumps += 1
+                st.events.append(f'the clock jumped back by {-dt:.3f} s: forgetting odometry '
+                                 'and mu')
+                self._odom = None
+                self._mu = None
+                self._t_last = self._t_start = now
+                st.mu_applied = 0.0
+                return None
+            if dt == 0.0:
+                return None
+            dt = min(dt, self.settings.max_catch_up * self.settings.period)
+            if self._integ is not None:
+                self._integ.advance(dt, st.mu_applied)
+                self._keep_in_box()
+        else:
+            self._t_start = now
+        self._t_last = now
+        y = math.nan
+        if self._odom is not None:
+            y = self.path.errors(self._odom[0].x, self._odom[0].y)[1]
+        return GuidanceSnapshot(now, self.delta, st.mu_applied, y)
+
+    def _keep_in_box(self) -> None:
+        assert self._integ is not None and self.stability is not None
+        p = self.stability.params
+        d = self._integ.delta
+        if d < p.delta1 or d > p.delta2:
+            self._integ.delta = min(max(d, p.delta1), p.delta2)
+            self.status.delta_clamped += 1
+
+    def control(self, now: float) -> ControlOutput:
+        """The commands at ``now`` (after :meth:`advance`)."""
+        st = self.status
+        s = self.settings
+        st.ticks += 1
+        odom = self._odom
+        delta = self.delta
+        if odom is None or now - odom[1] > s.odom_timeout:
+            if not st.odom_stale:
+                st.odom_timeouts += 1
+                st.events.append(f'no good odometry for more than odom_timeout = '
+                                 f'{s.odom_timeout} s: zero commands, Delta held')
+            st.odom_stale = True
+            st.mu_applied = 0.0
+            return ControlOutput(now, 0.0, 0.0, delta, 0.0, 0.0, math.nan, False, math.nan)
+        if st.odom_stale and st.ticks > 1:
+            st.events.append('odometry is arriving again')
+        st.odom_stale = False
+        state, stamp = odom
+        _, y = self.path.errors(state.x, state.y)
+        psi_rel = self.path.relative_heading(state.psi)
+        if self._integ is not None:
+            mu_cmd = self._current_mu(now)
+            mu = self._integ.choose(mu_cmd, y, s.period)
+            if abs(mu - mu_cmd) > 1e-12:
+                st.clamped_steps += 1
+        else:
+            mu_cmd = mu = 0.0
+        st.mu_commanded, st.mu_applied = mu_cmd, mu
+        out = self.autopilot.compute(y, psi_rel, state.u, state.v, state.r, delta, mu,
+                                     self.path.course)
+        t_u, t_r = out.thrust_u, out.thrust_r
+        if not (math.isfinite(t_u) and math.isfinite(t_r)):
+            st.nonfinite_commands += 1
+            st.events.append('the control law gave a non-finite command: publishing 0')
+            t_u = t_r = 0.0
+        return ControlOutput(now, t_u, t_r, delta, mu, mu_cmd, y, True, stamp)
+
+    def step(self, now: float) -> ControlOutput | None:
+        """:meth:`advance` and :meth:`control` at ``now`` (None if time did not advance)."""
+        if self.advance(now) is None:
+            return None
+        return self.control(now)
+
+    def _current_mu(self, now: float) -> float:
+        st = self.status
+        ref = self._mu[1] if self._mu is not None else self._t_start
+        assert ref is not None
+        if now - ref > self.settings.mu_timeout:
+            if not st.mu_stale:
+                st.mu_timeouts += 1
+                st.events.append(f'no mu for more than mu_timeout = {self.settings.mu_timeout} '
+                                 's: using mu = 0 (Delta held, stable by Theorem 1)')
+            st.mu_stale = True
+            return 0.0
+        if st.mu_stale and self._mu is not None:
+            st.events.append('mu is arriving again')
+        st.mu_stale = False
+        return self._mu[0] if self._mu is not None else 0.0

@@ -1,0 +1,196 @@
+"""Lockstep over real DDS: a run equals its headless twin, two runs are byte-identical (also
+beside two busy loops), and a node that dies is named by the plant, with the configured outcome.
+
+Lockstep makes these checks independent of the machine's load: simulated time advances only when
+every node has answered the current step, so the bounds here are on values, not on wall time.
+The wall-clock bounds are only the waits' timeouts (generous: a loaded 2-core machine).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import threading
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from dds_helpers import CONFIG, Processes, Spin, stack_argv, wait_for, write_overlay
+from rclpy.node import Node
+
+from los_mpc_guidance.nodes.common import Readiness
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from los_mpc_guidance import contract as c
+from los_mpc_guidance.core import frames
+from los_mpc_guidance.core.simulation import simulate
+from los_mpc_guidance.tools.twin import twin_config
+
+pytestmark = pytest.mark.dds
+
+SIM_S = 60.0
+#: the raw payloads compared between runs
+RAW_TOPICS = (c.ODOM, c.CMD_SURGE, c.CMD_RUDDER, c.CMD_STAMPED, c.DELTA, c.CROSS_TRACK,
+              c.GUIDANCE_STATE, c.MU, c.MU_STAMPED, c.MU_BOUNDS, c.PREDICTED_DELTA)
+KEEP_ALL = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
+                      history=HistoryPolicy.KEEP_ALL)
+
+
+class RawObserver(Node):
+    """Keeps the serialized payload of every message on :data:`RAW_TOPICS`, in arrival order."""
+
+    def __init__(self, context: Any) -> None:
+        super().__init__('test_observer', context=context)
+        self.frozen = False
+        self.raw: dict[str, list[bytes]] = {t: [] for t in RAW_TOPICS}
+        self._lock = threading.Lock()
+        types = {'nav_msgs/msg/Odometry': 'nav_msgs.msg', 'std_msgs/msg/Float64': 'std_msgs.msg',
+                 'std_msgs/msg/Float64MultiArray': 'std_msgs.msg'}
+        import importlib
+        subs = []
+        for t in RAW_TOPICS:
+            pkg, _, name = c.TYPES[t].split('/')
+            cls = getattr(importlib.import_module(types[c.TYPES[t]]), name)
+            subs.append(self.create_subscription(cls, t, lambda m, t=t: self._store(t, m),
+                                                 KEEP_ALL, raw=True))
+        # part of the start barrier, as the recorder is: ready once every topic is matched
+        self.ready = Readiness(self, subs, [])
+
+        self.frozen = False
+
+    def _store(self, topic: str, data: bytes) -> None:
+        with self._lock:
+            if not self.frozen:
+                self.raw[topic].append(bytes(data))
+
+    def decoded(self, topic: str) -> list[Any]:
+        from rclpy.serialization import deserialize_message
+        import importlib
+        pkg, _, name = c.TYPES[topic].split('/')
+        cls = getattr(importlib.import_module(f'{pkg}.msg'), name)
+        with self._lock:
+            return [deserialize_message(b, cls) for b in self.raw[topic]]
+
+
+def _lockstep_overlay(tmp: Path, duration: float, **lockstep: Any) -> Path:
+    ls = {'enabled': True, 'timeout': 60.0, **lockstep}
+    return write_overlay(tmp / 'lockstep.yaml', {
+        '/**': {'lockstep': ls},
+        'vessel_plant': {'publish_clock': True, 'duration': float(duration),
+                         'wait_for_ready': 'autopilot,mpc_planner,test_observer',
+                         'wait_timeout': 60.0}})
+
+
+def _run(procs: Processes, spin: Spin, tmp: Path, duration: float) -> RawObserver:
+    obs = spin.add(RawObserver(spin.ctx))
+    overlay = _lockstep_overlay(tmp, duration)
+    for n in ('vessel_plant', 'autopilot', 'mpc_planner'):
+        procs.start(n, stack_argv(overlay))
+    plant = procs.procs['vessel_plant']
+    wait_for(lambda: plant.poll() is not None, 180.0, 'the lockstep run to end')
+    assert plant.returncode == 0, procs.log('vessel_plant')
+    n_odom = int(round(duration * 50)) + 1
+    wait_for(lambda: len(obs.raw[c.ODOM]) >= n_odom and len(obs.raw[c.CMD_STAMPED]) >= n_odom,
+             20.0, lambda: 'every odometry message and its commands at the observer: '
+             f'{ {t: len(v) for t, v in obs.raw.items()} } of {n_odom}')
+    for n in ('autopilot', 'mpc_planner'):
+        assert procs.procs[n].poll() is None, procs.log(n)
+        procs.stop(n)
+    obs.frozen = True  # this run's messages only; and gone from the graph for the next run
+    spin.ex.remove_node(obs)
+    spin.nodes.remove(obs)
+    obs.destroy_node()
+    return obs
+
+
+def _cross_track(msgs: list[Any], path: frames.StraightPath) -> tuple[np.ndarray, np.ndarray]:
+    ts, ys = [], []
+    for m in msgs:
+        p, q, tw = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
+        st = frames.enu_odometry_to_ned(p.x, p.y, q.x, q.y, q.z, q.w, tw.linear.x, tw.linear.y,
+                                        tw.angular.z)
+        ts.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)
+        ys.append(path.errors(st.x, st.y)[1])
+    return np.array(ts), np.array(ys)
+
+
+def test_lockstep_run_equals_its_headless_twin(procs: Processes, spin: Spin,
+                                               tmp_path: Path) -> None:
+    obs = _run(procs, spin, tmp_path, SIM_S)
+    twin = simulate(twin_config([CONFIG, tmp_path / 'lockstep.yaml'], SIM_S))
+    t, y = _cross_track(obs.decoded(c.ODOM), twin.config.path)
+    assert t[0] == 0.0 and np.all(np.diff(t) > 0.0), 'one odometry message per step, in order'
+    assert len(t) == len(twin.t), (len(t), len(twin.t))
+    assert np.array_equal(t, twin.t)  # the same instants to the nanosecond
+    err = np.abs(y - twin.cross_track)
+    print(f'lockstep vs twin: max |y - y_twin| = {err.max():.3e} m over {len(t)} odometry; '
+          f'{int(np.count_nonzero(err))} not bit-identical')
+    assert err.max() <= 1e-6
+    mu = np.array([list(m.data[:2]) for m in obs.decoded(c.MU_STAMPED)])
+    # the stack also ticks on the last odometry (t = SIM_S), which the twin does not step past
+    assert len(mu) == len(twin.sample_t) + 1 and mu[-1, 0] == SIM_S
+    mu = mu[:-1]
+    assert np.array_equal(mu[:, 0], twin.sample_t), (mu[:5, 0], twin.sample_t[:5])
+    dmu = np.abs(mu[:, 1] - twin.sample_mu)
+    print(f'mu at {len(mu)} ticks: max |mu - mu_twin| = {dmu.max():.3e} m/s')
+    assert dmu.max() <= 1e-6
+    assert np.any(mu[:, 1] < -0.1)  # the run did something: Delta shortened first
+
+
+def test_two_lockstep_runs_are_byte_identical_also_beside_busy_loops(
+        procs: Processes, spin: Spin, tmp_path: Path) -> None:
+    first = _run(procs, spin, tmp_path / 'a', 20.0) if (tmp_path / 'a').mkdir() is None else None
+    assert first is not None
+    busy = [subprocess.Popen(['sh', '-c', 'while :; do :; done'], start_new_session=True)
+            for _ in range(2)]
+    try:
+        procs.procs.clear()
+        (tmp_path / 'b').mkdir()
+        second = _run(procs, spin, tmp_path / 'b', 20.0)
+    finally:
+        for b in busy:
+            os.killpg(b.pid, signal.SIGKILL)
+            b.wait(5)
+    for topic in RAW_TOPICS:
+        a, b = first.raw[topic], second.raw[topic]
+        if topic == c.ODOM and len(a) != len(b):
+            ts = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+                  for m in second.decoded(c.ODOM)]
+            dup = [t for i, t in enumerate(ts[1:]) if t <= ts[i]]
+            print('second run: duplicate/out-of-order stamps', dup[:20], ts[:5])
+        assert len(a) == len(b), (topic, len(a), len(b))
+        diff = [i for i, (x, z) in enumerate(zip(a, b)) if x != z]
+        assert not diff, f'{topic}: {len(diff)} payloads differ, first at #{diff[0]}'
+    assert len(first.raw[c.ODOM]) == 20 * 50 + 1
+
+
+@pytest.mark.parametrize('outcome', ['stop', 'free_run'])
+def test_killed_autopilot_is_named_and_the_outcome_follows(
+        procs: Processes, spin: Spin, tmp_path: Path, outcome: str) -> None:
+    obs = spin.add(RawObserver(spin.ctx))
+    overlay = _lockstep_overlay(tmp_path, 1000.0, timeout=3.0, on_timeout=outcome)
+    for n in ('vessel_plant', 'autopilot', 'mpc_planner'):
+        procs.start(n, stack_argv(overlay))
+    wait_for(lambda: len(obs.raw[c.ODOM]) > 200, 60.0, 'the lockstep run going')
+    ap = procs.procs['autopilot']
+    os.killpg(ap.pid, signal.SIGKILL)
+    ap.wait(5)
+    plant = procs.procs['vessel_plant']
+    log = lambda: procs.log('vessel_plant')  # noqa: E731
+    wait_for(lambda: 'lockstep: waiting' in log(), 30.0, 'the plant to say whom it waits for')
+    assert 'autopilot' in log().split('lockstep: waiting', 1)[1].splitlines()[0], log()
+    if outcome == 'stop':
+        wait_for(lambda: plant.poll() is not None, 30.0, 'the plant to stop the run')
+        assert plant.returncode == 1, log()
+        assert 'no answer from autopilot' in log() and 'stopping the run' in log()
+        assert 'Traceback' not in log()
+    else:
+        wait_for(lambda: 'running on freely' in log(), 30.0, 'the plant to run on')
+        n = len(obs.raw[c.ODOM])
+        wait_for(lambda: len(obs.raw[c.ODOM]) > n + 100, 30.0, 'odometry after the timeout')
+        assert plant.poll() is None, log()
+        assert 'cmd_timeout' in log()
+        assert math.isfinite(len(obs.raw[c.ODOM]))
