@@ -26,22 +26,3 @@ def rk4_step(f: Rhs, x: Any, dt: float) -> Any:
 
 
 STEPPERS: dict[str, Callable[[Rhs, Any, float], Any]] = {'euler': euler_step, 'rk4': rk4_step}
-
-
-def euler_step_list(f: Callable[[list[float]], list[float]], x: list[float], dt: float) -> list[float]:
-    """:func:`euler_step` for a state held as a list of floats (no numpy overhead per step)."""
-    return [xi + dt * fi for xi, fi in zip(x, f(x))]
-
-
-def rk4_step_list(f: Callable[[list[float]], list[float]], x: list[float], dt: float) -> list[float]:
-    """:func:`rk4_step` for a state held as a list of floats."""
-    k1 = f(x)
-    k2 = f([xi + 0.5 * dt * ki for xi, ki in zip(x, k1)])
-    k3 = f([xi + 0.5 * dt * ki for xi, ki in zip(x, k2)])
-    k4 = f([xi + dt * ki for xi, ki in zip(x, k3)])
-    return [xi + (dt / 6.0) * (a + 2.0 * b + 2.0 * c + d)
-            for xi, a, b, c, d in zip(x, k1, k2, k3, k4)]
-
-
-LIST_STEPPERS: dict[str, Callable[[Callable[[list[float]], list[float]], list[float], float],
-                                  list[float]]] = {'euler': euler_step_list, 'rk4': rk4_step_list}

@@ -190,6 +190,10 @@ class Outputs:
     def publisher(self, topic: str) -> Any:
         return self._pubs[topic]
 
+    @property
+    def topics(self) -> list[str]:
+        return list(self._pubs)
+
     def publish(self, topic: str, msg: object) -> None:
         self._pubs[topic].publish(msg)
         self._counts[topic] += 1

@@ -35,6 +35,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64, Float64MultiArray, String
@@ -456,9 +457,17 @@ class VesselPlant(Node):
             return
         thrust = self._cmd_for_step
         assert thrust is not None
+        d = self._settings.duration
+        if d > 0.0 and self.sim_time() >= d - 1e-9:
+            # the last step is answered too (its commands and mu are part of the run), and
+            # nothing is integrated past the duration
+            self._await_cmd = None
+            self._maybe_finish(self.sim_time())
+            return
         self._integrate(thrust)
         self._begin_step()  # before publishing: the answers to it may come at once
-        self._after_step()
+        self._publish_clock_and_odom()
+        self._maybe_diagnostics(self.sim_time())
 
     def _tick_follow(self) -> None:
         t = now_seconds(self)
@@ -484,6 +493,10 @@ class VesselPlant(Node):
             self._finished = True
             self._timer.cancel()
             self._diagnostics(self.sim_time())
+            # reliable delivery needs the writer alive until its readers have the last samples
+            for topic in (c.ODOM, c.CLOCK, c.DIAGNOSTICS):
+                if topic in self.out.topics:
+                    self.out.publisher(topic).wait_for_all_acked(Duration(seconds=2.0))
             raise NodeFinished(f'simulated {elapsed:.3f} s (duration = {d} s): stopping')
 
     # --- physics ---------------------------------------------------------------------------

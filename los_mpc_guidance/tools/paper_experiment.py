@@ -23,14 +23,21 @@ from ..core.mpc import MpcParams
 from ..core.simulation import SimConfig, SimResult, simulate, status_counts
 from ..errors import GuidanceError
 
-RUN_LABELS = {'mpc': 'MPC Delta(t)', 'constant_3': 'Delta = 3 m', 'constant_6': 'Delta = 6 m'}
+RUN_LABELS = {'mpc': 'MPC Delta(t)', 'constant_3': 'Delta = 3 m', 'constant_6': 'Delta = 6 m',
+              'stack_twin': 'MPC, the stack\'s twin (50 Hz)'}
 
 
 def paper_configs(duration: float = 100.0, paper_discretisation: bool = False,
-                  faithful: bool = False) -> dict[str, SimConfig]:
-    """The three runs of the experiment."""
+                  faithful: bool = False, stack_twin: bool = False) -> dict[str, SimConfig]:
+    """The three runs of the experiment (and, with ``stack_twin``, the headless twin of
+    ``scripts/run_stack.sh``: config/guidance.yaml, 50-Hz control, the wire's frames)."""
     mpc = MpcParams.paper() if paper_discretisation else MpcParams()
-    return {
+    extra: dict[str, SimConfig] = {}
+    if stack_twin:
+        from .stack_bench import default_config
+        from .twin import twin_config
+        extra['stack_twin'] = twin_config([default_config()], duration)
+    return extra | {
         'mpc': SimConfig(duration=duration, delta_mode='mpc', delta0=6.0, mpc=mpc,
                          clamp_per_step=not faithful),
         'constant_3': SimConfig(duration=duration, delta_mode='constant', delta0=3.0),
@@ -139,13 +146,14 @@ def write_plots(results: dict[str, SimResult], out: Path) -> list[Path]:
 def write_traces(results: dict[str, SimResult], out: Path, every_s: float = 0.1) -> Path:
     path = out / 'traces.csv'
     ref = results['mpc']
-    stride = max(1, int(round(every_s / ref.config.dt)))
+    stride = max(1, int(round(every_s / ref.config.control_period)))
+    same = {n: r for n, r in results.items() if len(r.t) == len(ref.t)}  # 200-Hz runs
     with path.open('w', newline='') as f:
         w = csv.writer(f)
-        w.writerow(['t_s'] + [f'{n}_{q}' for n in results for q in ('y_m', 'delta_m')])
+        w.writerow(['t_s'] + [f'{n}_{q}' for n in same for q in ('y_m', 'delta_m')])
         for i in range(0, len(ref.t), stride):
             row = [f'{ref.t[i]:.3f}']
-            for res in results.values():
+            for res in same.values():
                 row += [f'{res.cross_track[i]:.6f}', f'{res.delta[i]:.6f}']
             w.writerow(row)
     return path
@@ -173,11 +181,13 @@ def format_summary(metrics: dict[str, dict[str, object]]) -> str:
 
 
 def run_experiment(out: Path, duration: float = 100.0, paper_discretisation: bool = False,
-                   faithful: bool = False, progress: bool = True) -> dict[str, object]:
+                   faithful: bool = False, progress: bool = True,
+                   stack_twin: bool = False) -> dict[str, object]:
     """Run the three configurations, write everything to ``out``, return the metrics document."""
     out.mkdir(parents=True, exist_ok=True)
     results: dict[str, SimResult] = {}
-    for name, cfg in paper_configs(duration, paper_discretisation, faithful).items():
+    for name, cfg in paper_configs(duration, paper_discretisation, faithful,
+                                   stack_twin).items():
         results[name] = simulate(cfg, progress=_progress(name) if progress else None)
     doc: dict[str, object] = {'runs': {name: res.metrics() for name, res in results.items()}}
     (out / 'metrics.json').write_text(json.dumps(doc, indent=2) + '\n')
@@ -201,10 +211,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help='check mu at the 1-Hz samples only, as the paper (default: clamp '
                              'mu to the admissible interval at every control step)')
     parser.add_argument('--quiet', action='store_true', help='no progress bars')
+    parser.add_argument('--stack-twin', action='store_true',
+                        help="also run the headless twin of scripts/run_stack.sh (what a lockstep "
+                             'run over DDS equals), side by side with the 200-Hz paper run')
     args = parser.parse_args(argv)
     try:
         doc = run_experiment(args.out, args.duration, args.paper_discretisation, args.faithful,
-                             progress=not args.quiet)
+                             progress=not args.quiet, stack_twin=args.stack_twin)
     except (GuidanceError, OSError) as err:
         print(f'los_mpc_paper: {err}', file=sys.stderr)
         return 2

@@ -69,7 +69,7 @@ def package_prefix() -> Path | None:
         return None
     try:
         return Path(get_package_prefix(PACKAGE))
-    except (PackageNotFoundError, ValueError):
+    except (PackageNotFoundError, ValueError, OSError):  # OSError: no AMENT_PREFIX_PATH
         return None
 
 
@@ -237,7 +237,8 @@ class Stack:
 
     def argv(self, name: str, extra: dict[str, Any] | None = None) -> list[str]:
         """The command line of node ``name``: config file, then an overlay with ``params``."""
-        params = dict(self.params.get(name, {}))
+        params = dict(self.params.get('/**', {}))  # for every node, then its own
+        params.update(self.params.get(name, {}))
         params.update(extra or {})
         argv = node_command(name) + ['--ros-args', '--params-file', str(self.config)]
         if params:
@@ -757,6 +758,49 @@ def run_soak(minutes: float, domain_id: int, workdir: Path, config: Path | None,
             'jitter': jit, 'dead': dead}
 
 
+def run_lockstep(sim_s: float, domain_id: int, workdir: Path, config: Path | None,
+                 record: bool) -> dict[str, Any]:
+    """The stack in lockstep (as scripts/run_stack.sh runs it) for ``sim_s`` simulated seconds:
+    wall time per 100 simulated s, the step round trip (successive odometry source stamps: plant
+    publish -> autopilot -> plant), and CPU seconds per node per 100 simulated s."""
+    names = ([RECORDER] if record else []) + list(NODES)
+    ready = ','.join(n for n in names if n != 'vessel_plant')
+    stack = Stack(domain_id, workdir / 'lockstep', config, params={
+        '/**': {'lockstep.enabled': True, 'use_sim_time': True},
+        'vessel_plant': {'publish_clock': True, 'use_sim_time': False, 'duration': float(sim_s),
+                         'wait_for_ready': ready},
+        RECORDER: {'output_dir': str(workdir / 'lockstep' / 'bag')}})
+    obs = Observer(domain_id)
+    try:
+        for n in names:
+            stack.start(n)
+        meter = CpuMeter({n: p.pid for n, p in stack.procs.items()})
+        ok = obs.wait_for(lambda: obs.count('odom') > 0, 120.0)
+        t0 = time.monotonic()
+        if not ok:
+            raise RuntimeError('the lockstep stack did not start\n' + stack.logs())
+        meter.reset()
+        plant = stack['vessel_plant']
+        obs.wait_for(lambda: not plant.alive(), 30.0 * sim_s + 60.0)
+        wall = time.monotonic() - t0
+        cpu = meter.cpu_percent()
+        code = plant.returncode()
+    finally:
+        obs.close()
+        stack.stop_all()
+    odom = obs.data['odom']
+    steps = np.diff([s.src for s in odom]) * 1e3
+    per100 = 100.0 / sim_s
+    print(f'\n== lockstep: {sim_s:g} simulated s in {wall:.2f} s wall ({sim_s / wall:.1f}x real '
+          f'time; {wall * per100:.2f} s per 100 simulated s); plant exit {code}; recorder '
+          f'{"on" if record else "off"}; domain {domain_id}')
+    print(_dist('step round trip (odometry to next odometry, source stamps)', steps.tolist()))
+    print('  where the time goes, CPU s per 100 simulated s: ' + ', '.join(
+        f'{n} {cpu[n] / 100.0 * wall * per100:.2f}' for n in cpu)
+        + f' (sum {sum(cpu.values()) / 100.0 * wall * per100:.2f} on 2 cores)')
+    return {'wall_s': wall, 'wall_per_100_s': wall * per100, 'steps_ms': steps, 'cpu': cpu}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='los_mpc_stack_bench',
                                      description=(__doc__ or '').split('\n')[0])
@@ -779,7 +823,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                         '(at most 20 %% of the run; default 60)')
     parser.add_argument('--leak-mb-per-min', type=float, default=0.1,
                         help='soak: RSS slope counted as a leak trend (default 0.1 MB/min)')
-    parser.add_argument('--no-record', action='store_true', help='soak: no mcap_recorder')
+    parser.add_argument('--no-record', action='store_true',
+                        help='soak, lockstep: no mcap_recorder')
+    parser.add_argument('--lockstep', type=float, nargs='?', const=100.0, default=None,
+                        metavar='SIM_S', help='lockstep mode (run_stack.sh\'s default): wall time '
+                        'per 100 simulated s, step round trip, CPU per node (default 100 s)')
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS_DOMAIN_ID for the stack (default: random in 150..229)')
     parser.add_argument('--config', type=Path, default=None,
@@ -801,6 +849,9 @@ def main(argv: Sequence[str] | None = None) -> int:
           f'config {args.config or default_config()}, nodes {" ".join(node_command(NODES[0]))} '
           f'..., ROS_DOMAIN_ID {domain}, loopback discovery, OPENBLAS_NUM_THREADS=1, real time '
           f'(no /clock); logs in {workdir}', flush=True)
+    if args.lockstep is not None:
+        run_lockstep(args.lockstep, domain, workdir, args.config, not args.no_record)
+        return 0
     if args.soak is not None:
         run_soak(args.soak, domain, workdir, args.config, rates[0], args.sample_s,
                  args.warmup_s, args.leak_mb_per_min, not args.no_record)

@@ -11,7 +11,7 @@ from scipy.linalg import expm
 from los_mpc_guidance.core.closed_loop import ClosedLoopConstants, xi_matrix
 from los_mpc_guidance.core.guidance import (Autopilot, GuidanceParams, StraightPath,
                                             los_reference, wrap_angle)
-from los_mpc_guidance.core.integrators import euler_step_list, rk4_step_list
+from los_mpc_guidance.core.integrators import rk4_step
 from los_mpc_guidance.core.model import VesselModel, VesselParams, plant_rhs
 from los_mpc_guidance.errors import ParameterError
 
@@ -87,7 +87,8 @@ def test_autopilot_makes_the_heading_error_follow_13() -> None:
     for k in range(1, 3001):
         _, out = xi_of(xv)
         thrust = (out.thrust_u, out.thrust_r)
-        xv = rk4_step_list(lambda s: plant_rhs(model, s, thrust), xv, dt)
+        xv = list(rk4_step(lambda s: np.asarray(plant_rhs(model, s, thrust)),
+                           np.asarray(xv, dtype=float), dt))
         if k % 500 == 0:
             xi, _ = xi_of(xv)
             expected = expm(a * k * dt) @ xi0
@@ -110,13 +111,3 @@ def test_guidance_params_are_validated() -> None:
         GuidanceParams(k_r=-1.0)
     with pytest.raises(ParameterError, match=r'path\.course'):
         StraightPath(course=float('inf'))
-
-
-def test_list_integrators_agree_with_array_integrators() -> None:
-    from los_mpc_guidance.core.integrators import euler_step, rk4_step
-    model = VesselModel(VesselParams())
-    x = [0.0, 1.0, 0.3, 0.2, 0.01, 0.02]
-    f_list = lambda s: plant_rhs(model, s, (1.0, 0.2))  # noqa: E731
-    f_arr = lambda s: np.asarray(plant_rhs(model, list(s), (1.0, 0.2)))  # noqa: E731
-    assert euler_step_list(f_list, x, 0.01) == pytest.approx(list(euler_step(f_arr, np.array(x), 0.01)))
-    assert rk4_step_list(f_list, x, 0.01) == pytest.approx(list(rk4_step(f_arr, np.array(x), 0.01)))
