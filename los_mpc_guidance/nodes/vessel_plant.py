@@ -43,6 +43,7 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 from .. import contract as c
 from ..core import frames, timebase
 from ..core.integrators import STEPPERS
+from ..core.lockstep import StepGate, barrier_missing
 from ..core.model import VesselModel, VesselParams
 from ..core.plant import CommandHold, Plant
 from ..errors import InputError, ParameterError
@@ -208,6 +209,8 @@ class VesselPlant(Node):
                                                      u, v, r],
                            s.dt, s.integrator, self._current_of(cfg.current))
         self.hold = CommandHold(s.cmd_timeout)
+        #: lockstep: what the current step waits for
+        self.gate = StepGate(self._ls.mu_period, self._ls.with_planner)
         self.ticks = 0
         self._generation = 0
         self._period_ns = timebase.period_ns(s.odom_rate)
@@ -235,12 +238,7 @@ class VesselPlant(Node):
                              or bool(self._wait_ready))
             self._wait_start = time.monotonic()
             self._lockstep_on = self._ls.enabled
-            # lockstep: what the current step waits for (stamp, commands, mu arrived)
-            self._await_cmd: tuple[float, float] | None = None
-            self._await_mu = False
-            self._await_since = time.monotonic()
             self._settle_until: float | None = None
-            self._cmd_for_step: tuple[float, float] | None = None
             self._blamed = ''
             self._known_pubs: dict[str, list[str]] = {}
             if self._ls.enabled:
@@ -306,14 +304,7 @@ class VesselPlant(Node):
         return True
 
     def _not_ready(self) -> list[str]:
-        out = []
-        others = (self._wait_ready | {self.get_name()}) - {'mcap_recorder'}
-        for name in self._wait_ready:
-            r = self._ready.get(name)
-            if r is None or not r.ready:
-                out.append(name)
-            elif name == 'mcap_recorder' and not others <= set(r.matched):
-                out.append(f'{name} (matched {",".join(r.matched) or "-"})')
+        out = barrier_missing(self._ready, self._wait_ready, self.get_name())
         if self._ls.enabled:
             odom_subs = self.out.publisher(c.ODOM).get_subscription_count()
             if odom_subs < len(self._wait_ready):
@@ -358,25 +349,30 @@ class VesselPlant(Node):
         """Steady timer: the start barrier, then who the step waits for, and the timeout."""
         if self._finished or not self._lockstep_on:
             return
-        if self._await_cmd is None:  # not started: no odometry before the barrier
+        now = time.monotonic()
+        if self.ticks == 0 and not self.gate.active:  # no odometry before the barrier
             if self._start_hold():
                 self.out.publish(c.CLOCK, ClockMsg(clock=time_msg(0.0)))
                 return
             if self._settle_until is None:
                 # every handshake reader has matched its writer; give the writers' side of
                 # those matches a moment too (a DDS match completes on both sides separately)
-                self._settle_until = time.monotonic() + SETTLE_S
-            if time.monotonic() < self._settle_until:
+                self._settle_until = now + SETTLE_S
+            if now < self._settle_until:
                 return
             for topic in (c.CMD_STAMPED, c.MU_STAMPED):
                 self._node_of(topic, '')  # remember who answers, to name them if they die
             self._begin_step()
             self._publish_clock_and_odom()
             return
-        waited = time.monotonic() - self._await_since
-        who = self._waiting_for()
-        if not who:
+        missing = self.gate.missing()
+        if not missing:
             return
+        stamp = self.gate.stamp
+        who = (self._node_of(c.CMD_STAMPED, f'cmd/stamped for t = {stamp:.2f} s')
+               if missing == 'commands' else
+               self._node_of(c.MU_STAMPED, f'guidance/mu_stamped for t = {stamp:.2f} s'))
+        waited = self.gate.waited(now)
         if waited > 1.0 and who != self._blamed:
             self._blamed = who
             self.get_logger().warning(f'lockstep: waiting {waited:.1f} s for {who}')
@@ -397,17 +393,6 @@ class VesselPlant(Node):
             period = 1.0 / (self._settings.odom_rate * self._settings.real_time_factor)
             self._timer = self.create_timer(period, self._tick_clock, clock=self._steady)
 
-    def _waiting_for(self) -> str:
-        """The node the current step waits for ('' if nothing)."""
-        if self._await_cmd is None:
-            return ''
-        stamp, _ = self._await_cmd
-        if not math.isnan(self._await_cmd[1]):
-            if self._await_mu:
-                return ''
-            return self._node_of(c.MU_STAMPED, f'guidance/mu_stamped for t = {stamp:.2f} s')
-        return self._node_of(c.CMD_STAMPED, f'cmd/stamped for t = {stamp:.2f} s')
-
     def _node_of(self, topic: str, what: str) -> str:
         """Who publishes ``topic`` (the last publishers seen, if they have left the graph)."""
         pubs = self.get_publishers_info_by_topic(self.resolve_topic_name(topic))
@@ -422,46 +407,28 @@ class VesselPlant(Node):
 
     def _begin_step(self) -> None:
         """Wait for the answers to the odometry of the current simulated time."""
-        self._await_since = time.monotonic()
         self._blamed = ''
-        self._cmd_for_step = None
-        t = self.sim_time()
-        n = t / self._ls.mu_period
-        self._await_mu = not (self._ls.with_planner and abs(n - round(n)) <= 1e-6)
-        self._await_cmd = (t, math.nan)
+        self.gate.begin(self.sim_time(), time.monotonic())
 
     def _on_cmd_stamped(self, msg: Float64MultiArray) -> None:
         d = msg.data
-        if not self._lockstep_on or self._await_cmd is None or len(d) < 3:
-            return
-        if not c.same_stamp(float(d[0]), self._await_cmd[0]):
-            return
-        t_u, t_r = float(d[1]), float(d[2])
-        if not (math.isfinite(t_u) and math.isfinite(t_r)):
-            self.hold.dropped += 1
-            t_u = t_r = 0.0
-        self._cmd_for_step = (t_u, t_r)
-        self._await_cmd = (self._await_cmd[0], 0.0)
-        self._maybe_advance()
+        if self._lockstep_on and len(d) >= 3 and self.gate.on_commands(
+                float(d[0]), float(d[1]), float(d[2])):
+            self._maybe_advance()
 
     def _on_mu_stamped(self, msg: Float64MultiArray) -> None:
         d = msg.data
-        if not self._lockstep_on or self._await_cmd is None or len(d) < 2:
-            return
-        if c.same_stamp(float(d[0]), self._await_cmd[0]):
-            self._await_mu = True
+        if self._lockstep_on and len(d) >= 2 and self.gate.on_mu(float(d[0])):
             self._maybe_advance()
 
     def _maybe_advance(self) -> None:
-        if self._await_cmd is None or math.isnan(self._await_cmd[1]) or not self._await_mu:
+        if not self.gate.complete:
             return
-        thrust = self._cmd_for_step
-        assert thrust is not None
+        thrust = self.gate.close()
         d = self._settings.duration
         if d > 0.0 and self.sim_time() >= d - 1e-9:
             # the last step is answered too (its commands and mu are part of the run), and
             # nothing is integrated past the duration
-            self._await_cmd = None
             self._maybe_finish(self.sim_time())
             return
         self._integrate(thrust)
@@ -560,7 +527,7 @@ class VesselPlant(Node):
             msg = 'running'
         values: list[tuple[str, object]] = [
             ('sim_time', t), ('ticks', self.ticks), ('cmd_timeouts', self.hold.timeouts),
-            ('cmd_dropped', self.hold.dropped), ('thrust_surge', self.hold.value('surge')),
+            ('cmd_dropped', self.hold.dropped + self.gate.dropped), ('thrust_surge', self.hold.value('surge')),
             ('thrust_rudder', self.hold.value('rudder')), ('waiting_for', waiting or '-')]
         values += self.out.counters()
         self.out.publish(c.DIAGNOSTICS, diagnostic_array(self, t, lvl, msg, values))

@@ -164,3 +164,28 @@ def test_a_mu_failing_the_final_gate_is_replaced_by_zero() -> None:
     bad = dataclasses.replace(res, mu=req.bounds.high + 1.0)
     out = anytime._checked(req, bad)  # noqa: SLF001 - the gate on its own
     assert out.rejected and out.mu == 0.0 and out.status is MpcStatus.FALLBACK_ZERO
+
+
+def test_step_gate_waits_for_commands_and_the_planner_tick_by_stamp() -> None:
+    from los_mpc_guidance.contract import Ready
+    from los_mpc_guidance.core.lockstep import StepGate, barrier_missing
+    gate = StepGate(mu_period=1.0)
+    gate.begin(3.0, wall_now=100.0)  # a planner instant: commands and mu awaited
+    assert gate.missing() == 'commands' and not gate.complete
+    assert not gate.on_commands(2.98, 1.0, 2.0)  # an older step's answer does not count
+    assert not gate.on_mu(2.0)
+    assert gate.on_commands(3.0, 1.0, 2.0) and gate.missing() == 'mu'
+    assert gate.waited(101.5) == 1.5
+    assert gate.on_mu(3.0) and gate.complete and gate.close() == (1.0, 2.0)
+    gate.begin(3.02, 102.0)  # not a planner instant: commands only
+    assert gate.on_commands(3.02, float('nan'), 0.0) and gate.complete
+    assert gate.close() == (0.0, 0.0) and gate.dropped == 1
+    ready = {'autopilot': Ready('autopilot', True),
+             'mcap_recorder': Ready('mcap_recorder', True, ('autopilot',))}
+    assert barrier_missing(ready, ['autopilot', 'mpc_planner', 'mcap_recorder'],
+                           'vessel_plant') == ['mcap_recorder (matched autopilot)', 'mpc_planner']
+    ready['mpc_planner'] = Ready('mpc_planner', True)
+    ready['mcap_recorder'] = Ready('mcap_recorder', True,
+                                   ('autopilot', 'mpc_planner', 'vessel_plant'))
+    assert barrier_missing(ready, ['autopilot', 'mpc_planner', 'mcap_recorder'],
+                           'vessel_plant') == []
