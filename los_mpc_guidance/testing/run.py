@@ -1,0 +1,114 @@
+"""A recorded run as typed data: :func:`read_run` (part of the public testing API)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import contract as c
+from ..bag.audit import Audit
+from ..bag.reader import Bag, open_bag
+from ..tools.bag_report import load_run
+
+
+@dataclass(frozen=True)
+class Series:
+    """A time series: ``t`` (s, the bag's log time: simulated time of the stack) and values."""
+
+    t: np.ndarray
+    value: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.t.size)
+
+    def at(self, t: float) -> float:
+        """The value at ``t`` (linear interpolation)."""
+        return float(np.interp(t, self.t, self.value))
+
+
+@dataclass(frozen=True)
+class Ticks:
+    """The planner's ticks: time, mu and the admissible interval ``[low, high]`` it was checked
+    against (``guidance/mu_stamped``), its status and solve time (its diagnostics)."""
+
+    t: np.ndarray
+    mu: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+    status: tuple[str, ...]
+    solve_ms: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.t.size)
+
+    @property
+    def violations(self) -> int:
+        """Ticks whose mu lies outside its own ``[low, high]`` (tolerance 1e-9 m/s)."""
+        return int(np.count_nonzero((self.mu < self.low - 1e-9) | (self.mu > self.high + 1e-9)))
+
+
+@dataclass(frozen=True)
+class RunData:
+    """One run read back from its bag (see :func:`read_run`)."""
+
+    path: Path
+    cross_track: Series  # guidance/cross_track_error, m (the paper's y)
+    delta: Series  # guidance/delta, m
+    surge: Series  # cmd/surge, N
+    rudder: Series  # cmd/rudder, N m
+    ticks: Ticks
+    metrics: dict[str, Any]  # core.metrics.run_metrics (the keys of metrics.json)
+    audit: Audit  # publish counters against the bag
+    violations_at_steps: int | None  # the autopilot's own count
+    problems: tuple[str, ...] = field(default=())
+
+    @property
+    def complete(self) -> bool:
+        """The audit found nothing missing (and the bag had counters to check)."""
+        return self.audit.complete
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.cross_track.t[-1]) if len(self.cross_track) else 0.0
+
+
+def _series(s: tuple[np.ndarray, np.ndarray]) -> Series:
+    return Series(np.asarray(s[0], dtype=float), np.asarray(s[1], dtype=float))
+
+
+def read_run(bag: Bag | Path | str, ns: str | None = None) -> RunData:
+    """Read a run of the stack from its bag (a directory or an ``.mcap`` file).
+
+    ``ns`` picks one vessel of a namespaced bag. Raises the bag errors of
+    :mod:`los_mpc_guidance.errors` for a missing or unreadable bag.
+    """
+    b = bag if isinstance(bag, Bag) else open_bag(Path(bag))
+    run = load_run(b, ns=ns)
+    mu_topic = next((t for t in b.topics if t.endswith('/' + c.MU_STAMPED)
+                     and (ns is None or t.startswith('/' + ns.strip('/') + '/'))), None)
+    rows: list[list[float]] = []
+    if mu_topic is not None:
+        rows = [list(b.decode(m).data[:4]) for m in b.messages([mu_topic])]
+    status: dict[float, tuple[str, float]] = {}
+    diag = '/' + c.DIAGNOSTICS.strip('/')
+    if diag in b.topics:
+        for m in b.messages([diag]):
+            for st in b.decode(m).status:
+                kv = {v.key: v.value for v in st.values}
+                if 'tick_time' in kv and 'status' in kv:
+                    try:
+                        status[round(float(kv['tick_time']), 6)] = (
+                            kv['status'], float(kv.get('solve_time_ms', 'nan')))
+                    except ValueError:
+                        continue
+    a = np.array(rows, dtype=float).reshape(-1, 4)
+    sts = [status.get(round(float(t), 6), ('', float('nan'))) for t in a[:, 0]]
+    ticks = Ticks(a[:, 0], a[:, 1], a[:, 2], a[:, 3], tuple(s for s, _ in sts),
+                  np.array([ms for _, ms in sts], dtype=float))
+    return RunData(path=Path(b.path), cross_track=_series(run.y), delta=_series(run.delta),
+                   surge=_series(run.surge), rudder=_series(run.rudder), ticks=ticks,
+                   metrics=run.metrics(), audit=run.audit,
+                   violations_at_steps=run.violations_at_steps, problems=tuple(run.problems))

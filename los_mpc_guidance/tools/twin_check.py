@@ -1,0 +1,113 @@
+"""A recorded run against its headless twin: the cross-track error of every odometry message and
+mu at every planner tick, compared by stamp (``los_mpc_bag twin``, ``scripts/run_stack.sh``).
+
+The twin is :func:`~los_mpc_guidance.tools.twin.twin_config` of the run's parameter files,
+simulated for the run's duration; the bag's ``odom`` goes through the same frame conversion
+and path errors as the autopilot's, and ``guidance/mu_stamped`` carries each tick's stamp. A
+lockstep run equals its twin to the bit; a free-running one does not (the planner's deadline).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable
+
+from .. import contract as c
+from ..bag.reader import Bag
+from ..core import frames
+from ..core.simulation import SimResult, simulate
+from .twin import twin_config
+
+#: the issue's tolerances: y within 1e-6 m at every odometry, mu within 1e-6 m/s at every tick
+Y_TOL_M = 1e-6
+MU_TOL_MPS = 1e-6
+
+
+@dataclass(frozen=True)
+class TwinComparison:
+    """How a recorded run compares with its twin."""
+
+    odometry: int  # odometry messages compared (same stamp in both)
+    odometry_missing: int  # twin instants without a recorded odometry message
+    max_dy: float  # m
+    ticks: int
+    ticks_missing: int
+    max_dmu: float  # m/s
+    identical: bool  # every compared value bit-identical
+
+    @property
+    def equal(self) -> bool:
+        """Within the tolerances, nothing missing."""
+        return (self.odometry > 0 and self.odometry_missing == 0 and self.ticks_missing == 0
+                and self.max_dy <= Y_TOL_M and self.max_dmu <= MU_TOL_MPS)
+
+    def line(self) -> str:
+        """The summary's one line."""
+        what = ('equal to its headless twin' + (' (bit-identical)' if self.identical else '')
+                if self.equal else 'DIFFERS from its headless twin')
+        miss = ''
+        if self.odometry_missing or self.ticks_missing:
+            miss = (f'; missing in the bag: {self.odometry_missing} odometry, '
+                    f'{self.ticks_missing} ticks')
+        return (f'twin: {what}: {self.odometry} odometry, max |y - y_twin| = {self.max_dy:.3g} m; '
+                f'{self.ticks} ticks, max |mu - mu_twin| = {self.max_dmu:.3g} m/s{miss}')
+
+
+def _topic(bag: Bag, name: str) -> str | None:
+    cands = [t for t in bag.topics if t == '/' + name or t.endswith('/' + name)]
+    return cands[0] if len(cands) == 1 else None
+
+
+def compare(bag: Bag, twin: SimResult) -> TwinComparison:
+    """Compare ``bag`` with the simulated ``twin`` by stamp."""
+    path = twin.config.path
+    odom_topic, mu_topic = _topic(bag, c.ODOM), _topic(bag, c.MU_STAMPED)
+    y_rec: dict[int, float] = {}
+    mu_rec: dict[int, float] = {}
+    topics = [t for t in (odom_topic, mu_topic) if t is not None]
+    for raw in bag.messages(topics=topics):
+        m = bag.decode(raw)
+        if raw.topic == odom_topic:
+            p, q, tw = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
+            st = frames.enu_odometry_to_ned(p.x, p.y, q.x, q.y, q.z, q.w, tw.linear.x,
+                                            tw.linear.y, tw.angular.z)
+            ns = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+            y_rec.setdefault(ns, path.errors(st.x, st.y)[1])
+        elif len(m.data) >= 2:
+            mu_rec.setdefault(int(round(float(m.data[0]) * 1e9)), float(m.data[1]))
+    dy, dmu = [], []
+    miss_y = miss_mu = 0
+    identical = True
+    for t, y in zip(twin.t, twin.cross_track):
+        got = y_rec.get(int(round(t * 1e9)))
+        if got is None:
+            miss_y += 1
+            continue
+        dy.append(abs(got - y))
+        identical = identical and got == y
+    for t, mu in zip(twin.sample_t, twin.sample_mu):
+        got = mu_rec.get(int(round(t * 1e9)))
+        if got is None:
+            miss_mu += 1
+            continue
+        dmu.append(abs(got - mu))
+        identical = identical and got == mu
+    return TwinComparison(len(dy), miss_y, max(dy, default=math.nan), len(dmu), miss_mu,
+                          max(dmu, default=math.nan), identical and bool(dy))
+
+
+def compare_with_files(bag: Bag, params_files: Iterable[Path], duration: float) -> TwinComparison:
+    """:func:`compare` with the twin of the stack started with ``params_files``."""
+    return compare(bag, simulate(twin_config(list(params_files), duration)))
+
+
+def duration_of(params_files: Iterable[Path]) -> float:
+    """The plant's ``duration`` in the parameter files (the run's simulated seconds)."""
+    from .twin import node_parameters
+    d = float(node_parameters(list(params_files), 'vessel_plant').get('duration', 0.0))
+    if not d > 0.0:
+        raise ValueError('the parameter files set no vessel_plant duration: pass --duration')
+    return d
+
