@@ -115,6 +115,9 @@ class BagWriter:
         self.split_duration_ns = split_duration_ns
         self.custom_data = dict(custom_data or {})
         self._topics: dict[str, _Topic] = {}
+        #: topic -> offered QoS lists seen after the topic was added (not written to any
+        #: channel or metadata: the first list stays the topic's one truth)
+        self.later_qos: dict[str, list[list[QosDict]]] = {}
         self._files: list[FileRecord] = []
         self._file: _OpenFile | None = None
         self._chunk_opened_at: float | None = None
@@ -171,7 +174,11 @@ class BagWriter:
     def add_topic(self, name: str, typename: str, offered_qos: Sequence[QosDict] = (),
                   msgdef: str | None = None, type_hash: str | None = None) -> None:
         """Add a topic (a channel in every MCAP file). Adding it again with the same type is a
-        no-op (the offered QoS list is updated).
+        no-op: like rosbag2, a topic keeps the offered QoS profiles it was added with, in its
+        MCAP channels (also those of later split files), the per-file ``rosbag2`` record and
+        metadata.yaml alike. (rosbags' Reader matches a metadata.yaml topic to a channel by
+        topic, type, serialization format and QoS: two versions of one topic's QoS would make
+        every message of it invisible.) :attr:`later_qos` keeps what was offered afterwards.
 
         Raises:
             BagError: the topic exists with another type, or the type is unknown and no
@@ -183,8 +190,10 @@ class BagWriter:
             if known.record.typename != typename:
                 raise BagError(f'{self.path}: topic {name} is recorded as '
                                f'{known.record.typename}, cannot add it as {typename}')
-            if offered_qos:
-                known.record.offered_qos_profiles = list(offered_qos)
+            if offered_qos and list(offered_qos) != known.record.offered_qos_profiles:
+                later = self.later_qos.setdefault(name, [])
+                if list(offered_qos) not in later:
+                    later.append(list(offered_qos))
             return
         if msgdef is None:
             msgdef = bagtypes.msgdef(typename)
