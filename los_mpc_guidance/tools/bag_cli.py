@@ -11,7 +11,9 @@ Subcommands::
 
 BAG is a bag directory (metadata.yaml + .mcap) or a single .mcap file. Exit codes: 0 done;
 2 the bag is missing, empty, corrupt or truncated (one ``los_mpc_bag: error: FILE: what``
-line on stderr, after printing whatever could be read); 1 bad usage.
+line on stderr, after printing whatever could be read); 1 bad usage; 3 (``report`` only) the
+audit found the bag incomplete: the nodes' publish counters name messages the bag lacks (the
+summary's ``bag INCOMPLETE: ...`` line says which and where).
 """
 
 from __future__ import annotations
@@ -29,6 +31,8 @@ from los_mpc_guidance.errors import BagError, BagTruncatedError
 EXIT_OK = 0
 EXIT_USAGE = 1
 EXIT_BAG = 2
+#: ``report``: the audit found missing messages (the bag itself reads fine)
+EXIT_INCOMPLETE = 3
 
 
 def _error(err: BagError | str) -> int:
@@ -69,7 +73,11 @@ def cmd_report(args: argparse.Namespace) -> int:
     plots = plot_run(run, args.out)
     metrics = write_metrics([run], args.out / 'metrics.json')
     print(summary_text(run, plots, metrics))
-    return _finish(bag)
+    code = _finish(bag)
+    if code == EXIT_OK and run.audit.incomplete:
+        print(f'los_mpc_bag: {run.audit.line()}', file=sys.stderr, flush=True)
+        return EXIT_INCOMPLETE
+    return code
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -142,7 +150,8 @@ def build_parser() -> argparse.ArgumentParser:
         description='Inspect, report, compare, replay and recover rosbag2 (MCAP) bags. BAG is '
                     'a bag directory or one .mcap file.',
         epilog='exit codes: 0 done, 1 bad usage, 2 missing/empty/corrupt/truncated bag '
-               '(after printing what could be read)')
+               '(after printing what could be read), 3 report: the audit found the bag '
+               'incomplete')
     sub = p.add_subparsers(dest='command', required=True)
     s = sub.add_parser('info', help='topics, types, counts, rates, start, end, duration')
     s.add_argument('bag', type=Path)

@@ -24,6 +24,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from los_mpc_guidance.bag.audit import Audit, audit_bag
 from los_mpc_guidance.bag.reader import Bag, ProgressFn
 from los_mpc_guidance.core.metrics import SETTLE_BAND_M, run_metrics
 from los_mpc_guidance.errors import BagError
@@ -83,6 +84,13 @@ class Run:
     violations_at_samples: int | None = None
     unpaired_mu: int = 0
     problems: list[str] = field(default_factory=list)
+    #: the bag audit (publish counters against the bag), see :mod:`los_mpc_guidance.bag.audit`
+    audit: Audit = field(default_factory=Audit)
+
+    @property
+    def late_start_s(self) -> float | None:
+        """The bag misses the start of the run: it starts this late (s), else None."""
+        return self.audit.late_start_s
 
     def metrics(self) -> dict[str, Any]:
         """The METRIC_KEYS of this run (``core.metrics.run_metrics``)."""
@@ -203,6 +211,7 @@ def load_run(bag: Bag, name: str | None = None, ns: str | None = None,
     run.solve_t, run.solve_ms = np.array(solve_t), np.array(solve_ms)
     run.violations_at_samples, run.unpaired_mu = sample_violations(
         run.mu, run.bounds_t, run.bounds, pub=(run.mu_pub, run.bounds_pub))
+    run.audit = audit_bag(bag)
     return run
 
 
@@ -411,6 +420,14 @@ def summary_text(run: Run, plots: Sequence[Path], metrics_path: Path | None) -> 
     m = run.metrics()
     lines = [f'run {run.name} ({run.path}): {run.duration_s:.1f} s, {run.message_count} '
              'messages']
+    lines.append(f'  {run.audit.line()}')
+    lost = {t: n for t, n in run.audit.lost.items() if n > 0}
+    if lost:
+        lines.append('  recorder reported lost: ' + ', '.join(f'{t} {n}'
+                                                              for t, n in sorted(lost.items())))
+    if run.late_start_s is not None:
+        lines.append(f'  LATE START: the bag misses the start of the run; the figures below are '
+                     f'computed from a late start at t = {run.late_start_s:.2f} s')
     if run.y[0].size:
         final = abs(float(run.y[1][-1]))
         ts = m['settling_time_0.05_s']
