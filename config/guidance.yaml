@@ -82,9 +82,9 @@ mcap_recorder:
   ros__parameters:
     # output_dir is not set here on purpose: a --params-file value would win over the
     # `-p output_dir:=...` that scripts/run_stack.sh gives (default runs/bags/los_mpc_<UTC time>)
-    topics: [odom, cmd/surge, cmd/rudder, guidance/mu, guidance/delta,
-             guidance/cross_track_error, guidance/predicted_delta, guidance/mu_bounds,
-             /diagnostics, /clock]
+    topics: [odom, cmd/surge, cmd/rudder, cmd/stamped, guidance/mu, guidance/mu_stamped,
+             guidance/delta, guidance/cross_track_error, guidance/state,
+             guidance/predicted_delta, guidance/mu_bounds, /diagnostics, /clock]
     all: false               # true: every discovered topic (also later ones) except `exclude`
     exclude: [/rosout, /parameter_events]
     chunk_size_kb: 64        # KiB (uncompressed) per zstd chunk
@@ -93,4 +93,4 @@ mcap_recorder:
     split_size_mb: 0.0       # MiB per file, 0 = no split
     split_duration_s: 0.0    # s of log time per file, 0 = no split
     discovery_period_s: 0.2  # s, ROS graph poll
-    qos_depth: 100
+    qos_depth: 1000          # keep-last depth of every subscription: a slow recorder buffers

@@ -1,20 +1,35 @@
 """``mcap_recorder``: records topics into a rosbag2 Jazzy bag (MCAP storage), like
 ``ros2 bag record -s mcap``.
 
-- Topics: the guidance topics by default (:data:`DEFAULT_TOPICS`, relative names resolved in
+- Topics: :data:`los_mpc_guidance.contract.RECORDED` by default (relative names resolved in
   the node's namespace), or the ``topics`` parameter, or ``all: true`` (every topic it
   discovers, also those appearing later, except ``exclude``). The ROS graph is polled every
   ``discovery_period_s``; a topic is subscribed once a publisher is seen, with its type -
   except the contract's topics (:data:`CONTRACT_TYPES`), which are subscribed at start-up so
   a stack started right after the recorder loses nothing to discovery latency. A topic enters
   the bag with its first publisher or message (no publisher, no channel: e.g. /clock in real
-  time).
-- Subscriptions are raw (serialized CDR, no deserialise/serialise round trip). QoS: reliable
-  if every publisher offers reliable, else best effort (so best-effort publishers match);
-  transient-local if every publisher offers it. A new publisher with weaker QoS makes the
-  recorder re-subscribe.
-- Log time = the node clock at reception (``use_sim_time`` honoured); publish time = the
-  DDS source timestamp (as rosbag2 records it).
+  time), with the offered QoS known then, which it keeps (like rosbag2).
+- Subscriptions are raw (serialized CDR, no deserialise/serialise round trip), keep-last
+  ``qos_depth`` (1000: a slow recorder buffers, and reliable publishers back-pressure). QoS:
+  reliable if every publisher offers reliable, else best effort (so best-effort publishers
+  match); transient-local if every publisher offers it. A new publisher with weaker QoS makes
+  the recorder re-subscribe: the new subscription is created first and the old one kept until
+  the new one has matched every publisher (duplicates dropped by source timestamp and
+  sequence number). Every DDS ``message_lost`` event is counted per topic, logged and stored
+  in metadata.yaml ``custom_data`` (``lost.<topic>``).
+- Readiness (the start barrier): on ``stack/ready`` (reliable, transient local, depth 1) the
+  recorder announces ``format_ready('mcap_recorder', ready, matched)`` whenever it changes:
+  ready when, for every wanted topic that has publishers in the graph, its subscription has
+  matched as many publishers as the graph shows and no re-subscription is pending; ``matched``
+  names the nodes of those publishers. The plant's start hold waits for it.
+- Late start: if the first odometry or /clock stamp is more than :data:`LATE_START_S` into
+  simulated time, or a node's first diagnostics counts (``published.<topic>``) more messages
+  published before it than the recorder got, the recorder logs that the bag starts late and
+  stores ``late_start`` (why) and ``late_start_s`` (simulated s) in ``custom_data``.
+- Log time (:mod:`los_mpc_guidance.bag.logtime`): the header stamp of messages with a header,
+  the clock of /clock, ``stamp_s`` of the stamped records, the latest /clock received for the
+  others (the node clock when not under sim time); publish time = the DDS source timestamp
+  (as rosbag2 records it).
 - Writing: :class:`~los_mpc_guidance.bag.writer.BagWriter` - zstd chunks of at most
   ``chunk_size_kb`` that are closed at least every ``chunk_interval_s`` (steady clock), so
   ``kill -9`` loses at most that much; SIGINT/SIGTERM finish the bag (summary +
@@ -23,15 +38,18 @@
 
 from __future__ import annotations
 
+import bisect
 import datetime as _dt
 import importlib
 import sys
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
@@ -39,29 +57,27 @@ from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
                        ReliabilityPolicy)
 from rclpy.subscription import Subscription
+from std_msgs.msg import String
 
+from los_mpc_guidance import contract
 from los_mpc_guidance.bag import types as bagtypes
+from los_mpc_guidance.bag.audit import LATE_START_KEY, LOST_PREFIX, SIM_TIME_LIMIT_NS
+from los_mpc_guidance.bag.logtime import StampRule, log_time_ns, stamp_rule
 from los_mpc_guidance.bag.metadata import INFINITE_TIME, QosDict
 from los_mpc_guidance.bag.writer import BagWriter
 from los_mpc_guidance.errors import BagError, ParameterError
 
 #: what is recorded without a ``topics`` parameter (relative names: a namespace moves them)
-DEFAULT_TOPICS: tuple[str, ...] = (
-    'odom', 'cmd/surge', 'cmd/rudder', 'guidance/mu', 'guidance/delta',
-    'guidance/cross_track_error', 'guidance/predicted_delta', 'guidance/mu_bounds',
-    '/diagnostics', '/clock',
-)
+DEFAULT_TOPICS: tuple[str, ...] = contract.RECORDED
 #: types of the topic contract: these topics are subscribed at start-up (reliable; weakened to
 #: best effort if a best-effort publisher shows up), not only once discovery has seen them, so
 #: the first messages of a stack started right after the recorder are not lost
-CONTRACT_TYPES: dict[str, str] = {
-    'odom': 'nav_msgs/msg/Odometry', 'cmd/surge': 'std_msgs/msg/Float64',
-    'cmd/rudder': 'std_msgs/msg/Float64', 'guidance/mu': 'std_msgs/msg/Float64',
-    'guidance/delta': 'std_msgs/msg/Float64', 'guidance/cross_track_error': 'std_msgs/msg/Float64',
-    'guidance/predicted_delta': 'std_msgs/msg/Float64MultiArray',
-    'guidance/mu_bounds': 'std_msgs/msg/Float64MultiArray',
-    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray', '/clock': 'rosgraph_msgs/msg/Clock',
-}
+CONTRACT_TYPES: dict[str, str] = {k: v for k, v in contract.TYPES.items()
+                                  if k != contract.READY}
+#: a first odometry or /clock stamp later than this (simulated s) means the bag starts late
+LATE_START_S = 1.0
+#: node name of the readiness announcements
+READY_NAME = 'mcap_recorder'
 DEFAULT_EXCLUDE: tuple[str, ...] = ('/rosout', '/parameter_events')
 EXIT_BAD_PARAMETERS = 2
 
@@ -80,7 +96,7 @@ class RecorderConfig:
     split_size_mb: float = 0.0
     split_duration_s: float = 0.0
     discovery_period_s: float = 0.2
-    qos_depth: int = 100
+    qos_depth: int = 1000
 
     def __post_init__(self) -> None:
         rules: list[tuple[bool, str]] = [
@@ -157,6 +173,10 @@ def message_class(typename: str) -> type:
         raise BagError(f'message type {typename} is not importable: {err}') from err
 
 
+#: publish times kept per topic for the late-start check (first messages only)
+_PUB_TIMES_KEPT = 200_000
+
+
 @dataclass
 class _Recorded:
     topic: str
@@ -164,9 +184,30 @@ class _Recorded:
     sub: Subscription
     reliable: bool
     latched: bool
+    rule: StampRule = StampRule.RECEPTION
     count: int = 0
     offered: list[QosDict] = field(default_factory=list)
     in_bag: bool = False
+    #: the subscription being replaced (kept until ``sub`` matched every publisher)
+    old_sub: Subscription | None = None
+    #: (source timestamp, sequence number) of messages received while two subscriptions live
+    seen: set[tuple[int, int]] | None = None
+    duplicates: int = 0
+    lost: int = 0
+    #: DDS publish times of the first messages received (late-start check)
+    pub_times: list[int] = field(default_factory=list)
+    first_log_ns: int | None = None
+
+
+@dataclass
+class _PendingCheck:
+    """A node's first diagnostics, checked once the data published before it has arrived."""
+
+    node: str
+    publish_ns: int
+    stamp_ns: int
+    counters: dict[str, int]
+    due: float
 
 
 class McapRecorder(Node):
@@ -191,7 +232,24 @@ class McapRecorder(Node):
         self._closed = False
         #: messages that could not be written (I/O errors)
         self.write_errors = 0
+        #: the latest /clock received (ns), the log time of messages without a stamp
+        self._last_clock_ns: int | None = None
+        self._sim_time = bool(self.get_parameter('use_sim_time').value)
+        #: readiness as last announced: (ready, matched node names)
+        self._announced: tuple[bool, tuple[str, ...]] | None = None
+        self.ready = False
+        self.matched: tuple[str, ...] = ()
+        #: why the bag starts late (None: it does not, as far as the recorder can tell)
+        self.late_start: str | None = None
+        self.late_start_s: float | None = None
+        self._diag_seen: set[str] = set()
+        self._pending_checks: list[_PendingCheck] = []
+        self._ready_topic = self.resolve_topic_name(contract.READY)
+        self._ready_pub = self.create_publisher(String, contract.READY, QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL))
         steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._steady = steady
         self.create_timer(self.config.discovery_period_s, self._discover, clock=steady)
         self.create_timer(min(0.1, self.config.chunk_interval_s / 2), self._flush_timer,
                           clock=steady)
@@ -226,7 +284,7 @@ class McapRecorder(Node):
                                        'new file after this much log time (s, 0: never)')),
             discovery_period_s=float(get('discovery_period_s', d.discovery_period_s,
                                          'ROS graph poll period (s)')),
-            qos_depth=int(get('qos_depth', d.qos_depth, 'subscription queue depth')),
+            qos_depth=int(get('qos_depth', d.qos_depth, 'subscription queue depth (keep last)')),
         )
 
     # -- discovery ------------------------------------------------------------------------
@@ -238,6 +296,7 @@ class McapRecorder(Node):
     def _discover(self) -> None:
         if self._closed:
             return
+        graph: dict[str, list[Any]] = {}
         for topic, types in self.get_topic_names_and_types():
             if not self._want(topic) or topic in self._skipped or not types:
                 continue
@@ -245,9 +304,11 @@ class McapRecorder(Node):
                 self._skipped.add(topic)
                 self.get_logger().warning(f'not recording {topic}: several types {types}')
                 continue
-            offered = self._offered(topic)
-            if not offered:
+            infos = self._graph_publishers(topic)
+            if not infos:
                 continue
+            graph[topic] = infos
+            offered = [i.qos_profile for i in infos]
             rec = self._recorded.get(topic)
             if rec is None:
                 self._subscribe(topic, types[0], offered)
@@ -257,24 +318,37 @@ class McapRecorder(Node):
                                           f'as {rec.typename}: later messages may not decode')
             else:
                 self._maybe_resubscribe(rec, offered)
+        self._finish_resubscriptions(graph)
+        self._update_ready(graph)
+        self._run_late_checks()
+
+    def _graph_publishers(self, topic: str) -> list[Any]:
+        """The topic's publishers in the graph (this node excluded)."""
+        return [i for i in self.get_publishers_info_by_topic(topic)
+                if i.node_name != self.get_name() or i.node_namespace != self.get_namespace()]
 
     def _offered(self, topic: str) -> list[QoSProfile]:
         """QoS profiles of the topic's publishers (this node excluded)."""
-        return [i.qos_profile for i in self.get_publishers_info_by_topic(topic)
-                if i.node_name != self.get_name() or i.node_namespace != self.get_namespace()]
+        return [i.qos_profile for i in self._graph_publishers(topic)]
 
     def _presubscribe(self) -> None:
         """Subscribe the wanted contract topics now, with their known types."""
         if self.config.all:
             return
-        contract = {self.resolve_topic_name(k): v for k, v in CONTRACT_TYPES.items()}
+        known = {self.resolve_topic_name(k): v for k, v in CONTRACT_TYPES.items()}
         for topic in sorted(self._wanted):
-            if topic in contract:
-                self._subscribe(topic, contract[topic], [])
+            if topic in known:
+                self._subscribe(topic, known[topic], [])
+
+    def _create_sub(self, topic: str, typename: str, qos: QoSProfile) -> Subscription:
+        events = SubscriptionEventCallbacks(message_lost=self._lost_callback_for(topic))
+        return self.create_subscription(message_class(typename), topic,
+                                        self._callback_for(topic), qos, raw=True,
+                                        event_callbacks=events)
 
     def _subscribe(self, topic: str, typename: str, offered: list[QoSProfile]) -> None:
         try:
-            cls = message_class(typename)
+            message_class(typename)
             bagtypes.ensure_type(typename)
         except BagError as err:
             self._skipped.add(topic)
@@ -284,57 +358,213 @@ class McapRecorder(Node):
         qos = subscription_qos(offered, self.config.qos_depth) if offered else QoSProfile(
             history=HistoryPolicy.KEEP_LAST, depth=self.config.qos_depth,
             reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-        sub = self.create_subscription(cls, topic, self._callback_for(topic), qos, raw=True)
+        sub = self._create_sub(topic, typename, qos)
         rec = _Recorded(topic, bagtypes.normalise_type(typename), sub,
                         qos.reliability == ReliabilityPolicy.RELIABLE,
                         qos.durability == DurabilityPolicy.TRANSIENT_LOCAL,
+                        rule=stamp_rule(topic, typename),
                         offered=[qos_to_dict(q) for q in offered])
         self._recorded[topic] = rec
         if offered:
             self._add_to_bag(rec)
         self.get_logger().info(
             f'subscribed {topic} [{typename}] '
-            f'{"reliable" if rec.reliable else "best_effort"}'
-            + ('' if offered else ' (before discovery)'))
+            f'{"reliable" if rec.reliable else "best_effort"} depth {self.config.qos_depth}, '
+            f'log time: {rec.rule.value}' + ('' if offered else ' (before discovery)'))
 
     def _add_to_bag(self, rec: _Recorded) -> None:
-        """Register the topic in the bag (with the offered QoS known now)."""
+        """Register the topic in the bag (with the offered QoS known now, kept for good)."""
         if not rec.in_bag:
             self._writer.add_topic(rec.topic, rec.typename, rec.offered)
             rec.in_bag = True
 
     def _maybe_resubscribe(self, rec: _Recorded, offered: list[QoSProfile]) -> None:
         dicts = [qos_to_dict(q) for q in offered]
-        if dicts != rec.offered:
+        if not rec.in_bag:
             rec.offered = dicts
-            if rec.in_bag:
-                self._writer.add_topic(rec.topic, rec.typename, dicts)
-        self._add_to_bag(rec)
+            self._add_to_bag(rec)
+        elif dicts != rec.offered:
+            self._writer.add_topic(rec.topic, rec.typename, dicts)   # kept as later_qos only
         qos = subscription_qos(offered, self.config.qos_depth)
         reliable = qos.reliability == ReliabilityPolicy.RELIABLE
         latched = qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
         # only weaken: a reliable subscriber misses best-effort publishers (and a
         # transient-local one misses volatile publishers), the reverse always matches
         if (rec.reliable and not reliable) or (rec.latched and not latched):
-            self.destroy_subscription(rec.sub)
-            rec.sub = self.create_subscription(message_class(rec.typename), rec.topic,
-                                               self._callback_for(rec.topic), qos, raw=True)
+            if rec.old_sub is not None:          # a replacement is pending already: drop it
+                self.destroy_subscription(rec.sub)
+            else:
+                rec.old_sub = rec.sub
+            rec.seen = set()
+            rec.sub = self._create_sub(rec.topic, rec.typename, qos)
             rec.reliable, rec.latched = reliable, latched
-            self.get_logger().info(f're-subscribed {rec.topic} with weaker QoS to match a '
-                                   'new publisher')
+            self.get_logger().info(f're-subscribing {rec.topic} with weaker QoS to match a '
+                                   'new publisher (the old subscription stays until the new '
+                                   'one has matched)')
+
+    def _finish_resubscriptions(self, graph: dict[str, list[Any]]) -> None:
+        for topic, rec in self._recorded.items():
+            if rec.old_sub is None:
+                continue
+            if rec.sub.get_publisher_count() >= len(graph.get(topic, [])):
+                self.destroy_subscription(rec.old_sub)
+                rec.old_sub = None
+                rec.seen = None
+                self.get_logger().info(f're-subscribed {topic}'
+                                       + (f' ({rec.duplicates} duplicates dropped)'
+                                          if rec.duplicates else ''))
+
+    # -- readiness ------------------------------------------------------------------------
+    def _update_ready(self, graph: dict[str, list[Any]]) -> None:
+        """Announce on ``stack/ready`` when readiness or the matched nodes change."""
+        ready = True
+        matched: set[str] = set()
+        waiting: list[str] = []
+        for topic, infos in graph.items():
+            rec = self._recorded.get(topic)
+            if topic == self._ready_topic and rec is None:
+                continue
+            if rec is None or rec.old_sub is not None \
+                    or rec.sub.get_publisher_count() < len(infos):
+                ready = False
+                waiting.append(topic)
+                continue
+            matched.update(i.node_name for i in infos)
+        state = (ready, tuple(sorted(matched)))
+        if state == self._announced:
+            return
+        became_ready = ready and (self._announced is None or not self._announced[0]
+                                  or self._announced[1] != state[1])
+        self._announced = state
+        self.ready, self.matched = state
+        self._ready_pub.publish(String(data=contract.format_ready(READY_NAME, *state)))
+        if became_ready:
+            self.get_logger().info(f'ready: every publisher of {len(graph)} topics matched '
+                                   f'(nodes: {", ".join(state[1]) or "none yet"})')
+        elif not ready:
+            self.get_logger().info(f'waiting for matches on {", ".join(sorted(waiting))}')
+
+    # -- late start -----------------------------------------------------------------------
+    def _note_late(self, why: str, at_s: float | None) -> None:
+        if self.late_start is None:
+            self.late_start = why
+            self._writer.custom_data['late_start'] = why
+            self.get_logger().warning(f'the bag starts late: {why}')
+        if at_s is not None and (self.late_start_s is None or at_s > self.late_start_s):
+            self.late_start_s = at_s
+            self._writer.custom_data[LATE_START_KEY] = f'{at_s:.3f}'
+
+    def _check_first_stamp(self, rec: _Recorded, log_ns: int) -> None:
+        """First odometry or /clock: later than LATE_START_S into simulated time is late."""
+        if rec.count == 0 and rec.rule in (StampRule.HEADER, StampRule.CLOCK) \
+                and rec.typename in ('nav_msgs/msg/Odometry', 'rosgraph_msgs/msg/Clock') \
+                and LATE_START_S * 1e9 < log_ns < SIM_TIME_LIMIT_NS:
+            self._note_late(f'the first {rec.topic} is stamped {log_ns * 1e-9:.3f} s into '
+                            'simulated time', log_ns * 1e-9)
+
+    def _check_diagnostics(self, data: bytes, pub_ns: int, log_ns: int) -> None:
+        """Queue the check of each node's first diagnostics with publish counters."""
+        try:
+            msg = bagtypes.deserialize(data, 'diagnostic_msgs/msg/DiagnosticArray')
+        except BagError:
+            return
+        for st in msg.status:
+            name = str(st.name)
+            if name in self._diag_seen:
+                continue
+            counters: dict[str, int] = {}
+            for kv in st.values:
+                if kv.key.startswith(contract.PUBLISHED_PREFIX):
+                    try:
+                        counters[kv.key[len(contract.PUBLISHED_PREFIX):]] = int(float(kv.value))
+                    except ValueError:
+                        continue
+            if not counters:
+                continue
+            self._diag_seen.add(name)
+            # reliable data published before this status arrives within a discovery period
+            due = time.monotonic() + max(0.5, 2 * self.config.discovery_period_s)
+            self._pending_checks.append(_PendingCheck(name, pub_ns, log_ns, counters, due))
+
+    def _run_late_checks(self, force: bool = False) -> None:
+        """Compare each due first-diagnostics' counters with what was received before it."""
+        now = time.monotonic()
+        keep = []
+        for chk in self._pending_checks:
+            if chk.due > now and not force:
+                keep.append(chk)
+                continue
+            for topic, n in sorted(chk.counters.items()):
+                rec = self._recorded.get(topic)
+                if rec is None or topic == contract.DIAGNOSTICS or n <= 0 \
+                        or len(rec.pub_times) >= _PUB_TIMES_KEPT:
+                    continue
+                got = bisect.bisect_left(sorted(rec.pub_times), chk.publish_ns)
+                if got < n:
+                    first = self._first_log_s(rec)
+                    self._note_late(f'{chk.node} published {n} messages on {topic} before its '
+                                    f'first diagnostics, the recorder got {got} of them',
+                                    first)
+        self._pending_checks = keep
+
+    def _first_log_s(self, rec: _Recorded) -> float | None:
+        """The first message's log time in s if it is simulated time, else None."""
+        t = rec.first_log_ns
+        if t is None or t >= SIM_TIME_LIMIT_NS:
+            return None
+        return float(t) * 1e-9
+
+    # -- messages -------------------------------------------------------------------------
+    def _fallback_ns(self) -> int:
+        if self._sim_time and self._last_clock_ns is not None:
+            return self._last_clock_ns
+        return self.get_clock().now().nanoseconds
+
+    def _lost_callback_for(self, topic: str) -> Callable[[Any], None]:
+        def on_lost(status: Any) -> None:
+            rec = self._recorded.get(topic)
+            change = int(getattr(status, 'total_count_change', 0))
+            if rec is None or change <= 0:
+                return
+            rec.lost += change
+            self._writer.custom_data[LOST_PREFIX + topic] = str(rec.lost)
+            self.get_logger().warning(f'{topic}: DDS reports {change} messages lost '
+                                      f'({rec.lost} so far)', throttle_duration_sec=2.0)
+        return on_lost
 
     def _callback_for(self, topic: str) -> Callable[[bytes, dict[str, Any]], None]:
         def on_message(data: bytes, info: dict[str, Any]) -> None:
             if self._closed:
                 return
-            now = self.get_clock().now().nanoseconds
             rec = self._recorded[topic]
+            pub = int(info.get('source_timestamp') or 0) if isinstance(info, dict) else 0
+            if rec.seen is not None:       # two subscriptions live: drop duplicates
+                key = (pub, int(info.get('publication_sequence_number') or 0)
+                       if isinstance(info, dict) else 0)
+                if key in rec.seen:
+                    rec.duplicates += 1
+                    return
+                rec.seen.add(key)
+            if rec.rule is StampRule.CLOCK and rec.typename == 'rosgraph_msgs/msg/Clock':
+                log_ns = log_time_ns(rec.rule, data, 0)
+                if log_ns > 0:
+                    self._last_clock_ns = log_ns
+                else:
+                    log_ns = self._fallback_ns()
+            else:
+                log_ns = log_time_ns(rec.rule, data, self._fallback_ns())
             if not rec.in_bag:   # first message before discovery saw the publisher
                 rec.offered = [qos_to_dict(q) for q in self._offered(topic)]
                 self._add_to_bag(rec)
-            pub = info.get('source_timestamp') if isinstance(info, dict) else None
+            if rec.count == 0:
+                rec.first_log_ns = log_ns
+                self._check_first_stamp(rec, log_ns)
+            if rec.typename == 'diagnostic_msgs/msg/DiagnosticArray':
+                self._check_diagnostics(data, pub, log_ns)
+            if len(rec.pub_times) < _PUB_TIMES_KEPT:
+                rec.pub_times.append(pub)
             try:
-                self._writer.write(topic, now, data, int(pub) if pub else now)
+                self._writer.write(topic, log_ns, data, pub if pub else log_ns)
             except OSError as err:   # disk full, file removed: keep running, say so
                 self.write_errors += 1
                 self.get_logger().error(f'cannot write {topic} to {self.bag_dir}: {err}',
@@ -358,10 +588,16 @@ class McapRecorder(Node):
         """Messages recorded per topic so far."""
         return {t: r.count for t, r in self._recorded.items()}
 
+    @property
+    def lost(self) -> dict[str, int]:
+        """Messages DDS reported lost per topic so far (``message_lost`` events)."""
+        return {t: r.lost for t, r in self._recorded.items()}
+
     def close(self) -> None:
         """Finish the bag (summary, Statistics, metadata.yaml). Idempotent."""
         if self._closed:
             return
+        self._run_late_checks(force=True)
         self._closed = True
         try:
             self._writer.close()
@@ -369,7 +605,10 @@ class McapRecorder(Node):
             print(f'[mcap_recorder] cannot finish {self.bag_dir}: {err} (los_mpc_bag recover '
                   'rebuilds what was written)', file=sys.stderr, flush=True)
         total = sum(self.counts.values())
-        text = f'bag finished: {self.bag_dir} ({total} messages, {len(self._recorded)} topics)'
+        lost = {t: n for t, n in self.lost.items() if n}
+        text = (f'bag finished: {self.bag_dir} ({total} messages, {len(self._recorded)} topics'
+                + (f'; DDS reported lost: {lost}' if lost else '; DDS reported no loss')
+                + (f'; starts late: {self.late_start}' if self.late_start else '') + ')')
         if self.context.ok():
             self.get_logger().info(text)
         else:  # after SIGINT/SIGTERM the context is shut down: /rosout is gone
