@@ -89,6 +89,8 @@ def test_records_contract_topics_read_by_rosbags_and_mcap(procs: Procs, tmp_path
                 odom_x.append(TS.deserialize_cdr(raw, c.msgtype).pose.pose.position.x)
         assert odom_x == [float(i) for i in range(published['/odom'])]
         for topic, ts in times.items():
+            if topic == '/diagnostics':   # the fake stack's final diagnostics comes at the end
+                ts = ts[:-1]
             rate = (len(ts) - 1) / ((ts[-1] - ts[0]) * 1e-9)
             want = 1.0 if topic in ('/guidance/mu', '/guidance/mu_bounds',
                                     '/guidance/predicted_delta', '/diagnostics') else 50.0
@@ -210,7 +212,19 @@ def test_replay_round_trip(procs: Procs, tmp_path: Path) -> None:
         # same content (CDR padding bytes may differ between serializers: compare decoded)
         assert [repr(got.decode(m)) for m in got.messages([topic])] == \
             [repr(golden.decode(m)) for m in golden.messages([topic])], topic
-    assert got.duration_ns * 1e-9 == pytest.approx(golden.duration_ns * 1e-9 / rate, abs=0.5)
+    # timing: a topic without a stamp is logged at reception (the node clock), so its span is
+    # the golden span / rate; stamped ones (odom, diagnostics, clock) keep the golden stamps
+    span = got.topics['/guidance/delta']
+    gspan = golden.topics['/guidance/delta']
+    assert (span.last_ns - span.first_ns) * 1e-9 == pytest.approx(
+        (gspan.last_ns - gspan.first_ns) * 1e-9 / rate, abs=0.5)
+    for topic in ('/odom', '/diagnostics'):
+        for m in got.messages([topic]):
+            st = got.decode(m).header.stamp
+            assert m.log_time == st.sec * 10**9 + st.nanosec, topic
+    for m in got.messages(['/clock']):
+        c = got.decode(m).clock
+        assert m.log_time == c.sec * 10**9 + c.nanosec
 
 
 def test_replay_topic_filter_and_clock(procs: Procs, tmp_path: Path) -> None:

@@ -143,3 +143,80 @@ def test_split_by_duration_in_process(context: Context, tmp_path: Path) -> None:
         values = [float(i) for i in range(sent)]
         got = [float(struct.unpack('<d', raw[4:12])[0]) for _, _, raw in r.messages()]
     assert got == values
+
+
+class _Announcements:
+    """Every ``stack/ready`` announcement of the recorder, with a check run as each arrives."""
+
+    def __init__(self, node: rclpy.node.Node, on_each: object = None) -> None:
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy
+        from std_msgs.msg import String
+
+        from los_mpc_guidance import contract
+        self.items: list[contract.Ready] = []
+        self.on_each = on_each
+        qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        node.create_subscription(String, contract.READY, self._on, qos)
+
+    def _on(self, msg: object) -> None:
+        from los_mpc_guidance import contract
+        r = contract.parse_ready(msg.data)  # type: ignore[attr-defined]
+        assert r is not None, msg
+        self.items.append(r)
+        if callable(self.on_each):
+            self.on_each(r)
+
+
+@pytest.mark.parametrize('reliability', [ReliabilityPolicy.RELIABLE,
+                                         ReliabilityPolicy.BEST_EFFORT])
+def test_late_publisher_is_waited_for(context: Context, tmp_path: Path,
+                                      reliability: ReliabilityPolicy) -> None:
+    """The recorder announces a late publisher's node as matched only once its subscription has
+    matched it: a message published the moment the announcement arrives is in the bag. A
+    best-effort one (re-subscription) makes the recorder announce ``waiting`` first."""
+    rec = McapRecorder(context=context, parameter_overrides=[
+        Parameter('output_dir', value=str(tmp_path / 'late')),
+        Parameter('topics', value=['guidance/delta', 'guidance/mu'])])
+    watcher = rclpy.create_node('watcher', context=context)
+    ex = SingleThreadedExecutor(context=context)
+    ex.add_node(rec)
+    ex.add_node(watcher)
+    late = rclpy.create_node('late_pub', context=context)
+    state: dict[str, object] = {'pub': None, 'sent': 0}
+
+    def on_each(r: object) -> None:
+        sub = rec._recorded['/guidance/delta'].sub   # noqa: SLF001 - the invariant checked
+        if r.ready and 'late_pub' in r.matched:      # type: ignore[attr-defined]
+            assert sub.get_publisher_count() >= 1, 'announced a match the reader lacks'
+            if state['pub'] is not None and state['sent'] == 0:
+                state['pub'].publish(Float64(data=42.0))  # type: ignore[attr-defined]
+                state['sent'] = 1
+    ann = _Announcements(watcher, on_each)
+    try:
+        end = time.monotonic() + 10.0
+        while time.monotonic() < end and not ann.items:
+            ex.spin_once(timeout_sec=0.05)
+        assert ann.items and ann.items[0].ready and ann.items[0].matched == ()
+        state['pub'] = late.create_publisher(Float64, 'guidance/delta',
+                                             QoSProfile(depth=10, reliability=reliability))
+        ex.add_node(late)
+        end = time.monotonic() + 15.0
+        while time.monotonic() < end and not (state['sent'] and
+                                              rec.counts.get('/guidance/delta', 0) >= 1):
+            ex.spin_once(timeout_sec=0.05)
+        assert state['sent'] == 1, f'never announced late_pub as matched: {ann.items}'
+        assert rec.counts['/guidance/delta'] == 1
+        assert ann.items[-1].ready and ann.items[-1].matched == ('late_pub',)
+        if reliability == ReliabilityPolicy.BEST_EFFORT:   # re-subscribed, the old one gone
+            delta = rec._recorded['/guidance/delta']  # noqa: SLF001
+            assert not delta.reliable and delta.old_sub is None
+    finally:
+        rec.close()
+        ex.shutdown()
+        late.destroy_node()
+        watcher.destroy_node()
+        rec.destroy_node()
+    bag = open_bag(tmp_path / 'late', strict=True)
+    assert [bag.decode(m).data for m in bag.messages(['/guidance/delta'])] == [42.0]
