@@ -34,6 +34,7 @@ setup(
             'los_mpc_benchmark = los_mpc_guidance.tools.benchmark:main',
             'los_mpc_bag = los_mpc_guidance.tools.bag_cli:main',
             'los_mpc_stack_bench = los_mpc_guidance.tools.stack_bench:main',
+            'los_mpc_recorder_bench = los_mpc_guidance.tools.recorder_bench:main',
         ],
     },
 )
