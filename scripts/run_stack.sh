@@ -10,6 +10,12 @@
 #   --out DIR      output directory (default runs/<UTC timestamp>): logs/<node>.log, bag/, report/
 #   --no-record    do not start the recorder
 #
+# Start barrier: the plant holds simulated time at 0 until the nodes in wait_for_ready (the
+# recorder first) announce on stack/ready that they are ready - the recorder once it has
+# matched every publisher of the topics it records. At the end the summary (los_mpc_bag report)
+# includes the bag audit: `bag complete`, or `bag INCOMPLETE: <topic> N of M missing (gaps:
+# ...)`; an incomplete bag makes this script print that line last and exit 3.
+#
 # Uses `ros2 run los_mpc_guidance <node>` when ros2 is on PATH (a real ROS 2 Jazzy install with
 # this package built and sourced), otherwise the same executables from the project's colcon
 # install ($LMG_LIB, after scripts/setup.sh and scripts/env.sh, which this script runs itself).
@@ -29,7 +35,7 @@ while [ $# -gt 0 ]; do
     --rtf) rtf="$2"; shift 2 ;;
     --out) out="$2"; shift 2 ;;
     --no-record) record=0; shift ;;
-    -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,25p' "$0"; exit 0 ;;
     *) echo "run_stack.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -89,6 +95,7 @@ overlay="$out/run_params.yaml"
   echo "    publish_clock: true"
   echo "    real_time_factor: $rtf_f"
   echo "    wait_for_nodes: \"$wait_nodes\""
+  echo "    wait_for_ready: \"$wait_nodes\""
   echo "    duration: $(awk "BEGIN{printf \"%.6f\", $duration}")"
 } >"$overlay"
 plant_args=(--params-file "$overlay")
@@ -177,8 +184,19 @@ echo "[run_stack] logs: $out/logs"
 if [ "$recording" = 1 ]; then
   echo "[run_stack] bag: $out/bag"
   if [ -n "$bag_tool" ]; then
-    "$bag_tool" report "$out/bag" --out "$out/report" || echo "[run_stack] bag report failed" >&2
+    set +e
+    "$bag_tool" report "$out/bag" --out "$out/report" 2>&1 | tee "$out/report.txt"
+    report_rc=${PIPESTATUS[0]}
+    set -e
     echo "[run_stack] report: $out/report"
+    if [ "$report_rc" = 3 ]; then
+      # the audit: the nodes' publish counters name messages the bag lacks
+      audit_line=$(grep -m1 -o 'bag INCOMPLETE: .*' "$out/report.txt" || echo 'bag INCOMPLETE')
+      echo "[run_stack] $audit_line" >&2
+      [ "$status" = 0 ] && status=3
+    elif [ "$report_rc" != 0 ]; then
+      echo "[run_stack] bag report failed (exit $report_rc)" >&2
+    fi
   fi
 fi
 echo "[run_stack] output: $out"
