@@ -15,8 +15,10 @@
   match); transient-local if every publisher offers it. A new publisher with weaker QoS makes
   the recorder re-subscribe: the new subscription is created first and the old one kept until
   the new one has matched every publisher (duplicates dropped by source timestamp and
-  sequence number). Every DDS ``message_lost`` event is counted per topic, logged and stored
-  in metadata.yaml ``custom_data`` (``lost.<topic>``).
+  sequence number). Loss is counted per topic, logged and stored in metadata.yaml
+  ``custom_data`` (``lost.<topic>``): DDS ``message_lost`` events, and gaps in the sequence
+  numbers of a topic's only publisher (Fast DDS does not raise ``message_lost`` when a
+  keep-last reader history overflows: the sequence numbers show it).
 - Readiness (the start barrier): on ``stack/ready`` (reliable, transient local, depth 1) the
   recorder announces ``format_ready('mcap_recorder', ready, matched)`` whenever it changes:
   ready when, for every wanted topic that has publishers in the graph, its subscription has
@@ -197,6 +199,11 @@ class _Recorded:
     #: DDS publish times of the first messages received (late-start check)
     pub_times: list[int] = field(default_factory=list)
     first_log_ns: int | None = None
+    #: the graph shows exactly one publisher: its sequence numbers must have no gaps
+    single_publisher: bool = False
+    last_seq: int | None = None
+    #: messages missing between two received sequence numbers (single publisher)
+    seq_lost: int = 0
 
 
 @dataclass
@@ -318,6 +325,11 @@ class McapRecorder(Node):
                                           f'as {rec.typename}: later messages may not decode')
             else:
                 self._maybe_resubscribe(rec, offered)
+            rec = self._recorded.get(topic)
+            if rec is not None:
+                single = len(infos) == 1 and rec.old_sub is None
+                if single != rec.single_publisher:
+                    rec.single_publisher, rec.last_seq = single, None
         self._finish_resubscriptions(graph)
         self._update_ready(graph)
         self._run_late_checks()
@@ -520,6 +532,25 @@ class McapRecorder(Node):
             return self._last_clock_ns
         return self.get_clock().now().nanoseconds
 
+    def _note_lost(self, rec: _Recorded, change: int, how: str) -> None:
+        self._writer.custom_data[LOST_PREFIX + rec.topic] = str(rec.lost + rec.seq_lost)
+        self.get_logger().warning(f'{rec.topic}: {change} messages lost ({how}; '
+                                  f'{rec.lost + rec.seq_lost} so far)',
+                                  throttle_duration_sec=2.0)
+
+    def _check_sequence(self, rec: _Recorded, info: Any) -> None:
+        """Count gaps in the sequence numbers of a topic's only publisher."""
+        seq = info.get('publication_sequence_number') if isinstance(info, dict) else None
+        if not rec.single_publisher or rec.old_sub is not None or not seq:
+            rec.last_seq = None
+            return
+        seq = int(seq)
+        if rec.last_seq is not None and seq > rec.last_seq + 1:
+            gap = seq - rec.last_seq - 1
+            rec.seq_lost += gap
+            self._note_lost(rec, gap, 'a gap in the publisher\'s sequence numbers')
+        rec.last_seq = seq
+
     def _lost_callback_for(self, topic: str) -> Callable[[Any], None]:
         def on_lost(status: Any) -> None:
             rec = self._recorded.get(topic)
@@ -527,9 +558,7 @@ class McapRecorder(Node):
             if rec is None or change <= 0:
                 return
             rec.lost += change
-            self._writer.custom_data[LOST_PREFIX + topic] = str(rec.lost)
-            self.get_logger().warning(f'{topic}: DDS reports {change} messages lost '
-                                      f'({rec.lost} so far)', throttle_duration_sec=2.0)
+            self._note_lost(rec, change, 'DDS message_lost')
         return on_lost
 
     def _callback_for(self, topic: str) -> Callable[[bytes, dict[str, Any]], None]:
@@ -545,6 +574,7 @@ class McapRecorder(Node):
                     rec.duplicates += 1
                     return
                 rec.seen.add(key)
+            self._check_sequence(rec, info)
             if rec.rule is StampRule.CLOCK and rec.typename == 'rosgraph_msgs/msg/Clock':
                 log_ns = log_time_ns(rec.rule, data, 0)
                 if log_ns > 0:
@@ -590,8 +620,9 @@ class McapRecorder(Node):
 
     @property
     def lost(self) -> dict[str, int]:
-        """Messages DDS reported lost per topic so far (``message_lost`` events)."""
-        return {t: r.lost for t, r in self._recorded.items()}
+        """Messages lost per topic so far: DDS ``message_lost`` events plus gaps in the
+        sequence numbers of topics with a single publisher."""
+        return {t: r.lost + r.seq_lost for t, r in self._recorded.items()}
 
     def close(self) -> None:
         """Finish the bag (summary, Statistics, metadata.yaml). Idempotent."""
@@ -607,7 +638,7 @@ class McapRecorder(Node):
         total = sum(self.counts.values())
         lost = {t: n for t, n in self.lost.items() if n}
         text = (f'bag finished: {self.bag_dir} ({total} messages, {len(self._recorded)} topics'
-                + (f'; DDS reported lost: {lost}' if lost else '; DDS reported no loss')
+                + (f'; lost: {lost}' if lost else '; no loss detected')
                 + (f'; starts late: {self.late_start}' if self.late_start else '') + ')')
         if self.context.ok():
             self.get_logger().info(text)

@@ -220,3 +220,49 @@ def test_late_publisher_is_waited_for(context: Context, tmp_path: Path,
         rec.destroy_node()
     bag = open_bag(tmp_path / 'late', strict=True)
     assert [bag.decode(m).data for m in bag.messages(['/guidance/delta'])] == [42.0]
+
+
+def test_overflowing_reader_history_is_counted_as_lost(context: Context, tmp_path: Path) -> None:
+    """A recorder slower than the stream (depth 1, not spun while a burst is published): what
+    the reader's history overwrote is counted from the publisher's sequence numbers, logged
+    and stored in metadata.yaml - received + lost = published."""
+    rec = McapRecorder(context=context, parameter_overrides=[
+        Parameter('output_dir', value=str(tmp_path / 'lost')),
+        Parameter('topics', value=['guidance/mu']), Parameter('qos_depth', value=1)])
+    pub_node = rclpy.create_node('pub', context=context)
+    pub = pub_node.create_publisher(Float64, 'guidance/mu', QoSProfile(depth=1000))
+    ex = SingleThreadedExecutor(context=context)
+    ex.add_node(rec)
+    ex.add_node(pub_node)
+    sent = 0
+    try:
+        end = time.monotonic() + 10.0
+        while time.monotonic() < end and not rec._recorded['/guidance/mu'].single_publisher:
+            ex.spin_once(timeout_sec=0.05)                       # noqa: SLF001 (discovery)
+        pub.publish(Float64(data=0.0))
+        sent = 1
+        end = time.monotonic() + 10.0
+        while time.monotonic() < end and rec.counts['/guidance/mu'] < 1:
+            ex.spin_once(timeout_sec=0.05)
+        for _ in range(10):                 # bursts of 50, a few callbacks in between
+            for _ in range(50):
+                pub.publish(Float64(data=float(sent)))
+                sent += 1
+            for _ in range(3):
+                ex.spin_once(timeout_sec=0.05)
+        pub.publish(Float64(data=float(sent)))
+        sent += 1
+        end = time.monotonic() + 10.0
+        while time.monotonic() < end and (rec.counts['/guidance/mu'] +
+                                          rec.lost['/guidance/mu']) < sent:
+            ex.spin_once(timeout_sec=0.05)
+        got, lost = rec.counts['/guidance/mu'], rec.lost['/guidance/mu']
+        assert lost > 0 and got + lost == sent, (got, lost, sent)
+    finally:
+        rec.close()
+        ex.shutdown()
+        pub_node.destroy_node()
+        rec.destroy_node()
+    meta = yaml.safe_load((tmp_path / 'lost' / 'metadata.yaml').read_text())
+    custom = meta['rosbag2_bagfile_information']['custom_data']
+    assert int(custom['lost./guidance/mu']) == lost
