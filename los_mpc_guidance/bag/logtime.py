@@ -20,6 +20,7 @@ nanoseconds.
 
 from __future__ import annotations
 
+import math
 import struct
 from enum import Enum
 
@@ -125,6 +126,6 @@ def log_time_ns(rule: StampRule, data: bytes | memoryview, fallback_ns: int) -> 
         t = time_at_start(data)
     elif rule is StampRule.STAMP_S:
         v = multiarray_first(data)
-        if v is not None and v == v and abs(v) < 9e9:   # finite, a plausible time
+        if v is not None and math.isfinite(v) and abs(v) < 9e9:   # a plausible time
             t = int(round(v * 1e9))
     return t if t is not None and t > 0 else fallback_ns

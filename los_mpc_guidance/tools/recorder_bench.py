@@ -9,7 +9,8 @@ of its own. This process publishes to it (reliable, volatile, keep-last 1000, li
    default 60) at each rate of ``--odom-rates`` / ``--float-rates`` (messages per second, in
    bursts every 10 ms), going up until a step loses messages. Loss = messages published -
    messages in the bag (read from metadata.yaml after the recorder has drained and finished the
-   bag); DDS ``message_lost`` events the recorder counted are shown too. The figure is the
+   bag); what the recorder itself detected as lost (``lost.*`` in custom_data: DDS
+   ``message_lost`` events and sequence-number gaps) is shown too (column ``detect``). The figure is the
    highest rate with 0 loss (among the steps whose publisher really reached the rate).
 2. **The stack's profile** for ``--seconds``: odometry at 50 Hz, 7 Float64 topics at 50 Hz and
    5 at 1 Hz, all times ``--rtf`` (default 10: the stack's lockstep speed-up), about
@@ -53,7 +54,7 @@ class Step:
     seconds: float                # s of publishing (wall)
     published: int
     recorded: int
-    lost_events: int              # DDS message_lost events counted by the recorder
+    lost_events: int              # losses the recorder detected (custom_data lost.*)
     achieved_rate: float          # published / seconds
     cpu_percent: float            # recorder CPU time / wall time while publishing, % of a core
     topics: int = 1
@@ -71,7 +72,7 @@ class Step:
                 f'{self.cpu_percent:>6.1f}')
 
 
-HEADER = ('kind     target/s  achieved  published  recorded    loss  lostev  cpu %\n'
+HEADER = ('kind     target/s  achieved  published  recorded    loss  detect  cpu %\n'
           '-------- -------- --------- --------- --------- ------- ------ ------')
 
 

@@ -187,7 +187,7 @@ def test_late_publisher_is_waited_for(context: Context, tmp_path: Path,
     state: dict[str, object] = {'pub': None, 'sent': 0}
 
     def on_each(r: object) -> None:
-        sub = rec._recorded['/guidance/delta'].sub   # noqa: SLF001 - the invariant checked
+        sub = rec._recorded['/guidance/delta'].sub   # the invariant checked
         if r.ready and 'late_pub' in r.matched:      # type: ignore[attr-defined]
             assert sub.get_publisher_count() >= 1, 'announced a match the reader lacks'
             if state['pub'] is not None and state['sent'] == 0:
@@ -210,7 +210,7 @@ def test_late_publisher_is_waited_for(context: Context, tmp_path: Path,
         assert rec.counts['/guidance/delta'] == 1
         assert ann.items[-1].ready and ann.items[-1].matched == ('late_pub',)
         if reliability == ReliabilityPolicy.BEST_EFFORT:   # re-subscribed, the old one gone
-            delta = rec._recorded['/guidance/delta']  # noqa: SLF001
+            delta = rec._recorded['/guidance/delta']
             assert not delta.reliable and delta.old_sub is None
     finally:
         rec.close()
@@ -238,7 +238,7 @@ def test_overflowing_reader_history_is_counted_as_lost(context: Context, tmp_pat
     try:
         end = time.monotonic() + 10.0
         while time.monotonic() < end and not rec._recorded['/guidance/mu'].single_publisher:
-            ex.spin_once(timeout_sec=0.05)                       # noqa: SLF001 (discovery)
+            ex.spin_once(timeout_sec=0.05)
         pub.publish(Float64(data=0.0))
         sent = 1
         end = time.monotonic() + 10.0
