@@ -263,7 +263,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f'recorder bench: {args.seconds:g} s per step, domain {domain}', flush=True)
             print(HEADER, flush=True)
             steps: list[tuple[str, list[float]]] = [] if args.no_steps else [
-                ('odom', args.odom_rates), ('float64', args.float_rates)]
+                (k, r) for k, r in (('odom', args.odom_rates), ('float64', args.float_rates))
+                if r]
             for kind, rates in steps:
                 best[kind] = None
                 for rate in rates:
