@@ -78,6 +78,8 @@ CONTRACT_TYPES: dict[str, str] = {k: v for k, v in contract.TYPES.items()
                                   if k != contract.READY}
 #: a first odometry or /clock stamp later than this (simulated s) means the bag starts late
 LATE_START_S = 1.0
+#: the graph's node name of an endpoint whose node is not discovered yet
+_UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
 #: node name of the readiness announcements
 READY_NAME = 'mcap_recorder'
 DEFAULT_EXCLUDE: tuple[str, ...] = ('/rosout', '/parameter_events')
@@ -437,8 +439,9 @@ class McapRecorder(Node):
             if topic == self._ready_topic and rec is None:
                 continue
             if rec is None or rec.old_sub is not None \
-                    or rec.sub.get_publisher_count() < len(infos):
-                ready = False
+                    or rec.sub.get_publisher_count() < len(infos) \
+                    or any(i.node_name == _UNKNOWN_NODE for i in infos):
+                ready = False   # (a node not yet discovered is not matched either)
                 waiting.append(topic)
                 continue
             matched.update(i.node_name for i in infos)
