@@ -19,6 +19,13 @@ interval between two messages longer than :data:`GAP_FACTOR` x the topic's media
 :meth:`Audit.line` is one line: ``bag complete``, ``audit: no publish counters in the bag``, or
 ``bag INCOMPLETE: /cmd/surge 1302 of 4694 missing (gaps: 0.00-28.70 s); ...``.
 
+:attr:`Audit.late_start_s` (the bag misses the start of the run): the latest first message of
+a data topic whose start is missing, or the recorder's own ``late_start_s`` note.
+
+Messages a node counts before the recorder could match it (e.g. published while the plant
+holds t = 0 waiting for the recorder) are reported as missing at the start: a node should
+count, or publish, only what the barrier lets through.
+
 Times are seconds of log time: absolute when the bag's log times are simulated time (less
 than :data:`SIM_TIME_LIMIT_NS`, i.e. the run started at t = 0), otherwise since the estimated
 start of the run (the bag's first message, or earlier if the start is missing).
