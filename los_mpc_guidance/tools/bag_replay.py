@@ -1,5 +1,10 @@
 """Replay a bag over ROS 2 (like ``ros2 bag play``): serialized messages on their topics with
-their original timing (log time), scaled by ``rate``; optional topic filter, loop and /clock.
+their original timing (log time), scaled by ``rate``, in log-time order; optional topic filter,
+loop and /clock.
+
+Log times are the messages' own stamps (header, clock, ``stamp_s``) or the latest /clock, so
+the file order (arrival) is not quite log-time order: messages are re-ordered in a window of
+:data:`REORDER_WINDOW` messages (ties keep the file order).
 
 Publishers use the QoS the original publishers offered (reliability and durability of the
 first offered profile; depth ``qos_depth``). Messages are published raw (no deserialisation).
@@ -7,9 +12,10 @@ first offered profile; depth ``qos_depth``). Messages are published raw (no dese
 
 from __future__ import annotations
 
+import heapq
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterable, Iterator, Sequence
 
 import rclpy
 from rclpy.context import Context
@@ -17,9 +23,26 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from los_mpc_guidance.bag.reader import Bag, TopicInfo
+from los_mpc_guidance.bag.reader import Bag, RawMessage, TopicInfo
 from los_mpc_guidance.errors import BagError
 from los_mpc_guidance.nodes.mcap_recorder import message_class
+
+
+#: messages held back to put the file order into log-time order
+REORDER_WINDOW = 5000
+
+
+def in_log_time_order(msgs: Iterable[RawMessage], window: int = REORDER_WINDOW
+                      ) -> Iterator[RawMessage]:
+    """``msgs`` sorted by log time, exactly if no message is more than ``window`` messages
+    out of place (ties keep their order)."""
+    heap: list[tuple[int, int, RawMessage]] = []
+    for i, m in enumerate(msgs):
+        heapq.heappush(heap, (m.log_time, i, m))
+        if len(heap) > window:
+            yield heapq.heappop(heap)[2]
+    while heap:
+        yield heapq.heappop(heap)[2]
 
 
 @dataclass
@@ -107,7 +130,7 @@ def replay(bag: Bag, *, rate: float = 1.0, topics: Sequence[str] | None = None,
             start = time.monotonic()
             next_clock = start
             last_progress = start
-            for msg in bag.messages(topics=wanted):
+            for msg in in_log_time_order(bag.messages(topics=wanted)):
                 target = start + (msg.log_time - t_bag0) * 1e-9 / rate
                 while True:
                     now = time.monotonic()

@@ -71,3 +71,14 @@ def test_header_stamp_zero_falls_back(stamp: int) -> None:
     from stack_bags import odom_cdr
     got = log_time_ns(StampRule.HEADER, odom_cdr(stamp, 1.0), 999)
     assert got == (999 if stamp == 0 else 1)
+
+
+def test_replay_order_is_log_time_order() -> None:
+    """Log times follow the stamps, not arrival: replay re-orders (ties keep file order)."""
+    from los_mpc_guidance.bag.reader import RawMessage
+    from los_mpc_guidance.tools.bag_replay import in_log_time_order
+    msgs = [RawMessage(name, 't', t, 0, b'') for name, t in
+            [('clock', 20), ('odom', 20), ('y', 0), ('clock', 40), ('y', 20), ('odom', 40)]]
+    got = [(m.topic, m.log_time) for m in in_log_time_order(msgs, window=3)]
+    assert got == [('y', 0), ('clock', 20), ('odom', 20), ('y', 20), ('clock', 40),
+                   ('odom', 40)]
