@@ -18,7 +18,8 @@
 # recorder first) announce on stack/ready that they are ready - the recorder once it has
 # matched every publisher of the topics it records. At the end the summary (los_mpc_bag report)
 # includes the bag audit: `bag complete`, or `bag INCOMPLETE: <topic> N of M missing (gaps:
-# ...)`; an incomplete bag makes this script print that line last and exit 3.
+# ...)`; an incomplete bag makes this script print that line last and exit 3. A lockstep run is
+# then compared with its headless twin (`twin: equal ...`); a difference exits 4.
 #
 # Uses `ros2 run los_mpc_guidance <node>` when ros2 is on PATH (a real ROS 2 Jazzy install with
 # this package built and sourced), otherwise the same executables from the project's colcon
@@ -218,6 +219,17 @@ if [ "$recording" = 1 ]; then
       [ "$status" = 0 ] && status=3
     elif [ "$report_rc" != 0 ]; then
       echo "[run_stack] bag report failed (exit $report_rc)" >&2
+    fi
+    if [ "$lockstep" = 1 ] && [ "$interrupted" = 0 ] && [ "$status" = 0 ]; then
+      # a lockstep run equals its headless twin: every odometry's y and every tick's mu
+      set +e
+      "$bag_tool" twin "$out/bag" --params-file "$config" --params-file "$overlay"
+      twin_rc=$?
+      set -e
+      if [ "$twin_rc" != 0 ]; then
+        echo "[run_stack] the run differs from its headless twin (los_mpc_bag twin, exit $twin_rc)" >&2
+        status=4
+      fi
     fi
   fi
 fi

@@ -279,12 +279,12 @@ class AutopilotNode(Node):
     def _publish(self, out: ControlOutput) -> None:
         self.out.publish(c.CMD_SURGE, Float64(data=out.thrust_u))
         self.out.publish(c.CMD_RUDDER, Float64(data=out.thrust_r))
-        delta_next = out.delta + (self._period * out.mu_applied)
-        self.out.publish(c.CMD_STAMPED, stamped_record(c.CMD_STAMPED, (
-            out.stamp, out.thrust_u, out.thrust_r, out.mu_applied, out.delta)))
-        self.out.publish(c.DELTA, Float64(data=delta_next))
+        self.out.publish(c.DELTA, Float64(data=out.delta + self._period * out.mu_applied))
         if math.isfinite(out.cross_track):
             self.out.publish(c.CROSS_TRACK, Float64(data=out.cross_track))
+        # last: in lockstep the plant steps on as soon as it has this one
+        self.out.publish(c.CMD_STAMPED, stamped_record(c.CMD_STAMPED, (
+            out.stamp, out.thrust_u, out.thrust_r, out.mu_applied, out.delta)))
 
     def _log_events(self) -> None:
         log = self.get_logger()

@@ -7,13 +7,15 @@ Subcommands::
     los_mpc_bag compare BAG BAG... --out DIR [--names N...] [--ns NS]
     los_mpc_bag replay BAG [--rate R] [--topics T...] [--loop] [--clock [HZ]] [--delay S]
                            [--wait-for-subscribers S]
+    los_mpc_bag twin BAG --params-file F [--params-file F...] [--duration S]
     los_mpc_bag recover BAG_OR_MCAP [--no-backup]
 
 BAG is a bag directory (metadata.yaml + .mcap) or a single .mcap file. Exit codes: 0 done;
 2 the bag is missing, empty, corrupt or truncated (one ``los_mpc_bag: error: FILE: what``
 line on stderr, after printing whatever could be read); 1 bad usage; 3 (``report`` only) the
 audit found the bag incomplete: the nodes' publish counters name messages the bag lacks (the
-summary's ``bag INCOMPLETE: ...`` line says which and where).
+summary's ``bag INCOMPLETE: ...`` line says which and where); 4 (``twin`` only) the run differs
+from its headless twin.
 """
 
 from __future__ import annotations
@@ -33,6 +35,8 @@ EXIT_USAGE = 1
 EXIT_BAG = 2
 #: ``report``: the audit found missing messages (the bag itself reads fine)
 EXIT_INCOMPLETE = 3
+#: ``twin``: the run differs from its headless twin
+EXIT_DIFFERS = 4
 
 
 def _error(err: BagError | str) -> int:
@@ -118,6 +122,18 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return _finish(bag)
 
 
+def cmd_twin(args: argparse.Namespace) -> int:
+    """``twin``: the run against its headless twin (every odometry's y, every tick's mu)."""
+    from los_mpc_guidance.tools.twin_check import compare_with_files, duration_of
+    bag = _open(args.bag)
+    files = args.params_file or []
+    duration = args.duration if args.duration is not None else duration_of(files)
+    result = compare_with_files(bag, files, duration)
+    print(result.line())
+    code = _finish(bag)
+    return code if code != EXIT_OK else (EXIT_OK if result.equal else EXIT_DIFFERS)
+
+
 def cmd_recover(args: argparse.Namespace) -> int:
     """``recover``: rebuild summary and metadata.yaml from every readable chunk."""
     from los_mpc_guidance.bag.recover import recover
@@ -182,6 +198,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='S',
                    help='wait at most S seconds for a subscriber on every topic')
     s.set_defaults(func=cmd_replay)
+    s = sub.add_parser('twin', help='compare a run with its headless twin (lockstep runs equal '
+                       'it to the bit)')
+    s.add_argument('bag', type=Path)
+    s.add_argument('--params-file', type=Path, action='append', required=True,
+                   help="the run's parameter files, in order (config, then overlays)")
+    s.add_argument('--duration', type=float, help="simulated s (default: the plant's duration)")
+    s.set_defaults(func=cmd_twin)
     s = sub.add_parser('recover', help='rebuild summary + metadata.yaml of a damaged bag')
     s.add_argument('bag', type=Path)
     s.add_argument('--no-backup', action='store_true', help='do not keep <file>.mcap.orig')

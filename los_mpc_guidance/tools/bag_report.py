@@ -40,7 +40,7 @@ SUFFIXES = {
     'y': 'guidance/cross_track_error', 'delta': 'guidance/delta', 'mu': 'guidance/mu',
     'bounds': 'guidance/mu_bounds', 'predicted': 'guidance/predicted_delta',
     'surge': 'cmd/surge', 'rudder': 'cmd/rudder', 'odom': 'odom', 'diag': 'diagnostics',
-    'clock': 'clock',
+    'clock': 'clock', 'state': 'guidance/state',
 }
 
 
@@ -160,7 +160,7 @@ def load_run(bag: Bag, name: str | None = None, ns: str | None = None,
         elif key == 'bounds':
             acc[key].append((t, list(msg.data)))
             pub['bounds'].append(raw.publish_time)
-        elif key == 'predicted':
+        elif key in ('predicted', 'state'):
             acc[key].append((t, list(msg.data)))
         elif key == 'diag':
             acc[key].append((t, [{kv.key: kv.value for kv in s.values} for s in msg.status]))
@@ -178,6 +178,15 @@ def load_run(bag: Bag, name: str | None = None, ns: str | None = None,
         return (np.array([r[0] for r in rows], dtype=float),
                 np.array([r[1] for r in rows], dtype=float))
     run.y, run.delta, run.mu = series('y'), series('delta'), series('mu')
+    state = [r[1] for r in acc.get('state', []) if len(r[1]) >= 4]
+    if state:
+        # the stamped record: y and Delta at the odometry stamp they belong to, exactly (the
+        # Float64 topics carry no stamp of their own)
+        a = np.array([r[:4] for r in state], dtype=float)
+        a[:, 0] -= t0 * 1e-9
+        ok = np.isfinite(a[:, 3])
+        run.y = (a[ok, 0], a[ok, 3])
+        run.delta = (a[:, 0], a[:, 1])
     run.surge, run.rudder = series('surge'), series('rudder')
     keep = [len(r[1]) >= 4 for r in acc.get('bounds', [])]
     rows = [r for r, k in zip(acc.get('bounds', []), keep) if k]
