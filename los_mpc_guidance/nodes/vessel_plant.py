@@ -19,8 +19,8 @@ clock; each step integrates ``1 / odom_rate`` simulated seconds, publishes ``/cl
   in ``/diagnostics``; after ``lockstep.timeout`` wall s the run stops (exit 1) or goes on
   free-running (``on_timeout``).
 
-Start hold: simulated time stays at 0 (``/clock`` 0 and the initial odometry are published)
-until ``odom`` has ``wait_for_subscribers`` subscribers, each of ``wait_for_nodes`` subscribes
+Start hold: simulated time stays at 0, and nothing is published (so that a recording holds the
+whole run) until ``odom`` has ``wait_for_subscribers`` subscribers, each of ``wait_for_nodes`` subscribes
 to it and each of ``wait_for_ready`` has announced ``ready`` on ``stack/ready`` (the recorder:
 with every other named node's publishers matched), or ``wait_timeout`` wall s have passed.
 """
@@ -216,6 +216,7 @@ class VesselPlant(Node):
         self._period_ns = timebase.period_ns(s.odom_rate)
         self._sim_ns = 0
         self._finished = False
+        self._started = False  # free-running on /clock: odometry of t = 0 published
 
         self.out = Outputs(self)
         self.out.add(c.ODOM, Odometry)
@@ -318,6 +319,9 @@ class VesselPlant(Node):
     def _tick_clock(self) -> None:
         """Free-running on /clock: one odometry period per timer tick."""
         if self._start_hold():
+            return  # nothing is published before the barrier: a bag holds the whole run
+        if not self._started:  # the first tick after the barrier: t = 0 itself
+            self._started = True
             self._publish_clock_and_odom()
             return
         self._step(self.hold.thrust(self.sim_time())[0])
@@ -352,8 +356,7 @@ class VesselPlant(Node):
         now = time.monotonic()
         if self.ticks == 0 and not self.gate.active:  # no odometry before the barrier
             if self._start_hold():
-                self.out.publish(c.CLOCK, ClockMsg(clock=time_msg(0.0)))
-                return
+                return  # nothing is published before the barrier: a bag holds the whole run
             if self._settle_until is None:
                 # every handshake reader has matched its writer; give the writers' side of
                 # those matches a moment too (a DDS match completes on both sides separately)

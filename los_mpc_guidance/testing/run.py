@@ -11,7 +11,7 @@ import numpy as np
 from .. import contract as c
 from ..bag.audit import Audit
 from ..bag.reader import Bag, open_bag
-from ..tools.bag_report import load_run
+from ..tools.bag_report import PAIR_WINDOW_S, _pair, load_run
 
 
 @dataclass(frozen=True)
@@ -105,6 +105,12 @@ def read_run(bag: Bag | Path | str, ns: str | None = None) -> RunData:
                     except ValueError:
                         continue
     a = np.array(rows, dtype=float).reshape(-1, 4)
+    if not rows and len(run.mu[0]) and run.bounds_t.size:
+        # a bag without guidance/mu_stamped: mu paired with its tick's mu_bounds by publish order
+        idx, paired = _pair(run.mu, run.bounds_t, PAIR_WINDOW_S, (run.mu_pub, run.bounds_pub))
+        bnd = run.bounds[idx]
+        a = np.column_stack([run.mu[0], run.mu[1], np.where(paired, bnd[:, 0], -np.inf),
+                             np.where(paired, bnd[:, 1], np.inf)])
     sts = [status.get(round(float(t), 6), ('', float('nan'))) for t in a[:, 0]]
     ticks = Ticks(a[:, 0], a[:, 1], a[:, 2], a[:, 3], tuple(s for s, _ in sts),
                   np.array([ms for _, ms in sts], dtype=float))

@@ -4,7 +4,7 @@ Subcommands::
 
     los_mpc_bag info BAG [--json]
     los_mpc_bag report BAG --out DIR [--name NAME] [--ns NS]       (alias: plot)
-    los_mpc_bag compare BAG BAG... --out DIR [--names N...] [--ns NS]
+    los_mpc_bag compare BAG BAG... --out DIR [--names N...] [--ns NS] [--tolerance [S=V...]]
     los_mpc_bag replay BAG [--rate R] [--topics T...] [--loop] [--clock [HZ]] [--delay S]
                            [--wait-for-subscribers S]
     los_mpc_bag twin BAG --params-file F [--params-file F...] [--duration S]
@@ -15,7 +15,8 @@ BAG is a bag directory (metadata.yaml + .mcap) or a single .mcap file. Exit code
 line on stderr, after printing whatever could be read); 1 bad usage; 3 (``report`` only) the
 audit found the bag incomplete: the nodes' publish counters name messages the bag lacks (the
 summary's ``bag INCOMPLETE: ...`` line says which and where); 4 (``twin`` only) the run differs
-from its headless twin.
+from its headless twin; 5 (``compare --tolerance``) a run leaves the golden run's band, the line
+naming the first time and topic where it diverges.
 """
 
 from __future__ import annotations
@@ -37,6 +38,8 @@ EXIT_BAG = 2
 EXIT_INCOMPLETE = 3
 #: ``twin``: the run differs from its headless twin
 EXIT_DIFFERS = 4
+#: ``compare --tolerance``: a run leaves the golden run's band
+EXIT_DIVERGES = 5
 
 
 def _error(err: BagError | str) -> int:
@@ -100,6 +103,33 @@ def cmd_compare(args: argparse.Namespace) -> int:
     code = EXIT_OK
     for b in bags:
         code = max(code, _finish(b))
+    if args.tolerance is not None and code == EXIT_OK:
+        return _golden_band(bags, names, args.tolerance, args.ns)
+    return code
+
+
+def _golden_band(bags: list[Bag], names: list[str], tolerances: list[str],
+                 ns: str | None) -> int:
+    """The first bag is the golden run: every other must stay in its band (exit 5 if not)."""
+    from los_mpc_guidance.testing.asserts import DEFAULT_TOLERANCES, first_divergence
+    from los_mpc_guidance.testing.run import read_run
+    tol: dict[str, float] = {}
+    for item in tolerances:
+        key, _, value = item.partition('=')
+        if key not in DEFAULT_TOLERANCES or not value:
+            print(f'los_mpc_bag compare: --tolerance {item!r}: expected SERIES=VALUE with SERIES '
+                  f'one of {", ".join(DEFAULT_TOLERANCES)}', file=sys.stderr)
+            return EXIT_USAGE
+        tol[key] = float(value)
+    golden = read_run(bags[0], ns=ns)
+    code = EXIT_OK
+    for b, name in zip(bags[1:], names[1:]):
+        d = first_divergence(read_run(b, ns=ns), golden, tol)
+        if d is None:
+            print(f'{name}: inside the band of golden {names[0]}')
+        else:
+            print(f'{name}: OUTSIDE the band of golden {names[0]}: {d}')
+            code = EXIT_DIVERGES
     return code
 
 
@@ -186,6 +216,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument('--out', type=Path, required=True)
     s.add_argument('--names', nargs='+', help='one run name per bag')
     s.add_argument('--ns', help='namespace of the guidance topics (default: any)')
+    s.add_argument('--tolerance', nargs='*', metavar='SERIES=VALUE',
+                   help='regression: the first bag is the golden run; exit 5 when another leaves '
+                        'its band (series: cross_track m, delta m, mu m/s, surge N, rudder N m; '
+                        'the others keep their defaults)')
     s.set_defaults(func=cmd_compare)
     s = sub.add_parser('replay', help='publish the messages with their timing (ros2 bag play)')
     s.add_argument('bag', type=Path)

@@ -40,7 +40,7 @@ SUFFIXES = {
     'y': 'guidance/cross_track_error', 'delta': 'guidance/delta', 'mu': 'guidance/mu',
     'bounds': 'guidance/mu_bounds', 'predicted': 'guidance/predicted_delta',
     'surge': 'cmd/surge', 'rudder': 'cmd/rudder', 'odom': 'odom', 'diag': 'diagnostics',
-    'clock': 'clock', 'state': 'guidance/state',
+    'clock': 'clock', 'state': 'guidance/state', 'cmd_stamped': 'cmd/stamped',
 }
 
 
@@ -160,7 +160,7 @@ def load_run(bag: Bag, name: str | None = None, ns: str | None = None,
         elif key == 'bounds':
             acc[key].append((t, list(msg.data)))
             pub['bounds'].append(raw.publish_time)
-        elif key in ('predicted', 'state'):
+        elif key in ('predicted', 'state', 'cmd_stamped'):
             acc[key].append((t, list(msg.data)))
         elif key == 'diag':
             acc[key].append((t, [{kv.key: kv.value for kv in s.values} for s in msg.status]))
@@ -178,6 +178,7 @@ def load_run(bag: Bag, name: str | None = None, ns: str | None = None,
         return (np.array([r[0] for r in rows], dtype=float),
                 np.array([r[1] for r in rows], dtype=float))
     run.y, run.delta, run.mu = series('y'), series('delta'), series('mu')
+    run.surge, run.rudder = series('surge'), series('rudder')
     state = [r[1] for r in acc.get('state', []) if len(r[1]) >= 4]
     if state:
         # the stamped record: y and Delta at the odometry stamp they belong to, exactly (the
@@ -187,7 +188,11 @@ def load_run(bag: Bag, name: str | None = None, ns: str | None = None,
         ok = np.isfinite(a[:, 3])
         run.y = (a[ok, 0], a[ok, 3])
         run.delta = (a[:, 0], a[:, 1])
-    run.surge, run.rudder = series('surge'), series('rudder')
+    cmds = [r[1] for r in acc.get('cmd_stamped', []) if len(r[1]) >= 3]
+    if cmds:  # the commands at the stamp of the odometry they were computed from
+        a = np.array([r[:3] for r in cmds], dtype=float)
+        a[:, 0] -= t0 * 1e-9
+        run.surge, run.rudder = (a[:, 0], a[:, 1]), (a[:, 0], a[:, 2])
     keep = [len(r[1]) >= 4 for r in acc.get('bounds', [])]
     rows = [r for r, k in zip(acc.get('bounds', []), keep) if k]
     run.mu_pub = np.array(pub['mu'], dtype=np.int64)

@@ -781,9 +781,13 @@ def run_lockstep(sim_s: float, domain_id: int, workdir: Path, config: Path | Non
             raise RuntimeError('the lockstep stack did not start\n' + stack.logs())
         meter.reset()
         plant = stack['vessel_plant']
-        obs.wait_for(lambda: not plant.alive(), 30.0 * sim_s + 60.0)
+        cpu: dict[str, float] = {}
+        end = time.monotonic() + 30.0 * sim_s + 60.0
+        while plant.alive() and time.monotonic() < end:
+            # sample while every node runs (the plant's CPU time is gone once it has exited)
+            cpu.update({n: v for n, v in meter.cpu_percent().items() if math.isfinite(v)})
+            time.sleep(0.25)
         wall = time.monotonic() - t0
-        cpu = meter.cpu_percent()
         code = plant.returncode()
     finally:
         obs.close()
