@@ -17,7 +17,7 @@ if [ ! -x .venv/bin/python ] || [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; th
   echo "$want" > "$stamp"
 fi
 # colcon build (the real ROS 2 layout: install/los_mpc_guidance/lib/los_mpc_guidance/<exe>)
-newest_src=$(find setup.py setup.cfg package.xml resource config los_mpc_guidance -type f \
+newest_src=$(find setup.py setup.cfg package.xml resource config los_mpc_guidance examples -type f \
   -newer install/los_mpc_guidance/share/los_mpc_guidance/package.xml 2>/dev/null | head -n 1 || true)
 if [ ! -f install/los_mpc_guidance/share/los_mpc_guidance/package.xml ] || [ -n "$newest_src" ]; then
   echo "[setup] colcon build"
@@ -25,7 +25,7 @@ if [ ! -f install/los_mpc_guidance/share/los_mpc_guidance/package.xml ] || [ -n 
   (
     export PATH="$here/.venv/bin:$PATH"
     export AMENT_PREFIX_PATH="$here/.venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
-    colcon --log-base log build --symlink-install --base-paths "$here" --build-base build --install-base install >"$here/log/colcon_build.txt" 2>&1 \
+    colcon --log-base log build --symlink-install --base-paths "$here" "$here/examples" --build-base build --install-base install >"$here/log/colcon_build.txt" 2>&1 \
       || { echo "[setup] colcon build failed; see log/colcon_build.txt" >&2; cat "$here/log/colcon_build.txt" >&2; exit 1; }
   )
   touch install/los_mpc_guidance/share/los_mpc_guidance/package.xml

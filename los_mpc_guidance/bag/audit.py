@@ -22,6 +22,9 @@ interval between two messages longer than :data:`GAP_FACTOR` x the topic's media
 :attr:`Audit.late_start_s` (the bag misses the start of the run): the latest first message of
 a data topic whose start is missing, or the recorder's own ``late_start_s`` note.
 
+Only the topics the recorder was asked for (``custom_data`` ``recorded_topics``) are audited:
+a subset recorded on purpose is not a loss.
+
 Messages a node counts before the recorder could match it (e.g. published while the plant
 holds t = 0 waiting for the recorder) are reported as missing at the start: a node should
 count, or publish, only what the barrier lets through.
@@ -49,6 +52,8 @@ GAP_FACTOR = 1.5
 SIM_TIME_LIMIT_NS = 10**17
 #: the recorder's metadata.yaml custom_data keys
 LATE_START_KEY = 'late_start_s'
+#: the topics the recorder was asked for (space-separated, or ``all``): only these are audited
+RECORDED_KEY = 'recorded_topics'
 LOST_PREFIX = 'lost.'
 
 
@@ -190,10 +195,12 @@ def audit_bag(bag: Bag) -> Audit:
     if not last:
         audit.late_start_s = late
         return audit
+    asked = str(_custom(bag).get(RECORDED_KEY, 'all')).split()
     reporters: dict[str, list[str]] = {}
     for node, s in last.items():
         for topic in s.counters:
-            reporters.setdefault(topic, []).append(node)
+            if asked == ['all'] or topic in asked:
+                reporters.setdefault(topic, []).append(node)
     data_topics = [t for t in reporters if t != diag and t in bag.topics]
     pub: dict[str, list[int]] = {t: [] for t in data_topics}
     logt: dict[str, list[int]] = {t: [] for t in reporters}

@@ -66,6 +66,7 @@ from los_mpc_guidance.bag import types as bagtypes
 from los_mpc_guidance.bag.audit import LATE_START_KEY, LOST_PREFIX, SIM_TIME_LIMIT_NS
 from los_mpc_guidance.bag.logtime import StampRule, log_time_ns, stamp_rule
 from los_mpc_guidance.bag.metadata import INFINITE_TIME, QosDict
+from los_mpc_guidance.bag.audit import RECORDED_KEY
 from los_mpc_guidance.bag.writer import BagWriter
 from los_mpc_guidance.errors import BagError, ParameterError
 
@@ -233,8 +234,12 @@ class McapRecorder(Node):
             split_size=int(self.config.split_size_mb * 1024 * 1024),
             split_duration_ns=int(self.config.split_duration_s * 1e9),
             custom_data={'recorder': 'los_mpc_guidance mcap_recorder'})
-        self._writer.open()
         self._wanted = {self.resolve_topic_name(t) for t in self.config.topics}
+        # what was asked for: the audit checks only these (a subset recorded on purpose is
+        # not a loss)
+        self._writer.custom_data[RECORDED_KEY] = ('all' if self.config.all
+                                                  else ' '.join(sorted(self._wanted)))
+        self._writer.open()
         self._excluded = {self.resolve_topic_name(t) for t in self.config.exclude}
         self._recorded: dict[str, _Recorded] = {}
         self._skipped: set[str] = set()

@@ -1,0 +1,67 @@
+"""The user's cross-track monitor tested with los_mpc_guidance's testing API: against a live
+lockstep stack (nominal: no alarm; a cross current: the alarm), replaying a shipped bag, and a
+regression of the guidance against a golden run."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from lmg_monitor.monitor import CrossTrackMonitor, MonitorParams
+from los_mpc_guidance.testing import (assert_bag_complete, assert_close_to, assert_no_violations,
+                                      assert_settles, read_run)
+
+DATA = Path(__file__).resolve().parent / 'data'
+GOLDEN_RUN = DATA / 'golden_run'
+
+
+def test_alarm_rule() -> None:
+    m = CrossTrackMonitor(MonitorParams(threshold_m=0.1, hold_s=2.0, arm_after_s=10.0))
+    assert not m.update(5.0, 3.0)  # not armed yet: still converging
+    assert not m.update(11.0, 0.2) and not m.update(12.9, 0.2)
+    assert m.update(13.0, 0.2)  # outside for hold_s
+    assert not m.update(14.0, 0.05)  # back inside
+
+
+@pytest.mark.dds
+def test_no_alarm_on_a_nominal_run(lmg_stack: Any, monitor: Any) -> None:
+    result = lmg_stack(90.0)
+    assert_bag_complete(result.run)
+    assert_no_violations(result.run)
+    assert_settles(result.run, band_m=0.05, by_s=60.0)
+    assert monitor.changes == [] and not monitor.monitor.alarm
+    assert monitor.monitor.max_abs_y_armed < 0.05  # it did see the run after arming
+
+
+@pytest.mark.dds
+def test_alarm_in_a_cross_current(lmg_stack: Any, monitor: Any) -> None:
+    # 0.02 m/s across the path: plain LOS keeps a steady cross-track error of about 0.4 m
+    result = lmg_stack(75.0, params={'vessel_plant': {'current.y': 0.02}})
+    assert_bag_complete(result.run)
+    assert monitor.monitor.alarm, monitor.changes
+    t_on = monitor.changes[0][0]
+    assert 62.0 <= t_on <= 64.0 and monitor.changes[0][1] is True  # armed at 60 s + 2 s hold
+
+
+@pytest.mark.dds
+def test_replayed_bag_drives_the_monitor(lmg_replay: Any, monitor: Any) -> None:
+    run = read_run(GOLDEN_RUN)
+    r = lmg_replay(GOLDEN_RUN, rate=20.0, topics=['/guidance/state'])
+    r.wait(120.0)
+    end = time.monotonic() + 10.0
+    while monitor.monitor.max_abs_y_armed == 0.0 and time.monotonic() < end:
+        time.sleep(0.05)  # the last samples in flight (bounded)
+    assert not monitor.monitor.alarm
+    # the monitor saw exactly what the bag holds after arming
+    armed = run.cross_track.value[run.cross_track.t >= monitor.monitor.params.arm_after_s]
+    assert monitor.monitor.max_abs_y_armed == pytest.approx(abs(armed).max())
+
+
+@pytest.mark.dds
+def test_guidance_regression_against_the_golden_run(lmg_stack: Any) -> None:
+    result = lmg_stack(read_run(GOLDEN_RUN).duration_s)
+    assert_close_to(result.run, read_run(GOLDEN_RUN),
+                    {'cross_track': 1e-6, 'delta': 1e-6, 'mu': 1e-6})
