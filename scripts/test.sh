@@ -1,8 +1,26 @@
 #!/usr/bin/env bash
 # The README's test command: set up from a fresh clone if needed, then run the whole suite.
 # Extra arguments go to pytest (e.g. scripts/test.sh -k mpc). Exit code 5 (no tests ran) fails.
+#
+#   scripts/test.sh --under-load N [pytest args]
+# runs the same suite beside N busy loops (`sh -c 'while :; do :; done'`, each in its own process
+# group), the loaded-machine check of the README's "Tests". The loops are killed on every exit
+# path: normal end, failure, Ctrl-C (SIGINT), SIGTERM and SIGHUP.
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+
+load=0
+case "${1:-}" in
+  --under-load)
+    [ $# -ge 2 ] || { echo "scripts/test.sh: --under-load needs a number of busy loops" >&2; exit 2; }
+    load=$2; shift 2 ;;
+  --under-load=*)
+    load=${1#--under-load=}; shift ;;
+esac
+case "$load" in
+  ''|*[!0-9]*) echo "scripts/test.sh: --under-load N: N must be a whole number, got '$load'" >&2; exit 2 ;;
+esac
+
 "$here/scripts/setup.sh"
 cd "$here"
 set +u  # colcon's install/setup.sh reads unset variables
@@ -10,10 +28,39 @@ set +u  # colcon's install/setup.sh reads unset variables
 . scripts/env.sh
 set -u
 export ROS_HOME="${ROS_HOME:-$(mktemp -d -t lmg-ros-home.XXXXXX)}"
+
+busy_pgids=()
+stop_load() {
+  local pg
+  for pg in "${busy_pgids[@]}"; do
+    kill -- -"$pg" 2>/dev/null || true
+  done
+  for pg in "${busy_pgids[@]}"; do
+    wait "$pg" 2>/dev/null || true
+  done
+  busy_pgids=()
+}
+trap stop_load EXIT
+trap 'stop_load; trap - INT; kill -INT $$' INT
+trap 'stop_load; exit 143' TERM
+trap 'stop_load; exit 129' HUP
+if [ "$load" -gt 0 ]; then
+  # job control on while starting them: bash puts each background job in a process group of its
+  # own (pgid = its pid, set in parent and child, so no race), which stop_load kills whole
+  set -m
+  for _ in $(seq "$load"); do
+    sh -c 'while :; do :; done' &
+    busy_pgids+=("$!")
+  done
+  set +m
+  echo "scripts/test.sh: running beside $load busy loop(s), process groups ${busy_pgids[*]}" >&2
+fi
+
 set +e
 python -m pytest "$@"
 rc=$?
 set -e
+stop_load
 if [ "$rc" -eq 5 ]; then
   echo "scripts/test.sh: pytest collected no tests: failing" >&2
   exit 1
