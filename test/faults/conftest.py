@@ -1,14 +1,12 @@
 """Fixtures of the fault and load tests (issue 5, parts 1 and 3): the stack as separate processes
-over DDS on loopback, in the test's own domain, every process group killed at teardown, and an
-observer node in a private context spun on a thread that is joined before its context shuts
-down. The process machinery is :mod:`los_mpc_guidance.tools.stack_bench` (shared with the
+over DDS on loopback, in the test's own domain (leased by the root conftest's ``ros_domain_id``),
+every process group killed at teardown, and an observer node in a private context spun on a
+thread that is joined before its context shuts down. The process machinery is :mod:`los_mpc_guidance.tools.stack_bench` (shared with the
 benchmark).
 """
 
 from __future__ import annotations
 
-import itertools
-import random
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -17,18 +15,6 @@ import pytest
 from fault_helpers import StackFactory
 
 from los_mpc_guidance.tools.stack_bench import Observer, Stack
-
-# Domain ids 101..150 (the root conftest hands out 1..100): a fault test runs a whole stack for
-# tens of seconds, so keep it away from the other layers' domains when sessions run side by side.
-_domains = itertools.cycle(range(101, 151))
-for _ in range(random.SystemRandom().randrange(50)):
-    next(_domains)
-
-
-@pytest.fixture
-def ros_domain_id() -> int:
-    """A ROS_DOMAIN_ID of this test's own, from 101..150 (overrides the root fixture)."""
-    return next(_domains)
 
 
 @pytest.fixture
