@@ -105,7 +105,9 @@ class AnytimeMpc:
 
     Thread use: :meth:`solve` on one worker thread, :meth:`cut` from another (the deadline);
     whichever comes first for a request owns its result (:meth:`solve` returns None for a
-    request that was cut).
+    request that was cut). A caller that hands requests to a worker calls :meth:`begin` at the
+    hand-over, so that a deadline that comes before the worker has started the solve still
+    owns the tick (the solve then returns None at once, without iterating).
     """
 
     def __init__(self, mpc: LosMpc) -> None:
@@ -130,7 +132,11 @@ class AnytimeMpc:
         an exception ends the tick with ``fallback_zero`` (message names it) and resets the
         solver, so the next tick solves from scratch."""
         with self._lock:
-            self._current, self._cut, self._started = req, False, False
+            if self._current is req and self._cut:  # the deadline came before the solve began
+                self._current = None
+                return None
+            if self._current is not req:
+                self._current, self._cut, self._started = req, False, False
 
         def hook(k: int) -> None:
             self._started = True
@@ -150,19 +156,24 @@ class AnytimeMpc:
                 f'solver raised {type(err).__name__}: {err}; solver reset, mu = 0',
                 solve_time_s=clock() - t0), error=f'{type(err).__name__}: {err}')
         with self._lock:
+            self._current = None
             if self._cut:
                 return None
-            self._current = None
         return self._checked(req, res)
+
+    def begin(self, req: PlanRequest) -> None:
+        """``req`` is handed over for a solve (on another thread): from now on :meth:`cut`
+        owns it if it comes first, even before :meth:`solve` has started."""
+        with self._lock:
+            self._current, self._cut, self._started = req, False, False
 
     def cut(self, req: PlanRequest, elapsed_s: float) -> MpcResult | None:
         """The deadline for ``req``: its best feasible iterate so far, or zero (None if the
         solve already returned). The solve under way stops at its next iteration."""
         with self._lock:
-            if self._current is not req:
+            if self._current is not req or self._cut:
                 return None
-            self._cut = True
-            self._current = None
+            self._cut = True  # _current stays req until solve() has seen the cut
             started = self._started
         inc = self.mpc.incumbent if started else None
         n = self.horizon

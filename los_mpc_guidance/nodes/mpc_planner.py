@@ -312,6 +312,9 @@ class MpcPlanner(Node):
             return
         job = _Job(req, self._anytime, t_wall, self._cfg.test.solve_delay_s)
         self._job = job
+        # from here the deadline owns the tick if it comes first, even if the worker thread has
+        # not started the solve yet (a loaded machine)
+        job.anytime.begin(req)
         if self._deadline_timer is not None:
             self.destroy_timer(self._deadline_timer)
         self._deadline_timer = self.create_timer(self._cfg.settings.deadline,

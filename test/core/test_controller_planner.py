@@ -137,9 +137,30 @@ def test_cut_returns_the_incumbent_and_the_solve_then_returns_none() -> None:
 def test_cut_before_any_iteration_is_zero() -> None:
     anytime = AnytimeMpc(LosMpc(MODEL, GUIDANCE, StabilityParams()))
     req = _request()
-    anytime._current = req  # noqa: SLF001 - a solve handed over, not started yet
+    anytime.begin(req)  # a solve handed over (the node: queued for its worker), not started yet
     res = anytime.cut(req, 0.5)
     assert res is not None and res.status is MpcStatus.FALLBACK_ZERO and res.mu == 0.0
+
+
+def test_deadline_before_the_worker_starts_the_solve_still_owns_the_tick() -> None:
+    """The node hands each tick's request to a worker thread; on a loaded machine the deadline
+    can come before that thread has started the solve. The deadline must still publish (zero:
+    no iterate yet), and the solve, when it starts, must not run and publish late."""
+    anytime = AnytimeMpc(LosMpc(MODEL, GUIDANCE, StabilityParams()))
+    anytime.solve(_request())  # an earlier tick, solved to the end
+    req = _request()
+    anytime.begin(req)
+    got = anytime.cut(req, 0.5)
+    assert got is not None and got.deadline_hit and got.status is MpcStatus.FALLBACK_ZERO
+    assert 'deadline' in got.message and got.mu == 0.0
+    iterations: list[int] = []
+    assert anytime.solve(req, iteration_hook=iterations.append) is None
+    assert iterations == []  # it did not iterate: the tick was already answered
+    assert anytime.cut(req, 0.6) is None  # once only
+    nxt = _request()  # the next tick solves normally
+    anytime.begin(nxt)
+    res = anytime.solve(nxt)
+    assert res is not None and res.status is MpcStatus.OPTIMAL and anytime.cut(nxt, 0.1) is None
 
 
 def test_solver_exception_falls_back_and_the_next_tick_solves() -> None:
