@@ -124,6 +124,7 @@ class Record:
     odom: list[tuple[float, float, float, float]] = field(default_factory=list)  # t, x, y, yaw
     mu: list[tuple[float, float]] = field(default_factory=list)  # receipt sim time, mu
     bounds: list[tuple[float, list[float]]] = field(default_factory=list)
+    mu_stamped: list[list[float]] = field(default_factory=list)  # [stamp, mu, low, high]
     delta: list[tuple[float, float]] = field(default_factory=list)
     diag: list[tuple[float, str, int, dict[str, str]]] = field(default_factory=list)
 
@@ -140,6 +141,8 @@ class Observer(Node):
         self.create_subscription(Float64, 'guidance/mu', self._on_mu, 10)
         self.create_subscription(Float64, 'guidance/delta', self._on_delta, qos_profile_sensor_data)
         self.create_subscription(Float64MultiArray, 'guidance/mu_bounds', self._on_bounds, 10)
+        self.create_subscription(Float64MultiArray, 'guidance/mu_stamped', self._on_mu_stamped,
+                                 100)
         self.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 50)
 
     def now(self) -> float:
@@ -158,6 +161,10 @@ class Observer(Node):
     def _on_delta(self, m: Float64) -> None:
         with self._lock:
             self.rec.delta.append((self.now(), m.data))
+
+    def _on_mu_stamped(self, m: Float64MultiArray) -> None:
+        with self._lock:
+            self.rec.mu_stamped.append([float(x) for x in m.data])
 
     def _on_bounds(self, m: Float64MultiArray) -> None:
         with self._lock:
