@@ -20,7 +20,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64, Float64MultiArray
 
 from los_mpc_guidance.core import frames
@@ -129,6 +129,13 @@ class Record:
     diag: list[tuple[float, str, int, dict[str, str]]] = field(default_factory=list)
 
 
+#: the observer's subscriptions to the 50-Hz topics: reliable with a deep reader queue. The DDS
+#: threads fill it, this process's executor empties it, so a starved test process (a loaded
+#: machine) falls behind without losing samples; best effort with depth 5 lost a quarter of
+#: them beside two busy loops at x5.
+OBSERVER_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+
+
 class Observer(Node):
     """Records the stack's topics (with use_sim_time: receipt times are simulated)."""
 
@@ -137,9 +144,9 @@ class Observer(Node):
                          parameter_overrides=[Parameter('use_sim_time', value=sim_time)])
         self.rec = Record()
         self._lock = threading.Lock()
-        self.create_subscription(Odometry, 'odom', self._on_odom, qos_profile_sensor_data)
+        self.create_subscription(Odometry, 'odom', self._on_odom, OBSERVER_QOS)
         self.create_subscription(Float64, 'guidance/mu', self._on_mu, 10)
-        self.create_subscription(Float64, 'guidance/delta', self._on_delta, qos_profile_sensor_data)
+        self.create_subscription(Float64, 'guidance/delta', self._on_delta, OBSERVER_QOS)
         self.create_subscription(Float64MultiArray, 'guidance/mu_bounds', self._on_bounds, 10)
         self.create_subscription(Float64MultiArray, 'guidance/mu_stamped', self._on_mu_stamped,
                                  100)
