@@ -2,8 +2,9 @@
 
 QoS (documented in the README's node table):
 
-- every publisher: reliable, volatile, keep-last 10 (:data:`PUB_QOS`) - a default subscriber
-  (reliable, depth 10) and a sensor-data one (best effort) both connect;
+- every publisher: reliable, volatile, keep-last 1000 (:data:`PUB_QOS`) - a default subscriber
+  (reliable, depth 10) and a sensor-data one (best effort) both connect, and a reader that
+  stalls for a while is served from the writer's history;
 - odometry and command subscribers: best effort, volatile, keep-last 1 (:data:`LATEST_QOS`) -
   any publisher connects (reliable or best effort) and only the newest sample matters;
 - the ``guidance/mu`` subscriber: reliable, keep-last 10 (:data:`RELIABLE_QOS`) - the planner's
@@ -32,12 +33,17 @@ from .. import contract
 from ..core.frames import NedState, enu_odometry_to_ned
 from ..errors import InputError, ParameterError
 
+#: every publisher: reliable; a deep history so that a reader that stalls for a while (the
+#: recorder writing a chunk on a loaded machine) is served from it instead of losing samples
+#: (a reliable writer drops its oldest unacknowledged sample once its history is full)
 PUB_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
-                     history=HistoryPolicy.KEEP_LAST, depth=10)
+                     history=HistoryPolicy.KEEP_LAST, depth=1000)
 LATEST_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
                         durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST,
                         depth=1)
-RELIABLE_QOS = PUB_QOS
+RELIABLE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST,
+                          depth=10)
 
 #: exit code of a node that refuses to start (bad parameter, unreadable parameter file)
 EXIT_BAD_PARAMETERS = 2

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import random
 import tempfile
 import time
 from dataclasses import dataclass
@@ -22,6 +21,7 @@ import yaml
 
 from ..errors import GuidanceError
 from ..tools.stack_bench import RECORDER, Stack, default_config
+from .domains import leased_domain
 from .run import RunData, read_run
 
 #: the stack's nodes, in start order after the recorder
@@ -43,10 +43,17 @@ class Domain:
 @contextlib.contextmanager
 def private_domain(domain_id: int | None = None,
                    base_env: Mapping[str, str] | None = None) -> Iterator[Domain]:
-    """A ``ROS_DOMAIN_ID`` of this test's own (random in 120..219 unless given), loopback
-    discovery, ``ROS_HOME``/``ROS_LOG_DIR`` in a temporary folder. The environment of this
-    process is not changed."""
-    did = domain_id if domain_id is not None else random.SystemRandom().randrange(120, 220)
+    """A ``ROS_DOMAIN_ID`` of this test's own (leased for the block, so that no other run on
+    this machine uses it: :mod:`.domains`; or ``domain_id``), loopback discovery,
+    ``ROS_HOME``/``ROS_LOG_DIR`` in a temporary folder. The environment of this process is not
+    changed."""
+    with contextlib.ExitStack() as es:
+        did = domain_id if domain_id is not None else es.enter_context(leased_domain())
+        yield es.enter_context(_domain(did, base_env))
+
+
+@contextlib.contextmanager
+def _domain(did: int, base_env: Mapping[str, str] | None) -> Iterator[Domain]:
     with tempfile.TemporaryDirectory(prefix='lmg-domain-') as tmp:
         env = dict(os.environ if base_env is None else base_env)
         env['ROS_DOMAIN_ID'] = str(did)

@@ -136,7 +136,7 @@ def load_run(bag: Bag, name: str | None = None, ns: str | None = None,
         ReportError: the bag holds none of the guidance topics.
     """
     topics = find_topics(bag, ns)
-    if not any(k in topics for k in ('y', 'delta', 'mu')):
+    if not any(k in topics for k in ('y', 'delta', 'mu', 'state')):
         raise ReportError(f'{bag.path}: holds none of the guidance topics '
                           f'({SUFFIXES["y"]}, {SUFFIXES["delta"]}, {SUFFIXES["mu"]})')
     run = Run(name or bag.path.name.removesuffix('.mcap'), bag.path, bag.duration_ns * 1e-9,

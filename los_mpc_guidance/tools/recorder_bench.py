@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -254,7 +253,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument('--no-steps', action='store_true', help='only the stack profile')
     ap.add_argument('--json', type=Path, help='also write the figures here')
     args = ap.parse_args(argv)
-    domain = int(os.environ.get('LMG_BENCH_DOMAIN', 150 + random.SystemRandom().randrange(80)))
+    if 'LMG_BENCH_DOMAIN' in os.environ:
+        domain = int(os.environ['LMG_BENCH_DOMAIN'])
+    else:  # leased like the tests' domains, so that no test or other bench shares it
+        from los_mpc_guidance.testing.domains import lease_domain
+        domain, _lease = lease_domain()  # held until this process exits
     results: list[Step] = []
     best: dict[str, float | None] = {}
     with tempfile.TemporaryDirectory(prefix='recorder_bench_') as tmp:

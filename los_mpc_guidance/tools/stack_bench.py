@@ -42,7 +42,6 @@ import argparse
 import bisect
 import math
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -843,8 +842,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if any(r <= 0 for r in rates) or args.seconds <= 0 or (args.soak is not None
                                                            and args.soak <= 0):
         parser.error('--rate, --seconds and --soak must be > 0')
-    domain = args.domain_id if args.domain_id is not None else random.SystemRandom().randrange(
-        150, 230)
+    if args.domain_id is not None:
+        domain = args.domain_id
+    else:  # leased like the tests' domains, so that no test or other bench shares it
+        from ..testing.domains import lease_domain
+        domain, _lease = lease_domain()  # held until this process exits
     workdir = args.workdir or Path(tempfile.mkdtemp(prefix='lmg-stack-bench-'))
     workdir.mkdir(parents=True, exist_ok=True)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'

@@ -12,7 +12,7 @@ from los_mpc_guidance.core.closed_loop import ClosedLoopConstants, xi_matrix
 from los_mpc_guidance.core.guidance import (Autopilot, GuidanceParams, StraightPath,
                                             los_reference, wrap_angle)
 from los_mpc_guidance.core.integrators import rk4_step
-from los_mpc_guidance.core.model import VesselModel, VesselParams, plant_rhs
+from los_mpc_guidance.core.model import VesselModel, plant_rhs
 from los_mpc_guidance.errors import ParameterError
 
 
