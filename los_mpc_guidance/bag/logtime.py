@@ -14,8 +14,9 @@ anything else                            the latest ``/clock`` the recorder rece
                                          recorder's node clock when not under sim time)
 =======================================  ==================================================
 
-A stamp of 0 (a header never filled in) falls back to the last rule. All times are integer
-nanoseconds.
+A stamp of 0 (a header never filled in) falls back to the last rule, except under sim time,
+where t = 0 is a real instant (the plant holds time at 0 until the stack is ready). All times
+are integer nanoseconds.
 """
 
 from __future__ import annotations
@@ -118,9 +119,11 @@ def multiarray_first(data: bytes | memoryview) -> float | None:
         return None
 
 
-def log_time_ns(rule: StampRule, data: bytes | memoryview, fallback_ns: int) -> int:
+def log_time_ns(rule: StampRule, data: bytes | memoryview, fallback_ns: int,
+                zero_is_time: bool = False) -> int:
     """The log time of one message under ``rule``; ``fallback_ns`` (latest /clock or node
-    clock) when the message carries none or a zero/negative one."""
+    clock) when the message carries none, a negative one, or 0 - unless ``zero_is_time``
+    (under sim time t = 0 is a real instant: the plant's odometry while it holds time at 0)."""
     t: int | None = None
     if rule in (StampRule.HEADER, StampRule.CLOCK):
         t = time_at_start(data)
@@ -128,4 +131,6 @@ def log_time_ns(rule: StampRule, data: bytes | memoryview, fallback_ns: int) -> 
         v = multiarray_first(data)
         if v is not None and math.isfinite(v) and abs(v) < 9e9:   # a plausible time
             t = int(round(v * 1e9))
-    return t if t is not None and t > 0 else fallback_ns
+    if t is None or t < 0 or (t == 0 and not zero_is_time):
+        return fallback_ns
+    return t

@@ -585,7 +585,8 @@ class McapRecorder(Node):
                 else:
                     log_ns = self._fallback_ns()
             else:
-                log_ns = log_time_ns(rec.rule, data, self._fallback_ns())
+                log_ns = log_time_ns(rec.rule, data, self._fallback_ns(),
+                                     zero_is_time=self._sim_time)
             if not rec.in_bag:   # first message before discovery saw the publisher
                 rec.offered = [qos_to_dict(q) for q in self._offered(topic)]
                 self._add_to_bag(rec)

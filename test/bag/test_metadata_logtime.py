@@ -66,11 +66,10 @@ def test_log_time_rules() -> None:
     assert log_time_ns(StampRule.CLOCK, be, 0) == 12_000_000_005
 
 
-@pytest.mark.parametrize('stamp', [0, 1])
-def test_header_stamp_zero_falls_back(stamp: int) -> None:
+@pytest.mark.parametrize('stamp, sim, want', [(0, False, 999), (1, False, 1), (0, True, 0)])
+def test_header_stamp_zero_falls_back_unless_sim_time(stamp: int, sim: bool, want: int) -> None:
     from stack_bags import odom_cdr
-    got = log_time_ns(StampRule.HEADER, odom_cdr(stamp, 1.0), 999)
-    assert got == (999 if stamp == 0 else 1)
+    assert log_time_ns(StampRule.HEADER, odom_cdr(stamp, 1.0), 999, zero_is_time=sim) == want
 
 
 def test_replay_order_is_log_time_order() -> None:
