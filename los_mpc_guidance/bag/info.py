@@ -42,6 +42,7 @@ def info_dict(bag: Bag) -> dict[str, Any]:
                     'offered_qos_profiles': t.offered_qos_profiles}
                    for t in sorted(bag.topics.values(), key=lambda t: t.name)],
         'problems': [str(p) for p in bag.problems],
+        'custom_data': dict((bag.metadata or {}).get('custom_data') or {}),
     }
 
 
@@ -69,6 +70,15 @@ def format_info(bag: Bag) -> str:
                      f'{t.serialization_format}')
     if not topics:
         lines.append('Topic information: (none)')
+    custom = (bag.metadata or {}).get('custom_data') or {}
+    if isinstance(custom, dict):
+        if 'late_start' in custom:
+            at = f" (t = {custom['late_start_s']} s)" if 'late_start_s' in custom else ''
+            lines.append(f"Late start:        {custom['late_start']}{at}")
+        lost = {k[len('lost.'):]: v for k, v in custom.items() if str(k).startswith('lost.')}
+        if lost:
+            lines.append('Lost (recorder):   ' + ', '.join(f'{t} {n}'
+                                                          for t, n in sorted(lost.items())))
     for p in bag.problems:
         lines.append(f'Problem:           {p}')
     return '\n'.join(lines)

@@ -127,3 +127,19 @@ def test_recorder_late_start_note_alone_marks_the_report(tmp_path: Path) -> None
     meta_path.write_text(yaml.safe_dump(doc))
     a = audit_bag(open_bag(tmp_path / 'n'))
     assert a.late_start_s == 2.5 and a.lost == {'/cmd/surge': 4}
+
+
+def test_info_shows_the_recorders_notes(tmp_path: Path, capsys: pytest.CaptureFixture[str]
+                                        ) -> None:
+    import yaml
+    stack_bag(tmp_path / 'n', duration_s=2.0)
+    meta_path = tmp_path / 'n' / 'metadata.yaml'
+    doc = yaml.safe_load(meta_path.read_text())
+    doc['rosbag2_bagfile_information']['custom_data'] = {
+        'late_start': 'the first /odom is stamped 2.500 s into simulated time',
+        'late_start_s': '2.500', 'lost./cmd/surge': '4'}
+    meta_path.write_text(yaml.safe_dump(doc))
+    assert bag_cli.main(['info', str(tmp_path / 'n')]) == 0
+    out = capsys.readouterr().out
+    assert 'Late start:        the first /odom is stamped 2.500 s' in out and '(t = 2.500 s)' in out
+    assert 'Lost (recorder):   /cmd/surge 4' in out
