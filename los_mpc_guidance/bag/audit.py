@@ -11,6 +11,10 @@ source timestamp, the publisher's own clock) is before that status' publish time
 - a topic several nodes count (not in the contract): their sum against the messages before
   the latest of their statuses (approximate).
 
+Only the topics the recorder records are audited (metadata.yaml ``custom_data``
+``recorded_topics``; in older bags, the topics the bag holds): ``stack/ready``, say, is
+counted by every node but not recorded.
+
 The node's **first** status with counters, compared the same way, says how many are missing
 before it: the start of the run. Where the missing messages are (simulated time, from log
 times): the start (``first - missing_at_start x median period`` .. first message) and every
@@ -35,7 +39,7 @@ from __future__ import annotations
 
 from bisect import bisect_left
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -50,6 +54,10 @@ SIM_TIME_LIMIT_NS = 10**17
 #: the recorder's metadata.yaml custom_data keys
 LATE_START_KEY = 'late_start_s'
 LOST_PREFIX = 'lost.'
+#: the topics the recorder records (comma-separated resolved names, or ``*`` for all)
+TOPICS_KEY = 'recorded_topics'
+#: with ``*``: the topics it never records
+EXCLUDED_KEY = 'excluded_topics'
 
 
 @dataclass
@@ -158,6 +166,22 @@ def recorder_notes(bag: Bag) -> tuple[float | None, dict[str, int]]:
     return late, lost
 
 
+def audited_topics(bag: Bag) -> Callable[[str], bool]:
+    """Which counted topics the bag should hold: those the recorder noted it records
+    (``custom_data`` :data:`TOPICS_KEY`, ``*`` = all but :data:`EXCLUDED_KEY`), else (an
+    older bag) those in the bag."""
+    custom = _custom(bag)
+    listed = custom.get(TOPICS_KEY)
+    if isinstance(listed, str) and listed:
+        if listed == '*':
+            excluded = set(str(custom.get(EXCLUDED_KEY, '')).split(','))
+            return lambda t: t not in excluded
+        wanted = set(listed.split(','))
+        return lambda t: t in wanted
+    present = set(bag.topics)
+    return lambda t: t in present
+
+
 def audit_bag(bag: Bag) -> Audit:
     """Audit ``bag`` (see the module docstring). Reads its /diagnostics and audited topics.
 
@@ -190,10 +214,12 @@ def audit_bag(bag: Bag) -> Audit:
     if not last:
         audit.late_start_s = late
         return audit
+    audited = audited_topics(bag)
     reporters: dict[str, list[str]] = {}
     for node, s in last.items():
         for topic in s.counters:
-            reporters.setdefault(topic, []).append(node)
+            if audited(topic):
+                reporters.setdefault(topic, []).append(node)
     data_topics = [t for t in reporters if t != diag and t in bag.topics]
     pub: dict[str, list[int]] = {t: [] for t in data_topics}
     logt: dict[str, list[int]] = {t: [] for t in reporters}

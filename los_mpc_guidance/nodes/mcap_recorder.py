@@ -63,7 +63,8 @@ from std_msgs.msg import String
 
 from los_mpc_guidance import contract
 from los_mpc_guidance.bag import types as bagtypes
-from los_mpc_guidance.bag.audit import LATE_START_KEY, LOST_PREFIX, SIM_TIME_LIMIT_NS
+from los_mpc_guidance.bag.audit import (
+    EXCLUDED_KEY, LATE_START_KEY, LOST_PREFIX, SIM_TIME_LIMIT_NS, TOPICS_KEY)
 from los_mpc_guidance.bag.logtime import StampRule, log_time_ns, stamp_rule
 from los_mpc_guidance.bag.metadata import INFINITE_TIME, QosDict
 from los_mpc_guidance.bag.writer import BagWriter
@@ -236,6 +237,12 @@ class McapRecorder(Node):
         self._writer.open()
         self._wanted = {self.resolve_topic_name(t) for t in self.config.topics}
         self._excluded = {self.resolve_topic_name(t) for t in self.config.exclude}
+        # what the audit should expect in the bag
+        if self.config.all:
+            self._writer.custom_data[TOPICS_KEY] = '*'
+            self._writer.custom_data[EXCLUDED_KEY] = ','.join(sorted(self._excluded))
+        else:
+            self._writer.custom_data[TOPICS_KEY] = ','.join(sorted(self._wanted))
         self._recorded: dict[str, _Recorded] = {}
         self._skipped: set[str] = set()
         self._closed = False

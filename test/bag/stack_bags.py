@@ -64,7 +64,8 @@ def f64(v: float) -> bytes:
 
 def stack_bag(path: Path, duration_s: float = 10.0, record_from_s: float = 0.0,
               drop: tuple[float, float] | None = None, counters: bool = True,
-              chunk_size: int = 64 * 1024) -> dict[str, int]:
+              chunk_size: int = 64 * 1024, recorded_topics: str | None = None
+              ) -> dict[str, int]:
     """Write the bag; returns what the nodes published per topic (before their last status).
 
     ``record_from_s``: the recorder missed everything published before (a late start);
@@ -84,6 +85,7 @@ def stack_bag(path: Path, duration_s: float = 10.0, record_from_s: float = 0.0,
             for node, topics in NODES.items():
                 c = {tp: published[tp] for tp in topics}
                 c['/diagnostics'] = diag_count[node]
+                c['/stack/ready'] = 1          # counted, never recorded
                 if not counters:
                     c = {}
                 data = diag_cdr(t_ns, node, c)
@@ -105,7 +107,8 @@ def stack_bag(path: Path, duration_s: float = 10.0, record_from_s: float = 0.0,
              '/guidance/cross_track_error': 'std_msgs/msg/Float64',
              '/guidance/mu': 'std_msgs/msg/Float64',
              '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray'}
-    with BagWriter(path, chunk_size=chunk_size) as w:
+    custom = {} if recorded_topics is None else {'recorded_topics': recorded_topics}
+    with BagWriter(path, chunk_size=chunk_size, custom_data=custom) as w:
         for topic, typename in types.items():
             w.add_topic(topic, typename, [default_qos()])
         for log_ns, topic, data, pub_ns in msgs:

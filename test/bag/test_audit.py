@@ -143,3 +143,16 @@ def test_info_shows_the_recorders_notes(tmp_path: Path, capsys: pytest.CaptureFi
     out = capsys.readouterr().out
     assert 'Late start:        the first /odom is stamped 2.500 s' in out and '(t = 2.500 s)' in out
     assert 'Lost (recorder):   /cmd/surge 4' in out
+
+
+def test_only_recorded_topics_are_audited(tmp_path: Path) -> None:
+    """/stack/ready is counted by every node but not recorded: not missing. A topic the
+    recorder says it records but that never reached the bag is missing entirely."""
+    stack_bag(tmp_path / 'a', duration_s=3.0)
+    assert audit_bag(open_bag(tmp_path / 'a')).line() == 'bag complete'
+    stack_bag(tmp_path / 'b', duration_s=3.0,
+              recorded_topics='/cmd/surge,/diagnostics,/guidance/cross_track_error,'
+                              '/guidance/mu,/odom,/stack/ready')
+    a = audit_bag(open_bag(tmp_path / 'b'))
+    assert a.topics['/stack/ready'].missing == a.topics['/stack/ready'].expected == 3
+    assert '/stack/ready 3 of 3 missing' in a.line()
