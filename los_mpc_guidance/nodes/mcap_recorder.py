@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import bisect
 import datetime as _dt
+from array import array
 import importlib
 import sys
 import time
@@ -178,8 +179,9 @@ def message_class(typename: str) -> type:
         raise BagError(f'message type {typename} is not importable: {err}') from err
 
 
-#: publish times kept per topic for the late-start check (first messages only)
-_PUB_TIMES_KEPT = 200_000
+#: publish times kept per topic for the late-start check (its first messages only: 400 s at
+#: 50 Hz; 8 bytes each)
+_PUB_TIMES_KEPT = 20_000
 
 
 @dataclass
@@ -200,7 +202,7 @@ class _Recorded:
     duplicates: int = 0
     lost: int = 0
     #: DDS publish times of the first messages received (late-start check)
-    pub_times: list[int] = field(default_factory=list)
+    pub_times: array = field(default_factory=lambda: array('q'))
     first_log_ns: int | None = None
     #: the graph shows exactly one publisher: its sequence numbers must have no gaps
     single_publisher: bool = False
