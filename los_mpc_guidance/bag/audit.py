@@ -26,9 +26,10 @@ interval between two messages longer than :data:`GAP_FACTOR` x the topic's media
 :attr:`Audit.late_start_s` (the bag misses the start of the run): the latest first message of
 a data topic whose start is missing, or the recorder's own ``late_start_s`` note.
 
-Messages a node counts before the recorder could match it (e.g. published while the plant
-holds t = 0 waiting for the recorder) are reported as missing at the start: a node should
-count, or publish, only what the barrier lets through.
+Messages a node counts before the recorder matched it while simulated time was still held at
+t = 0 (the plant repeats its initial odometry while it waits for the stack) are not a loss of
+simulated time: when a topic's first recorded message is at t = 0 under sim time, the ones
+missing before it are :attr:`TopicAudit.held_at_start`, shown but not counted as missing.
 
 Times are seconds of log time: absolute when the bag's log times are simulated time (less
 than :data:`SIM_TIME_LIMIT_NS`, i.e. the run started at t = 0), otherwise since the estimated
@@ -51,6 +52,9 @@ from los_mpc_guidance.errors import BagError
 GAP_FACTOR = 1.5
 #: log times below this (ns; ~3 years) are simulated time, not wall-clock time
 SIM_TIME_LIMIT_NS = 10**17
+#: a topic whose first recorded message is logged at or before this (ns of simulated time)
+#: starts with the run: what its publisher counted before is the hold at t = 0
+HELD_T0_NS = 1_000_000
 #: the recorder's metadata.yaml custom_data keys
 LATE_START_KEY = 'late_start_s'
 LOST_PREFIX = 'lost.'
@@ -76,11 +80,16 @@ class TopicAudit:
     missing_at_start: int = 0
     gaps: list[tuple[float, float]] = field(default_factory=list)
     approximate: bool = False
+    #: of ``missing_at_start``: published while simulated time was held at t = 0, before the
+    #: recorder matched (the topic's first recorded message is at t = 0): no simulated time
+    #: is missing, so they do not make the bag incomplete
+    held_at_start: int = 0
 
     @property
     def missing(self) -> int:
-        """Messages the publishers counted that the bag does not hold (>= 0)."""
-        return max(0, self.expected - self.recorded)
+        """Messages the publishers counted that the bag does not hold (>= 0), except those
+        published at t = 0 before the recorder matched (:attr:`held_at_start`)."""
+        return max(0, self.expected - self.recorded - self.held_at_start)
 
 
 @dataclass
@@ -98,6 +107,11 @@ class Audit:
     def has_counters(self) -> bool:
         """True if some node's diagnostics carried publish counters."""
         return bool(self.topics)
+
+    @property
+    def held_at_start(self) -> int:
+        """Messages published at t = 0 before the recorder matched (all topics)."""
+        return sum(t.held_at_start for t in self.topics.values())
 
     @property
     def complete(self) -> bool:
@@ -250,8 +264,12 @@ def audit_bag(bag: Bag) -> Audit:
             exp0 = sum(first[n].counters.get(topic, 0) for n in nodes)
             rec0 = before(times, max(first[n].publish_ns for n in nodes))
             approx = len(nodes) > 1
-        audit.topics[topic] = TopicAudit(topic, tuple(nodes), exp, min(rec, exp) if approx
-                                         else rec, max(0, exp0 - rec0), approximate=approx)
+        ta = TopicAudit(topic, tuple(nodes), exp, min(rec, exp) if approx else rec,
+                        max(0, exp0 - rec0), approximate=approx)
+        first_log = min(logt.get(topic) or [-1])
+        if 0 <= first_log <= HELD_T0_NS and (bag.start_ns or 0) < SIM_TIME_LIMIT_NS:
+            ta.held_at_start, ta.missing_at_start = ta.missing_at_start, 0
+        audit.topics[topic] = ta
     _locate_gaps(bag, audit, logt)
     if late is not None:
         audit.late_start_s = late if audit.late_start_s is None else max(late,

@@ -26,8 +26,9 @@
   names the nodes of those publishers. The plant's start hold waits for it.
 - Late start: if the first odometry or /clock stamp is more than :data:`LATE_START_S` into
   simulated time, or a node's first diagnostics counts (``published.<topic>``) more messages
-  published before it than the recorder got, the recorder logs that the bag starts late and
-  stores ``late_start`` (why) and ``late_start_s`` (simulated s) in ``custom_data``.
+  published before it than the recorder got (unless the recorder got that topic from t = 0
+  of simulated time: then it missed only the hold), the recorder logs that the bag starts
+  late and stores ``late_start`` (why) and ``late_start_s`` (simulated s) in ``custom_data``.
 - Log time (:mod:`los_mpc_guidance.bag.logtime`): the header stamp of messages with a header,
   the clock of /clock, ``stamp_s`` of the stamped records, the latest /clock received for the
   others (the node clock when not under sim time); publish time = the DDS source timestamp
@@ -65,7 +66,7 @@ from std_msgs.msg import String
 from los_mpc_guidance import contract
 from los_mpc_guidance.bag import types as bagtypes
 from los_mpc_guidance.bag.audit import (
-    EXCLUDED_KEY, LATE_START_KEY, LOST_PREFIX, SIM_TIME_LIMIT_NS, TOPICS_KEY)
+    EXCLUDED_KEY, HELD_T0_NS, LATE_START_KEY, LOST_PREFIX, SIM_TIME_LIMIT_NS, TOPICS_KEY)
 from los_mpc_guidance.bag.logtime import StampRule, log_time_ns, stamp_rule
 from los_mpc_guidance.bag.metadata import INFINITE_TIME, QosDict
 from los_mpc_guidance.bag.writer import BagWriter
@@ -523,6 +524,9 @@ class McapRecorder(Node):
                 if rec is None or topic == contract.DIAGNOSTICS or n <= 0 \
                         or len(rec.pub_times) >= _PUB_TIMES_KEPT:
                     continue
+                if self._sim_time and rec.first_log_ns is not None \
+                        and 0 <= rec.first_log_ns <= HELD_T0_NS:
+                    continue   # it got the topic from t = 0: what it missed is the hold
                 got = bisect.bisect_left(sorted(rec.pub_times), chk.publish_ns)
                 if got < n:
                     first = self._first_log_s(rec)

@@ -421,6 +421,11 @@ def summary_text(run: Run, plots: Sequence[Path], metrics_path: Path | None) -> 
     lines = [f'run {run.name} ({run.path}): {run.duration_s:.1f} s, {run.message_count} '
              'messages']
     lines.append(f'  {run.audit.line()}')
+    if run.audit.held_at_start:
+        held = ', '.join(f'{t.topic} {t.held_at_start}' for t in sorted(
+            run.audit.topics.values(), key=lambda t: t.topic) if t.held_at_start)
+        lines.append(f'  before the start (t = 0, while the stack waited for the recorder): '
+                     f'{held} not recorded')
     lost = {t: n for t, n in run.audit.lost.items() if n > 0}
     if lost:
         lines.append('  recorder reported lost: ' + ', '.join(f'{t} {n}'

@@ -64,17 +64,23 @@ def f64(v: float) -> bytes:
 
 def stack_bag(path: Path, duration_s: float = 10.0, record_from_s: float = 0.0,
               drop: tuple[float, float] | None = None, counters: bool = True,
-              chunk_size: int = 64 * 1024, recorded_topics: str | None = None
-              ) -> dict[str, int]:
+              chunk_size: int = 64 * 1024, recorded_topics: str | None = None,
+              hold_ticks: int = 0, hold_recorded_from: int = 0) -> dict[str, int]:
     """Write the bag; returns what the nodes published per topic (before their last status).
 
     ``record_from_s``: the recorder missed everything published before (a late start);
-    ``drop``: (start, end) s of simulated time whose data messages are not in the bag.
+    ``drop``: (start, end) s of simulated time whose data messages are not in the bag;
+    ``hold_ticks``: the plant first publishes this many odometry messages at t = 0 (time
+    held), of which the bag holds those from ``hold_recorded_from`` on.
     """
     msgs: list[tuple[int, str, bytes, int]] = []   # (log ns, topic, data, publish ns)
     published = {t: 0 for ts in NODES.values() for t in ts}
     published['/diagnostics'] = 0
     n_ticks = int(round(duration_s * RATE))
+    for h in range(hold_ticks):           # the hold: odometry at t = 0, 1 ms of wall apart
+        published['/odom'] += 1
+        if h >= hold_recorded_from:
+            msgs.append((0, '/odom', odom_cdr(0, 0.0), WALL0 - (hold_ticks - h) * 10**6))
     diag_count = {n: 0 for n in NODES}
     for k in range(n_ticks + 1):
         t_ns = int(round(k * 1e9 / RATE))

@@ -156,3 +156,21 @@ def test_only_recorded_topics_are_audited(tmp_path: Path) -> None:
     a = audit_bag(open_bag(tmp_path / 'b'))
     assert a.topics['/stack/ready'].missing == a.topics['/stack/ready'].expected == 3
     assert '/stack/ready 3 of 3 missing' in a.line()
+
+
+def test_hold_at_t0_before_the_recorder_matched_is_not_a_loss(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The plant repeats its t = 0 odometry while it waits; the recorder matched it after 3
+    of them: the bag is complete (no simulated time missing), and the report says what was
+    published before the start."""
+    stack_bag(tmp_path / 'h', duration_s=3.0, hold_ticks=10, hold_recorded_from=3)
+    a = audit_bag(open_bag(tmp_path / 'h'))
+    assert a.line() == 'bag complete' and a.late_start_s is None
+    assert a.topics['/odom'].held_at_start == 3 and a.topics['/odom'].missing == 0
+    assert bag_cli.main(['report', str(tmp_path / 'h'), '--out', str(tmp_path / 'r')]) == 0
+    out = capsys.readouterr().out
+    assert 'before the start (t = 0, while the stack waited for the recorder): /odom 3' in out
+    # the same loss after the start of simulated time is a loss
+    stack_bag(tmp_path / 'g', duration_s=3.0, drop=(0.0, 0.06))
+    g = audit_bag(open_bag(tmp_path / 'g'))
+    assert g.incomplete and g.topics['/odom'].missing == 3 and g.topics['/odom'].gaps
