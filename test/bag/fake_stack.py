@@ -13,7 +13,9 @@ run ends. ``--stamped`` adds the contract's stamped records (``stamp_s`` = the o
 ``--late-after S`` starts a second node, ``fake_late``, after S s, with publishers on
 ``late/topic`` and ``/diagnostics`` (``--late-qos``: its QoS); with ``--late-wait-ready`` it
 publishes only once the recorder announces on ``stack/ready`` that it matched ``fake_late``.
-``--wait-ready`` holds the start until the recorder announces it matched ``fake_stack``.
+``--wait-ready`` holds the start until the recorder announces it matched ``fake_stack``; with
+``--hold`` (and ``--clock``) it publishes /clock and odometry at ``--sim-start`` meanwhile, as
+the plant does while it holds time (``position.x = -1`` for those).
 
 Signals (values along the run, t in s since the first message):
     y(t) = 10 exp(-t / tau) (cross_track_error), Delta(t) = 20 + 5 exp(-t / tau),
@@ -173,6 +175,8 @@ class FakeStack(Node):
             return
         if self.started is None:
             if not self._ready():
+                if self.args.hold and '/clock' in self.pubs:   # like the plant's hold at t0
+                    self._hold_tick()
                 return
             self.started = time.monotonic()
         t = time.monotonic() - self.started
@@ -229,6 +233,21 @@ class FakeStack(Node):
             self.late.step(t)
         self.tick += 1
 
+    def _hold_tick(self) -> None:
+        """While waiting: /clock and odometry at the start of simulated time, as the plant."""
+        sim = int(round(self.args.sim_start * 1e9))
+        c = ClockMsg()
+        c.clock.sec, c.clock.nanosec = sim // 10**9, sim % 10**9
+        self._pub('/clock', c)
+        o = Odometry()
+        o.header.stamp.sec, o.header.stamp.nanosec = sim // 10**9, sim % 10**9
+        o.header.frame_id, o.child_frame_id = 'odom', 'base_link'
+        o.pose.pose.position.x = -1.0
+        o.pose.pose.orientation.w = 1.0
+        self._pub('odom', o)
+        if self.counts['odom'] == 1:
+            print('holding simulated time', flush=True)
+
     def _diagnostics(self) -> None:
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
@@ -268,6 +287,8 @@ def main() -> int:
     ap.add_argument('--wait-ready', action='store_true',
                     help="start once the recorder's stack/ready covers fake_stack")
     ap.add_argument('--stamped', action='store_true', help='also the stamped records')
+    ap.add_argument('--hold', action='store_true',
+                    help='with --clock: publish /clock and odometry at --sim-start while waiting')
     ap.add_argument('--wait-subscribers', type=float, default=10.0)
     ap.add_argument('--linger', type=float, default=0.5,
                     help='seconds to keep spinning after the last message (reliable delivery)')

@@ -157,3 +157,27 @@ def test_log_times_follow_the_stack(procs: Procs, tmp_path: Path) -> None:
     close = sum(1 for t in surge if any(0 <= o - t <= period for o in odom[:1] + odom))
     assert close >= 0.9 * len(surge), (close, len(surge))
     assert contract.CLOCK in b.topics
+
+
+def test_hold_before_the_recorder_is_no_loss(procs: Procs, tmp_path: Path) -> None:
+    """Like the plant: the stack holds simulated time at 0 (publishing /clock and odometry at
+    t = 0) until the recorder, started after it, has matched it. What the recorder missed of
+    the hold is no loss of simulated time: the bag is complete and does not start late."""
+    counts = tmp_path / 'counts.json'
+    fake = procs.start('fake_stack', fake_stack_argv(
+        counts, '--duration', '2', '--clock', '--sim-start', '0', '--hold', '--wait-ready',
+        '--wait-subscribers', '30'))
+    _started(procs, fake, 'holding simulated time')       # held odometry went out unheard
+    bag = tmp_path / 'hold'
+    rec = procs.start('recorder', recorder_argv(bag, 'use_sim_time:=true'))
+    _finish(procs, fake)
+    assert procs.stop(rec, signal.SIGINT) == 0
+    published = _counts(counts)
+    b = open_bag(bag, strict=True)
+    assert b.topics['/odom'].count < published['/odom']             # the start of the hold
+    a = audit_bag(b)
+    assert a.line() == 'bag complete', a.line()
+    assert a.topics['/odom'].held_at_start == published['/odom'] - b.topics['/odom'].count
+    assert a.late_start_s is None
+    assert 'late_start' not in _meta(bag)['custom_data']  # type: ignore[operator]
+    assert 'the bag starts late' not in procs.log(rec)
