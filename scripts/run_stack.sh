@@ -139,6 +139,7 @@ trap 'interrupted=1' INT TERM  # leave the wait loop, then stop, report and say 
 trap 'stop_all' EXIT
 
 recording=0
+audit_line=""
 if [ "$record" = 1 ] && have_exe mcap_recorder; then
   start mcap_recorder "${sim_args[@]}" -p "output_dir:=$out/bag"
   recording=1
@@ -192,7 +193,6 @@ if [ "$recording" = 1 ]; then
     if [ "$report_rc" = 3 ]; then
       # the audit: the nodes' publish counters name messages the bag lacks
       audit_line=$(grep -m1 -o 'bag INCOMPLETE: .*' "$out/report.txt" || echo 'bag INCOMPLETE')
-      echo "[run_stack] $audit_line" >&2
       [ "$status" = 0 ] && status=3
     elif [ "$report_rc" != 0 ]; then
       echo "[run_stack] bag report failed (exit $report_rc)" >&2
@@ -200,5 +200,7 @@ if [ "$recording" = 1 ]; then
   fi
 fi
 echo "[run_stack] output: $out"
+# the audit's verdict on an incomplete bag is the last line
+[ -n "$audit_line" ] && echo "[run_stack] $audit_line" >&2
 [ "$interrupted" = 1 ] && exit 130
 exit "$status"
