@@ -26,8 +26,9 @@
   names the nodes of those publishers. The plant's start hold waits for it.
 - Late start: if the first odometry or /clock stamp is more than :data:`LATE_START_S` into
   simulated time, or a node's first diagnostics counts (``published.<topic>``) more messages
-  published before it than the recorder got, the recorder logs that the bag starts late and
-  stores ``late_start`` (why) and ``late_start_s`` (simulated s) in ``custom_data``.
+  published before it than the recorder got (unless the recorder got that topic from t = 0
+  of simulated time: then it missed only the hold), the recorder logs that the bag starts
+  late and stores ``late_start`` (why) and ``late_start_s`` (simulated s) in ``custom_data``.
 - Log time (:mod:`los_mpc_guidance.bag.logtime`): the header stamp of messages with a header,
   the clock of /clock, ``stamp_s`` of the stamped records, the latest /clock received for the
   others (the node clock when not under sim time); publish time = the DDS source timestamp
@@ -42,6 +43,7 @@ from __future__ import annotations
 
 import bisect
 import datetime as _dt
+from array import array
 import importlib
 import sys
 import time
@@ -63,10 +65,10 @@ from std_msgs.msg import String
 
 from los_mpc_guidance import contract
 from los_mpc_guidance.bag import types as bagtypes
-from los_mpc_guidance.bag.audit import LATE_START_KEY, LOST_PREFIX, SIM_TIME_LIMIT_NS
+from los_mpc_guidance.bag.audit import (
+    EXCLUDED_KEY, HELD_T0_NS, LATE_START_KEY, LOST_PREFIX, SIM_TIME_LIMIT_NS, TOPICS_KEY)
 from los_mpc_guidance.bag.logtime import StampRule, log_time_ns, stamp_rule
 from los_mpc_guidance.bag.metadata import INFINITE_TIME, QosDict
-from los_mpc_guidance.bag.audit import RECORDED_KEY
 from los_mpc_guidance.bag.writer import BagWriter
 from los_mpc_guidance.errors import BagError, ParameterError
 
@@ -178,8 +180,9 @@ def message_class(typename: str) -> type:
         raise BagError(f'message type {typename} is not importable: {err}') from err
 
 
-#: publish times kept per topic for the late-start check (first messages only)
-_PUB_TIMES_KEPT = 200_000
+#: publish times kept per topic for the late-start check (its first messages only: 400 s at
+#: 50 Hz; 8 bytes each)
+_PUB_TIMES_KEPT = 20_000
 
 
 @dataclass
@@ -200,7 +203,7 @@ class _Recorded:
     duplicates: int = 0
     lost: int = 0
     #: DDS publish times of the first messages received (late-start check)
-    pub_times: list[int] = field(default_factory=list)
+    pub_times: array = field(default_factory=lambda: array('q'))
     first_log_ns: int | None = None
     #: the graph shows exactly one publisher: its sequence numbers must have no gaps
     single_publisher: bool = False
@@ -235,12 +238,14 @@ class McapRecorder(Node):
             split_duration_ns=int(self.config.split_duration_s * 1e9),
             custom_data={'recorder': 'los_mpc_guidance mcap_recorder'})
         self._wanted = {self.resolve_topic_name(t) for t in self.config.topics}
-        # what was asked for: the audit checks only these (a subset recorded on purpose is
-        # not a loss)
-        self._writer.custom_data[RECORDED_KEY] = ('all' if self.config.all
-                                                  else ' '.join(sorted(self._wanted)))
         self._writer.open()
         self._excluded = {self.resolve_topic_name(t) for t in self.config.exclude}
+        # what the audit should expect in the bag
+        if self.config.all:
+            self._writer.custom_data[TOPICS_KEY] = '*'
+            self._writer.custom_data[EXCLUDED_KEY] = ','.join(sorted(self._excluded))
+        else:
+            self._writer.custom_data[TOPICS_KEY] = ','.join(sorted(self._wanted))
         self._recorded: dict[str, _Recorded] = {}
         self._skipped: set[str] = set()
         self._closed = False
@@ -519,6 +524,9 @@ class McapRecorder(Node):
                 if rec is None or topic == contract.DIAGNOSTICS or n <= 0 \
                         or len(rec.pub_times) >= _PUB_TIMES_KEPT:
                     continue
+                if self._sim_time and rec.first_log_ns is not None \
+                        and 0 <= rec.first_log_ns <= HELD_T0_NS:
+                    continue   # it got the topic from t = 0: what it missed is the hold
                 got = bisect.bisect_left(sorted(rec.pub_times), chk.publish_ns)
                 if got < n:
                     first = self._first_log_s(rec)
@@ -590,7 +598,8 @@ class McapRecorder(Node):
                 else:
                     log_ns = self._fallback_ns()
             else:
-                log_ns = log_time_ns(rec.rule, data, self._fallback_ns())
+                log_ns = log_time_ns(rec.rule, data, self._fallback_ns(),
+                                     zero_is_time=self._sim_time)
             if not rec.in_bag:   # first message before discovery saw the publisher
                 rec.offered = [qos_to_dict(q) for q in self._offered(topic)]
                 self._add_to_bag(rec)

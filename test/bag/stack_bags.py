@@ -64,16 +64,23 @@ def f64(v: float) -> bytes:
 
 def stack_bag(path: Path, duration_s: float = 10.0, record_from_s: float = 0.0,
               drop: tuple[float, float] | None = None, counters: bool = True,
-              chunk_size: int = 64 * 1024) -> dict[str, int]:
+              chunk_size: int = 64 * 1024, recorded_topics: str | None = None,
+              hold_ticks: int = 0, hold_recorded_from: int = 0) -> dict[str, int]:
     """Write the bag; returns what the nodes published per topic (before their last status).
 
     ``record_from_s``: the recorder missed everything published before (a late start);
-    ``drop``: (start, end) s of simulated time whose data messages are not in the bag.
+    ``drop``: (start, end) s of simulated time whose data messages are not in the bag;
+    ``hold_ticks``: the plant first publishes this many odometry messages at t = 0 (time
+    held), of which the bag holds those from ``hold_recorded_from`` on.
     """
     msgs: list[tuple[int, str, bytes, int]] = []   # (log ns, topic, data, publish ns)
     published = {t: 0 for ts in NODES.values() for t in ts}
     published['/diagnostics'] = 0
     n_ticks = int(round(duration_s * RATE))
+    for h in range(hold_ticks):           # the hold: odometry at t = 0, 1 ms of wall apart
+        published['/odom'] += 1
+        if h >= hold_recorded_from:
+            msgs.append((0, '/odom', odom_cdr(0, 0.0), WALL0 - (hold_ticks - h) * 10**6))
     diag_count = {n: 0 for n in NODES}
     for k in range(n_ticks + 1):
         t_ns = int(round(k * 1e9 / RATE))
@@ -84,6 +91,7 @@ def stack_bag(path: Path, duration_s: float = 10.0, record_from_s: float = 0.0,
             for node, topics in NODES.items():
                 c = {tp: published[tp] for tp in topics}
                 c['/diagnostics'] = diag_count[node]
+                c['/stack/ready'] = 1          # counted, never recorded
                 if not counters:
                     c = {}
                 data = diag_cdr(t_ns, node, c)
@@ -105,7 +113,8 @@ def stack_bag(path: Path, duration_s: float = 10.0, record_from_s: float = 0.0,
              '/guidance/cross_track_error': 'std_msgs/msg/Float64',
              '/guidance/mu': 'std_msgs/msg/Float64',
              '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray'}
-    with BagWriter(path, chunk_size=chunk_size) as w:
+    custom = {} if recorded_topics is None else {'recorded_topics': recorded_topics}
+    with BagWriter(path, chunk_size=chunk_size, custom_data=custom) as w:
         for topic, typename in types.items():
             w.add_topic(topic, typename, [default_qos()])
         for log_ns, topic, data, pub_ns in msgs:

@@ -127,3 +127,50 @@ def test_recorder_late_start_note_alone_marks_the_report(tmp_path: Path) -> None
     meta_path.write_text(yaml.safe_dump(doc))
     a = audit_bag(open_bag(tmp_path / 'n'))
     assert a.late_start_s == 2.5 and a.lost == {'/cmd/surge': 4}
+
+
+def test_info_shows_the_recorders_notes(tmp_path: Path, capsys: pytest.CaptureFixture[str]
+                                        ) -> None:
+    import yaml
+    stack_bag(tmp_path / 'n', duration_s=2.0)
+    meta_path = tmp_path / 'n' / 'metadata.yaml'
+    doc = yaml.safe_load(meta_path.read_text())
+    doc['rosbag2_bagfile_information']['custom_data'] = {
+        'late_start': 'the first /odom is stamped 2.500 s into simulated time',
+        'late_start_s': '2.500', 'lost./cmd/surge': '4'}
+    meta_path.write_text(yaml.safe_dump(doc))
+    assert bag_cli.main(['info', str(tmp_path / 'n')]) == 0
+    out = capsys.readouterr().out
+    assert 'Late start:        the first /odom is stamped 2.500 s' in out and '(t = 2.500 s)' in out
+    assert 'Lost (recorder):   /cmd/surge 4' in out
+
+
+def test_only_recorded_topics_are_audited(tmp_path: Path) -> None:
+    """/stack/ready is counted by every node but not recorded: not missing. A topic the
+    recorder says it records but that never reached the bag is missing entirely."""
+    stack_bag(tmp_path / 'a', duration_s=3.0)
+    assert audit_bag(open_bag(tmp_path / 'a')).line() == 'bag complete'
+    stack_bag(tmp_path / 'b', duration_s=3.0,
+              recorded_topics='/cmd/surge,/diagnostics,/guidance/cross_track_error,'
+                              '/guidance/mu,/odom,/stack/ready')
+    a = audit_bag(open_bag(tmp_path / 'b'))
+    assert a.topics['/stack/ready'].missing == a.topics['/stack/ready'].expected == 3
+    assert '/stack/ready 3 of 3 missing' in a.line()
+
+
+def test_hold_at_t0_before_the_recorder_matched_is_not_a_loss(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The plant repeats its t = 0 odometry while it waits; the recorder matched it after 3
+    of them: the bag is complete (no simulated time missing), and the report says what was
+    published before the start."""
+    stack_bag(tmp_path / 'h', duration_s=3.0, hold_ticks=10, hold_recorded_from=3)
+    a = audit_bag(open_bag(tmp_path / 'h'))
+    assert a.line() == 'bag complete' and a.late_start_s is None
+    assert a.topics['/odom'].held_at_start == 3 and a.topics['/odom'].missing == 0
+    assert bag_cli.main(['report', str(tmp_path / 'h'), '--out', str(tmp_path / 'r')]) == 0
+    out = capsys.readouterr().out
+    assert 'before the start (t = 0, while the stack waited for the recorder): /odom 3' in out
+    # the same loss after the start of simulated time is a loss
+    stack_bag(tmp_path / 'g', duration_s=3.0, drop=(0.0, 0.06))
+    g = audit_bag(open_bag(tmp_path / 'g'))
+    assert g.incomplete and g.topics['/odom'].missing == 3 and g.topics['/odom'].gaps
