@@ -64,21 +64,6 @@ rosbag2_bagfile_information:
           sec: 9223372036
           nsec: 854775807
         avoid_ros_namespace_conventions: false
-      - history: unknown
-        depth: 0
-        reliability: reliable
-        durability: volatile
-        deadline:
-          sec: 9223372036
-          nsec: 854775807
-        lifespan:
-          sec: 9223372036
-          nsec: 854775807
-        liveliness: automatic
-        liveliness_lease_duration:
-          sec: 9223372036
-          nsec: 854775807
-        avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
     message_count: 213
   - topic_metadata:
@@ -138,5 +123,5 @@ rosbag2_bagfile_information:
     message_count: 7286
   custom_data:
     recorder: los_mpc_guidance mcap_recorder
-    recorded_topics: /cmd/stamped /diagnostics /guidance/mu_stamped /guidance/state
+    recorded_topics: /cmd/stamped,/diagnostics,/guidance/mu_stamped,/guidance/state
   ros_distro: jazzy
