@@ -75,8 +75,10 @@ class GuidanceSnapshot:
 
 @dataclass(frozen=True)
 class ControlOutput:
-    """One control instant's result. ``commanded`` is False when there was no fresh odometry
-    (then the thrusts are 0 and Delta is held)."""
+    """One control instant's result. ``commanded`` is False when there was no fresh odometry,
+    or the control law could not use it (a state beyond the float range; counted in
+    ``nonfinite_commands``): then the thrusts are 0 and Delta is held. Every field but
+    ``cross_track`` and ``odom_stamp`` (NaN without odometry) is finite."""
 
     stamp: float
     thrust_u: float  # N
@@ -191,7 +193,14 @@ class GuidanceController:
 
     # --- inputs ------------------------------------------------------------------------------
     def on_odometry(self, state: NedState, stamp: float) -> None:
-        """A usable (already checked) odometry stamped ``stamp`` s."""
+        """A usable (already checked) odometry stamped ``stamp`` s.
+
+        Raises:
+            InputError: a field or the stamp is not finite (nothing changes).
+        """
+        vals = (state.x, state.y, state.psi, state.u, state.v, state.r, stamp)
+        if not all(math.isfinite(v) for v in vals):
+            raise InputError(f'odometry has a non-finite field or stamp: {vals}')
         self._odom = (state, stamp)
 
     def on_mu(self, mu: float, t: float) -> None:
@@ -211,7 +220,7 @@ class GuidanceController:
         if period is None or self.stability is None:
             return False
         n = stamp / period
-        if abs(n - round(n)) > 1e-6:
+        if not math.isfinite(n) or abs(n - round(n)) > 1e-6:
             return False
         return self._mu is None or abs(self._mu[1] - stamp) > 1e-6
 
@@ -221,7 +230,12 @@ class GuidanceController:
 
         A clock that went back (a restarted ``/clock`` source) starts a new time base: the
         odometry and mu received on the old one are forgotten, Delta is kept.
+
+        Raises:
+            InputError: ``now`` is not finite (nothing changes).
         """
+        if not math.isfinite(now):
+            raise InputError(f'the control instant now = {now!r} s must be finite')
         st = self.status
         if self._t_last is not None:
             dt = now - self._t_last
@@ -277,22 +291,27 @@ class GuidanceController:
         state, stamp = odom
         _, y = self.path.errors(state.x, state.y)
         psi_rel = self.path.relative_heading(state.psi)
-        if self._integ is not None:
-            mu_cmd = self._current_mu(now)
-            mu = self._integ.choose(mu_cmd, y, s.period)
-            if abs(mu - mu_cmd) > 1e-12:
-                st.clamped_steps += 1
-        else:
-            mu_cmd = mu = 0.0
-        st.mu_commanded, st.mu_applied = mu_cmd, mu
-        out = self.autopilot.compute(y, psi_rel, state.u, state.v, state.r, delta, mu,
-                                     self.path.course)
-        t_u, t_r = out.thrust_u, out.thrust_r
-        if not (math.isfinite(t_u) and math.isfinite(t_r)):
+        mu_cmd = self._current_mu(now) if self._integ is not None else 0.0
+        try:
+            if self._integ is not None:
+                mu = self._integ.choose(mu_cmd, y, s.period)
+                if abs(mu - mu_cmd) > 1e-12:
+                    st.clamped_steps += 1
+            else:
+                mu = 0.0
+            out = self.autopilot.compute(y, psi_rel, state.u, state.v, state.r, delta, mu,
+                                         self.path.course)
+        except InputError as err:
+            # a state the control law cannot represent (values whose squares overflow, ...):
+            # zero commands and Delta held, as without odometry; the run goes on
             st.nonfinite_commands += 1
-            st.events.append('the control law gave a non-finite command: publishing 0')
-            t_u = t_r = 0.0
-        return ControlOutput(now, t_u, t_r, delta, mu, mu_cmd, y, True, stamp)
+            st.events.append(f'the control law cannot use this state ({err}): zero commands, '
+                             'Delta held')
+            st.mu_commanded, st.mu_applied = mu_cmd, 0.0
+            return ControlOutput(now, 0.0, 0.0, delta, 0.0, mu_cmd,
+                                 y if math.isfinite(y) else math.nan, False, stamp)
+        st.mu_commanded, st.mu_applied = mu_cmd, mu
+        return ControlOutput(now, out.thrust_u, out.thrust_r, delta, mu, mu_cmd, y, True, stamp)
 
     def step(self, now: float) -> ControlOutput | None:
         """:meth:`advance` and :meth:`control` at ``now`` (None if time did not advance)."""

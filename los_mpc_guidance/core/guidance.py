@@ -13,13 +13,14 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from ..errors import ParameterError
+from ..errors import InputError, ParameterError
 from .model import VesselModel
 
 
 def wrap_angle(a: float) -> float:
-    """Smallest signed angle: ``a`` mapped to [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+    """Smallest signed angle: ``a`` (finite) mapped to [-pi, pi)."""
+    w = (a + math.pi) % (2.0 * math.pi) - math.pi
+    return w - 2.0 * math.pi if w >= math.pi else w  # (-tiny) % 2 pi rounds to 2 pi
 
 
 @dataclass(frozen=True)
@@ -81,16 +82,35 @@ def los_reference(y: float, delta: float, y_dot: float, mu: float,
     With ``Delta_dot = mu``: ``psi_d_dot = -(Delta y_dot - y mu) / (Delta^2 + y^2)``;
     ``psi_d_ddot`` differentiates that once more (``mu_dot`` is 0 for the paper's piecewise
     constant mu). ``y_dot`` is (1b); ``y_ddot`` its derivative.
+
+    Evaluated scaled by ``s = max(|y|, Delta)`` (so ``Delta^2 + y^2`` is never formed: it
+    overflows above about 1e154 m and underflows for subnormal inputs)::
+
+        psi_d_dot  = -N / (s D),   psi_d_ddot = -N' / (s D) + (N / (s D)) (D' / (s D))
+        D = (Delta/s)^2 + (y/s)^2 in [1, 2],  N = (Delta/s) y_dot - (y/s) mu,
+        N' = (Delta/s) y_ddot - (y/s) mu_dot,  D' = 2 ((Delta/s) mu + (y/s) y_dot)
+
+    Raises:
+        InputError: an argument is not finite, Delta <= 0 (LOS needs Delta > 0), or a
+            derivative lies beyond the float range.
     """
-    n = delta * y_dot - y * mu
-    d = delta * delta + y * y
-    n_dot = delta * y_ddot - y * mu_dot
-    d_dot = 2.0 * (delta * mu + y * y_dot)
-    return LosReference(
-        psi_d=-math.atan(y / delta),
-        psi_d_dot=-n / d,
-        psi_d_ddot=-(n_dot * d - n * d_dot) / (d * d),
-    )
+    if not delta > 0.0 or not all(math.isfinite(v) for v in (y, delta, y_dot, mu, y_ddot,
+                                                                 mu_dot)):
+        raise InputError(f'LOS (6) needs finite inputs and Delta > 0; got y = {y!r}, '
+                         f'Delta = {delta!r}, y_dot = {y_dot!r}, mu = {mu!r}, '
+                         f'y_ddot = {y_ddot!r}, mu_dot = {mu_dot!r}')
+    s = max(abs(y), delta)
+    yh, dh = y / s, delta / s
+    sd = s * (dh * dh + yh * yh)
+    rate = (dh * y_dot - yh * mu) / sd  # (Delta y_dot - y mu) / (Delta^2 + y^2)
+    drate = 2.0 * (dh * mu + yh * y_dot) / sd  # d_dot / d
+    psi_d_dot = -rate
+    psi_d_ddot = -(dh * y_ddot - yh * mu_dot) / sd + rate * drate
+    if not (math.isfinite(psi_d_dot) and math.isfinite(psi_d_ddot)):
+        raise InputError(f'the LOS rates (6) at y = {y!r}, Delta = {delta!r}, y_dot = {y_dot!r}, '
+                         f'mu = {mu!r}, y_ddot = {y_ddot!r} lie beyond the float range')
+    return LosReference(psi_d=-math.atan2(y, delta), psi_d_dot=psi_d_dot,
+                        psi_d_ddot=psi_d_ddot)
 
 
 class AutopilotOutput(NamedTuple):
@@ -123,7 +143,16 @@ class Autopilot:
         (4) ``tau_u = -F_u - k_u (u - u_d)``
         (5) ``tau_r = -F_r + psi_d_ddot - k_psi (psi - psi_d) - k_r (r - psi_d_dot)``
         ``psi_d_ddot`` uses y_ddot from (1b), (3a) under (4) and (3b).
+
+        Raises:
+            InputError: an argument is not finite, Delta <= 0, or the commands are not
+                representable as floats (e.g. speeds whose squares overflow); it names the
+                state. Every output of a call that returns is finite.
         """
+        args = (cross_track, psi_rel, u, v, r, delta, mu, path_course)
+        if not all(math.isfinite(a) for a in args):
+            raise InputError(f'the autopilot (4)-(5) needs a finite state; got (y, psi, u, v, r, '
+                             f'Delta, mu, course) = {args}')
         m, p = self.model, self.params
         y = cross_track
         s, c = math.sin(psi_rel), math.cos(psi_rel)
@@ -138,5 +167,9 @@ class Autopilot:
         tau_r = (-m.F_r(u, v, r) + psi_d_ddot - p.k_psi * err
                  - p.k_r * (r - psi_d_dot))  # (5)
         t_u, t_r = m.thrust_from_tau(tau_u, tau_r)
-        return AutopilotOutput(tau_u, tau_r, t_u, t_r, wrap_angle(psi_d + path_course),
-                               psi_d_dot, err)
+        out = AutopilotOutput(tau_u, tau_r, t_u, t_r, wrap_angle(psi_d + path_course),
+                              psi_d_dot, err)
+        if not all(math.isfinite(x) for x in out):
+            raise InputError(f'the commands (4)-(5) at (y, psi, u, v, r, Delta, mu) = '
+                             f'{args[:7]} lie beyond the float range: {out}')
+        return out

@@ -130,10 +130,14 @@ class VesselModel:
         self._bp, self._mi = self.B_P.tolist(), self.M_P_inv.tolist()
         self._gi = self._G_ur_inv.tolist()
 
-        m11 = self.M_P[0, 0]
-        m22, m23, m33 = self.M_P[1, 1], self.M_P[1, 2], self.M_P[2, 2]
-        d11 = self.D_P[0, 0]
-        d22, d23, d32, d33 = self.D_P[1, 1], self.D_P[1, 2], self.D_P[2, 1], self.D_P[2, 2]
+        # Python floats, not numpy scalars: the same IEEE arithmetic, but an overflow gives inf
+        # without a RuntimeWarning (the callers check the results, see guidance.py)
+        m11 = float(self.M_P[0, 0])
+        m22, m23, m33 = (float(self.M_P[1, 1]), float(self.M_P[1, 2]),
+                         float(self.M_P[2, 2]))
+        d11 = float(self.D_P[0, 0])
+        d22, d23, d32, d33 = (float(self.D_P[1, 1]), float(self.D_P[1, 2]),
+                              float(self.D_P[2, 1]), float(self.D_P[2, 2]))
         det = m22 * m33 - m23 ** 2
         # (3b): X(u) = x1 u + x0, Y(u) = y1 u + y0 (vessel_model.md, primes = shifted entries)
         self.x1 = (m23 ** 2 - m11 * m33) / det

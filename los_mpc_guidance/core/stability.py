@@ -19,10 +19,11 @@ same code; :meth:`StabilitySet.admissible_mu` is plain float math, independent o
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
 from typing import Any, Callable, NamedTuple
 
-from ..errors import ParameterError
+from ..errors import InputError, ParameterError
 from .model import VesselModel
 
 
@@ -38,6 +39,14 @@ class StabilityParams:
     delta2: float = 10.0
     delta_bar: float = 10.0
     alpha: float = 1.0 - 1e-4
+
+
+_FLOAT_MAX = sys.float_info.max
+
+
+def _clip(x: float) -> float:
+    """``x`` limited to the float range (a quotient by a subnormal ``dt`` may overflow)."""
+    return min(max(x, -_FLOAT_MAX), _FLOAT_MAX)
 
 
 def kappa(delta: Any, x_d: float, y_d: float, u_d: float) -> Any:
@@ -151,29 +160,78 @@ class StabilitySet:
                 f'stability.alpha = {p.alpha} breaks Theorem 1: alpha must be in (0, 1)')
 
     def lambdas(self, y: float, delta: float) -> tuple[float, float]:
-        """``(lambda1, lambda2)`` at (y, Delta).
+        """``(lambda1, lambda2)`` at (y, Delta), for any finite y and Delta > 2 X_d / Y_d.
 
         Plain float code written out on its own (the same (7)-(8) as :func:`lambda_roots`, which
         the MPC turns into CasADi expressions), so the gate every mu passes does not share
         code with the solver's constraints; a test checks that the two agree. It also runs at
         every control step, so it avoids calls.
+
+        Raises:
+            InputError: y or Delta is not finite, Delta <= 2 X_d / Y_d (q has no roots
+                lambda1 < 0 < lambda2 there, Lemma 1), or a root lies beyond the float range
+                (``|lambda1|`` grows like ``|y|^3``: beyond about ``|y| = 1e100`` m), or q
+                cannot be formed (``(kappa X_d)^2`` grows like ``Delta^6``: beyond about
+                ``Delta = 1e50`` m).
         """
+        l1, l2 = self._roots(y, delta)
+        if not (math.isfinite(l1) and math.isfinite(l2)):
+            raise InputError(
+                f'lambda1, lambda2 of (7) at y = {y!r} m, Delta = {delta!r} m lie beyond the '
+                f'float range ({l1}, {l2}): the state cannot be represented')
+        return l1, l2
+
+    def _roots(self, y: float, delta: float) -> tuple[float, float]:
+        """The roots of q (7), evaluated scaled by ``p = hypot(Delta, y)`` so that no
+        intermediate overflows or underflows for any finite y (the original form squares p).
+
+        With ``t = Delta / p``, ``A = (kappa X_d)^2``::
+
+            qa = -A / p^2,   qb = p B,   qc = p C,   sqrt(qb^2 - 4 qa qc) = p S
+            B = -2 u_d kappa' + 2 a2 kappa X_d / p^2
+            C = 4 u_d kappa (Y_d - X_d t^2 / p) - a2^2 / p,   S = sqrt(B^2 + 4 A C / p^3)
+
+        so the large root is ``-/+ p^3 (S -/+ B) / (2 A)`` and the small one ``2 C / (S -/+ B)``
+        (the cancellation-free pair of :func:`lambda_roots`). The large root may come out as
+        -inf / +inf when its magnitude exceeds the float range; everything else is finite or
+        an :class:`InputError`.
+        """
+        if not (math.isfinite(y) and math.isfinite(delta)):
+            raise InputError(f'the stability set needs finite y and Delta; got y = {y!r}, '
+                             f'Delta = {delta!r}')
+        if not delta > self.delta_min:
+            raise InputError(
+                f'Delta = {delta!r} m: q (7) has roots lambda1 < 0 < lambda2 only for Delta > '
+                f'2 X_d / Y_d = {self.delta_min:.4f} m (Lemma 1)')
         xd, yd, ud = self.x_d, self.y_d, self.u_d
-        p2 = delta * delta + y * y
-        p = math.sqrt(p2)
+        p = math.hypot(delta, y)
+        if not math.isfinite(p):
+            raise InputError(f'p = sqrt(Delta^2 + y^2) at y = {y!r}, Delta = {delta!r} lies '
+                             'beyond the float range: the state cannot be represented')
+        t = delta / p
         k = delta * delta * (2.0 * delta * yd - 3.0 * xd) / (xd * xd * ud)  # (8)
         kp = 6.0 * delta * (delta * yd - xd) / (xd * xd * ud)
-        a0 = 4.0 * ud * k * (p * yd - xd * delta * delta / p2)
-        a1 = -2.0 * ud * p * kp
-        a2 = delta - k * xd * ud * delta / p2
-        a3 = -k * xd / p
-        qa = -a3 * a3
-        qb = a1 - 2.0 * a2 * a3
-        qc = a0 - a2 * a2
-        sq = math.sqrt(qb * qb - 4.0 * qa * qc)
-        if qb <= 0.0:
-            return (-qb + sq) / (2.0 * qa), 2.0 * qc / (-qb + sq)
-        return 2.0 * qc / (-qb - sq), (-qb - sq) / (2.0 * qa)
+        kx = k * xd
+        a2 = delta - kx * ud * (t / p)
+        big_a = kx * kx
+        b = -2.0 * ud * kp + 2.0 * a2 * (kx / p) / p
+        c = 4.0 * ud * k * (yd - xd * t * (t / p)) - a2 * (a2 / p)
+        disc = b * b + 4.0 * (big_a / p / p) * (c / p)
+        if not (disc >= 0.0 and math.isfinite(disc) and big_a > 0.0
+                and math.isfinite(big_a)):
+            raise InputError(
+                f'q (7) at y = {y!r} m, Delta = {delta!r} m cannot be evaluated in floating '
+                f'point (discriminant {disc!r}, (kappa X_d)^2 = {big_a!r})')
+        s = math.sqrt(disc)
+        if b <= 0.0:
+            den = s - b
+            if not den > 0.0:
+                raise InputError(f'q (7) at y = {y!r} m, Delta = {delta!r} m: degenerate roots')
+            f = den / (2.0 * big_a)
+            return -(((f * p) * p) * p), 2.0 * c / den
+        den = b + s
+        f = den / (2.0 * big_a)
+        return -2.0 * c / den, ((f * p) * p) * p
 
     def admissible_mu(self, y: float, delta: float, dt: float | None = None) -> MuInterval:
         """The interval of mu that (11)-(12) admit at (y, Delta).
@@ -182,9 +240,21 @@ class StabilitySet:
         [Delta1, Delta2] (11): if ``dt`` is given, ``Delta + dt mu`` in [Delta1, Delta2]; else mu
         >= 0 at Delta <= Delta1 and mu <= 0 at Delta >= Delta2. Contains 0 whenever Delta is in
         [Delta1, Delta2].
+
+        Finite for every finite y and every Delta > 2 X_d / Y_d: a root beyond the float range
+        (``|y|`` above about 1e100 m) leaves that end at ``Delta_bar``, and is reported as
+        ``-/+ sys.float_info.max`` in the interval's ``lambda1`` / ``lambda2``.
+
+        Raises:
+            InputError: y, Delta not finite, Delta <= 2 X_d / Y_d or beyond about 1e50 m
+                (see :meth:`lambdas`), or ``dt`` not a finite number > 0.
         """
         p = self.params
-        l1, l2 = self.lambdas(y, delta)
+        if dt is not None and not (math.isfinite(dt) and dt > 0.0):
+            raise InputError(f'dt = {dt!r} s must be a finite number > 0')
+        l1, l2 = self._roots(y, delta)
+        l1 = max(l1, -_FLOAT_MAX)
+        l2 = min(l2, _FLOAT_MAX)
         low = p.alpha * l1
         high = p.alpha * l2
         if low < -p.delta_bar:
@@ -192,8 +262,8 @@ class StabilitySet:
         if high > p.delta_bar:
             high = p.delta_bar
         if dt is not None:
-            low = max(low, (p.delta1 - delta) / dt)
-            high = min(high, (p.delta2 - delta) / dt)
+            low = max(low, _clip((p.delta1 - delta) / dt))
+            high = min(high, _clip((p.delta2 - delta) / dt))
         else:
             if delta <= p.delta1:
                 low = max(low, 0.0)
@@ -205,18 +275,26 @@ class StabilitySet:
         return self.params.delta1 - tol <= delta <= self.params.delta2 + tol
 
     def is_admissible(self, y: float, delta: float, mu: float, tol: float = 1e-9) -> bool:
-        """True if (y, Delta, mu) satisfies (11)-(12) (continuous-time form)."""
-        if not self.delta_in_bounds(delta, tol):
+        """True if (y, Delta, mu) satisfies (11)-(12) (continuous-time form); False for a
+        non-finite y or mu."""
+        if not (math.isfinite(mu) and math.isfinite(y) and self.delta_in_bounds(delta, tol)):
             return False
         return self.admissible_mu(y, delta).contains(mu, tol)
 
     def check_mu(self, y: float, delta: float, mu: float, dt: float, tol: float = 1e-9) -> bool:
         """True if mu, held for ``dt`` from (y, Delta), is admissible at this sample: (12) here
         and Delta + dt mu within [Delta1, Delta2] (11). The gate every mu passes before it leaves
-        the MPC."""
-        if not (math.isfinite(mu) and self.delta_in_bounds(delta, tol)):
+        the MPC. False also for a non-finite y or mu (nothing can be verified there).
+
+        Raises:
+            InputError: ``dt`` is not a finite number > 0.
+        """
+        if not (math.isfinite(mu) and math.isfinite(y) and self.delta_in_bounds(delta, tol)):
             return False
-        return self.admissible_mu(y, delta, dt).contains(mu, tol)
+        # (11) also in Delta's own units: the tolerance on mu, times a long dt, must not let
+        # Delta leave its box
+        return (self.admissible_mu(y, delta, dt).contains(mu, tol)
+                and self.delta_in_bounds(delta + dt * mu, tol))
 
 
 class DeltaIntegrator:
@@ -225,7 +303,8 @@ class DeltaIntegrator:
 
     ``clamp=True`` (default): mu is clamped to the admissible interval at every step, so Theorem 1
     holds at every step, not only at the samples. ``clamp=False`` is the paper-faithful mode:
-    the MPC's mu is held over the sample even where it leaves the interval between samples.
+    the MPC's mu is held over the sample even where it leaves the interval between samples -
+    but never beyond ``|mu| <= Delta_bar`` (12), a box that holds in both modes.
     """
 
     def __init__(self, stability: StabilitySet, delta0: float, clamp: bool = True) -> None:
@@ -241,18 +320,44 @@ class DeltaIntegrator:
 
     def choose(self, mu_cmd: float, y: float, dt: float) -> float:
         """The mu to apply over the next ``dt`` from (y, Delta): ``mu_cmd`` clamped to the
-        admissible interval (``clamp``) or as commanded (paper-faithful); counts the step and
-        whether it violates (11)-(12). Delta does not move (see :meth:`advance`)."""
+        admissible interval (``clamp``) or as commanded within ``[-Delta_bar, Delta_bar]``
+        (paper-faithful); counts the step and whether it violates (11)-(12). Delta does not
+        move (see :meth:`advance`).
+
+        Raises:
+            InputError: ``mu_cmd`` or y not finite, or ``dt`` not a finite number > 0
+                (nothing is counted).
+        """
+        if not math.isfinite(mu_cmd):
+            raise InputError(f'mu = {mu_cmd!r} m/s must be finite')
+        bar = self.stability.params.delta_bar
+        if self.delta <= self.stability.delta_min:
+            # paper-faithful drift (without the controller's box) below the domain of (7):
+            # (11) is broken already and no interval exists; only |mu| <= Delta_bar is kept
+            if not (math.isfinite(y) and math.isfinite(dt) and dt > 0.0):
+                raise InputError(f'y = {y!r} m and dt = {dt!r} s must be finite (dt > 0)')
+            self.steps += 1
+            self.violations += 1
+            return min(max(mu_cmd, -bar), bar)
         interval = self.stability.admissible_mu(y, self.delta, dt)
         mu = interval.clamp(mu_cmd) if self.clamp else mu_cmd
+        mu = min(max(mu, -bar), bar)  # |mu| <= Delta_bar (12) in both modes
         self.steps += 1
         if not interval.contains(mu):
             self.violations += 1
         return mu
 
     def advance(self, dt: float, mu: float) -> None:
-        """``Delta += dt mu`` (22b in continuous form)."""
-        self.delta += dt * mu
+        """``Delta += dt mu`` (22b in continuous form).
+
+        Raises:
+            InputError: ``dt`` is negative or the new Delta is not finite (Delta unchanged).
+        """
+        new = self.delta + dt * mu
+        if not (dt >= 0.0 and math.isfinite(new)):
+            raise InputError(f'Delta + dt mu = {self.delta!r} + {dt!r} * {mu!r} is not a finite '
+                             'step forward in time')
+        self.delta = new
 
     def step(self, mu_cmd: float, y: float, dt: float) -> float:
         """:meth:`choose` then :meth:`advance` by ``dt``; returns the mu applied."""
