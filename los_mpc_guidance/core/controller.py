@@ -31,6 +31,7 @@ from ..errors import InputError, ParameterError
 from .frames import NedState
 from .guidance import Autopilot, GuidanceParams, StraightPath
 from .model import VesselModel
+from .plausibility import OdometryGate, PlausibilityParams
 from .stability import DeltaIntegrator, StabilitySet
 
 
@@ -103,6 +104,7 @@ class ControllerStatus:
     odom_timeouts: int = 0
     clock_jumps: int = 0
     nonfinite_commands: int = 0
+    odom_implausible: int = 0
     mu_stale: bool = False
     odom_stale: bool = True
     mu_applied: float = 0.0
@@ -126,11 +128,14 @@ class GuidanceController:
         path: the straight path (NED).
         delta0: Delta(0), m (in [Delta1, Delta2] unless ``stability`` is None).
         settings: timing.
+        plausibility: the physical plausibility gate on odometry (:mod:`.plausibility`);
+            None accepts every finite odometry.
     """
 
     def __init__(self, model: VesselModel, guidance: GuidanceParams,
                  stability: StabilitySet | None, path: StraightPath, delta0: float,
-                 settings: ControllerSettings) -> None:
+                 settings: ControllerSettings,
+                 plausibility: PlausibilityParams | None = PlausibilityParams()) -> None:
         if not (math.isfinite(delta0) and delta0 > 0.0):
             raise ParameterError(f'delta0 = {delta0!r} must be > 0 (LOS needs Delta > 0)')
         self.autopilot = Autopilot(model, guidance)
@@ -144,13 +149,16 @@ class GuidanceController:
         self._mu: tuple[float, float] | None = None
         self._t_last: float | None = None
         self._t_start: float | None = None
+        self.gate = OdometryGate(plausibility) if plausibility is not None else None
         self.status = ControllerStatus()
 
     # --- configuration ---------------------------------------------------------------------
     def reconfigure(self, model: VesselModel, guidance: GuidanceParams,
                     stability: StabilitySet | None, path: StraightPath,
-                    settings: ControllerSettings) -> None:
-        """Apply new parameters at the next step; Delta, counters and inputs are kept.
+                    settings: ControllerSettings,
+                    plausibility: PlausibilityParams | None = None) -> None:
+        """Apply new parameters at the next step; Delta, counters and inputs are kept
+        (``plausibility`` None keeps the gate as it is; the jump reference is kept).
 
         Raises:
             ParameterError: the current Delta lies outside the new [Delta1, Delta2].
@@ -169,6 +177,11 @@ class GuidanceController:
             self._integ = DeltaIntegrator(stability, old.delta, clamp=settings.clamp_per_step)
             self._integ.steps, self._integ.violations = old.steps, old.violations
         self.stability = stability
+        if plausibility is not None:
+            if self.gate is None:
+                self.gate = OdometryGate(plausibility)
+            else:
+                self.gate.params = plausibility
 
     # --- state -------------------------------------------------------------------------------
     @property
@@ -193,14 +206,23 @@ class GuidanceController:
 
     # --- inputs ------------------------------------------------------------------------------
     def on_odometry(self, state: NedState, stamp: float) -> None:
-        """A usable (already checked) odometry stamped ``stamp`` s.
+        """A well-formed odometry stamped ``stamp`` s; used once it passes the plausibility
+        gate (position, speed, jump bounds, :mod:`.plausibility`).
 
         Raises:
-            InputError: a field or the stamp is not finite (nothing changes).
+            InputError: a field or the stamp is not finite, or the odometry is implausible
+                (the message names the rule; counted in ``status.odom_implausible``). Nothing
+                changes: the previous odometry stays in use until it times out.
         """
         vals = (state.x, state.y, state.psi, state.u, state.v, state.r, stamp)
         if not all(math.isfinite(v) for v in vals):
             raise InputError(f'odometry has a non-finite field or stamp: {vals}')
+        if self.gate is not None:
+            try:
+                self.gate.check(state, stamp)
+            except InputError:
+                self.status.odom_implausible += 1
+                raise
         self._odom = (state, stamp)
 
     def on_mu(self, mu: float, t: float) -> None:
@@ -245,6 +267,8 @@ class GuidanceController:
                                  'and mu')
                 self._odom = None
                 self._mu = None
+                if self.gate is not None:
+                    self.gate.forget()
                 self._t_last = self._t_start = now
                 st.mu_applied = 0.0
                 return None

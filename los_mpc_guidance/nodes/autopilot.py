@@ -16,7 +16,8 @@ waits for that tick's ``guidance/mu_stamped`` before commanding; a newer odometr
 
 Faults (the controller's): mu older than ``mu_timeout`` -> mu = 0 (Delta held, still stable);
 odometry that is not finite, has a bad quaternion, a stamp outside [now - ``odom_max_age``,
-now + ``odom_max_future``] or unexpected frames is dropped and counted; no good odometry for
+now + ``odom_max_future``], unexpected frames, or a position, speed or jump the vessel cannot
+have (``plausibility.*``, core/plausibility.py) is dropped and counted; no good odometry for
 ``odom_timeout`` -> zero commands, Delta held.
 """
 
@@ -36,13 +37,14 @@ from ..core.controller import ControllerSettings, ControlOutput, GuidanceControl
 from ..core.frames import EnuPath
 from ..core.guidance import GuidanceParams, StraightPath
 from ..core.model import VesselModel, VesselParams
+from ..core.plausibility import PlausibilityParams
 from ..core.stability import StabilityParams, StabilitySet
 from ..errors import InputError, ParameterError
 from .common import (LATEST_QOS, LOCKSTEP_QOS, OK, RELIABLE_QOS, WARN, OdomCheck, Outputs,
                      Readiness, diagnostic_array, now_seconds, odometry_state, run_node,
                      stamped_record)
-from .params import (GUIDANCE, LOCKSTEP, PATH, STABILITY, VESSEL, Group, LockstepParams, Meta,
-                     NodeParameters, check_theorem1, finite_positive)
+from .params import (GUIDANCE, LOCKSTEP, PATH, PLAUSIBILITY, STABILITY, VESSEL, Group,
+                     LockstepParams, Meta, NodeParameters, check_theorem1, finite_positive)
 
 NODE_NAME = 'autopilot'
 
@@ -105,6 +107,7 @@ class AutopilotConfig:
     path: EnuPath
     settings: AutopilotSettings
     lockstep: LockstepParams
+    plausibility: PlausibilityParams
     stability_set: StabilitySet
 
     @property
@@ -122,7 +125,8 @@ def _build(get: Any) -> AutopilotConfig:
     vessel, guidance, stability = get(VESSEL), get(GUIDANCE), get(STABILITY)
     settings = get(AUTOPILOT)
     sset = check_theorem1(vessel, guidance, stability)
-    return AutopilotConfig(vessel, guidance, stability, get(PATH), settings, get(LOCKSTEP), sset)
+    return AutopilotConfig(vessel, guidance, stability, get(PATH), settings, get(LOCKSTEP),
+                           get(PLAUSIBILITY), sset)
 
 
 class AutopilotNode(Node):
@@ -131,7 +135,8 @@ class AutopilotNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._params = NodeParameters(self, [VESSEL, GUIDANCE, STABILITY, PATH, AUTOPILOT,
-                                             LOCKSTEP], _build, live_check=self._live_check)
+                                             LOCKSTEP, PLAUSIBILITY], _build,
+                                      live_check=self._live_check)
         cfg = self._cfg = self._params.config
         st = cfg.stability
         if not cfg.stability_set.delta_in_bounds(cfg.settings.delta0, 0.0):  # start-up only
@@ -141,7 +146,7 @@ class AutopilotNode(Node):
         self._generation = 0
         self._ctl = GuidanceController(VesselModel(cfg.vessel), cfg.guidance, cfg.stability_set,
                                        cfg.path_ned, cfg.settings.delta0,
-                                       cfg.controller_settings())
+                                       cfg.controller_settings(), cfg.plausibility)
         self._check = self._odom_check(cfg)
         self._lockstep = cfg.lockstep.enabled
         self._trigger = 'odom' if self._lockstep else cfg.settings.trigger
@@ -191,19 +196,19 @@ class AutopilotNode(Node):
         self._generation = self._params.generation
         cfg = self._cfg = self._params.config
         self._ctl.reconfigure(VesselModel(cfg.vessel), cfg.guidance, cfg.stability_set,
-                              cfg.path_ned, cfg.controller_settings())
+                              cfg.path_ned, cfg.controller_settings(), cfg.plausibility)
         self._check = self._odom_check(cfg)
 
     # --- inputs ----------------------------------------------------------------------------
     def _on_odom(self, msg: Odometry) -> None:
         try:
             state, stamp = odometry_state(msg, now_seconds(self), self._check)
+            self._ctl.on_odometry(state, stamp)  # the plausibility gate (core/plausibility.py)
         except InputError as err:
             self.odom_dropped += 1
             self._last_drop_reason = str(err)
             self.get_logger().warning(f'dropped odometry: {err}', throttle_duration_sec=2.0)
             return
-        self._ctl.on_odometry(state, stamp)
         if self._trigger == 'odom':
             if self._pending is not None and not c.same_stamp(self._pending, stamp):
                 self._pending = None  # a newer odometry ends the wait for an older step's mu
@@ -311,7 +316,8 @@ class AutopilotNode(Node):
             ('mu_commanded', st.mu_commanded), ('clamped_steps', st.clamped_steps),
             ('violations_at_steps', self._ctl.violations_at_steps), ('steps', self._ctl.steps),
             ('mu_timeouts', st.mu_timeouts), ('mu_dropped', st.mu_dropped),
-            ('odom_dropped', self.odom_dropped), ('odom_timeouts', st.odom_timeouts),
+            ('odom_dropped', self.odom_dropped), ('odom_implausible', st.odom_implausible),
+            ('odom_timeouts', st.odom_timeouts), ('unusable_states', st.nonfinite_commands),
             ('clock_jumps', st.clock_jumps), ('delta_clamped', st.delta_clamped),
             ('last_odom_drop', self._last_drop_reason or '-'), ('ticks', st.ticks)]
         values += self.out.counters()

@@ -30,6 +30,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
 from .. import contract
 from ..core.frames import NedState, enu_odometry_to_ned
+from ..core.plausibility import OdometryGate
 from ..errors import InputError, ParameterError
 
 PUB_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
@@ -59,9 +60,11 @@ class OdomCheck:
     max_future: float = 0.5
 
 
-def odometry_state(msg: Odometry, now_s: float, check: OdomCheck) -> tuple[NedState, float]:
+def odometry_state(msg: Odometry, now_s: float, check: OdomCheck,
+                   gate: OdometryGate | None = None) -> tuple[NedState, float]:
     """``(state in NED/FRD, stamp in s)`` of an Odometry, or :class:`InputError` saying why it
-    cannot be used (wrong frame, stamp too old or in the future, NaN/inf, bad quaternion)."""
+    cannot be used (wrong frame, stamp too old or in the future, NaN/inf, bad quaternion, and
+    with ``gate`` a position, speed or jump the vessel cannot have: core/plausibility.py)."""
     if msg.header.frame_id != check.frame_id:
         raise InputError(f'frame_id {msg.header.frame_id!r}, expected {check.frame_id!r}')
     if check.child_frame_id and msg.child_frame_id != check.child_frame_id:
@@ -76,6 +79,8 @@ def odometry_state(msg: Odometry, now_s: float, check: OdomCheck) -> tuple[NedSt
     p, q, tw = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
     state = enu_odometry_to_ned(p.x, p.y, q.x, q.y, q.z, q.w, tw.linear.x, tw.linear.y,
                                 tw.angular.z)
+    if gate is not None:
+        gate.check(state, t)
     return state, t
 
 

@@ -42,13 +42,15 @@ from ..core.frames import EnuPath, NedState
 from ..core.guidance import GuidanceParams, StraightPath
 from ..core.model import VesselModel, VesselParams
 from ..core.mpc import LosMpc, MpcParams, MpcResult, MpcStatus
+from ..core.plausibility import OdometryGate, PlausibilityParams
 from ..core.planner import AnytimeMpc, Planner, PlannerTimeouts, PlanRequest, zero_result
 from ..core.stability import StabilityParams, StabilitySet
 from ..errors import InputError, ParameterError, SolverError
 from .common import (ERROR, LATEST_QOS, LOCKSTEP_QOS, OK, WARN, OdomCheck, Outputs, Readiness,
                      diagnostic_array, now_seconds, odometry_state, run_node, stamped_record)
-from .params import (GUIDANCE, LOCKSTEP, MPC, PATH, STABILITY, VESSEL, Group, LockstepParams,
-                     Meta, NodeParameters, check_theorem1, finite_nonneg, finite_positive)
+from .params import (GUIDANCE, LOCKSTEP, MPC, PATH, PLAUSIBILITY, STABILITY, VESSEL, Group,
+                     LockstepParams, Meta, NodeParameters, check_theorem1, finite_nonneg,
+                     finite_positive)
 
 NODE_NAME = 'mpc_planner'
 
@@ -115,6 +117,7 @@ class PlannerConfig:
     settings: PlannerSettings
     test: TestSettings
     lockstep: LockstepParams
+    plausibility: PlausibilityParams
     stability_set: StabilitySet
 
     @property
@@ -135,7 +138,7 @@ def _build(get: Any) -> PlannerConfig:
             f'lockstep.mu_period = {lockstep.mu_period} s must equal mpc.sample_time = '
             f'{mpc.sample_time} s (the autopilot and plant wait for the planner at its period)')
     return PlannerConfig(vessel, guidance, stability, mpc, get(PATH), settings, get(TEST),
-                         lockstep, check_theorem1(vessel, guidance, stability))
+                         lockstep, get(PLAUSIBILITY), check_theorem1(vessel, guidance, stability))
 
 
 @dataclass
@@ -155,12 +158,13 @@ class MpcPlanner(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._params = NodeParameters(self, [VESSEL, GUIDANCE, STABILITY, MPC, PATH, PLANNER,
-                                             TEST, LOCKSTEP], _build)
+                                             TEST, LOCKSTEP, PLAUSIBILITY], _build)
         cfg = self._cfg = self._params.config
         self._generation = 0
         self._anytime = self._build_mpc(cfg)
         self._planner = self._build_planner(cfg)
         self._check = self._odom_check(cfg)
+        self.gate = OdometryGate(cfg.plausibility)
         self._lockstep = cfg.lockstep.enabled
         self._lock = threading.Lock()
         self._odom: tuple[NedState, float] | None = None
@@ -230,6 +234,7 @@ class MpcPlanner(Node):
         self._planner = self._build_planner(cfg)
         self._planner.ticks = ticks
         self._check = self._odom_check(cfg)
+        self.gate.params = cfg.plausibility
         if (old.mpc, old.vessel, old.guidance, old.stability) != (cfg.mpc, cfg.vessel,
                                                                   cfg.guidance, cfg.stability):
             self._anytime = self._build_mpc(cfg)
@@ -241,7 +246,7 @@ class MpcPlanner(Node):
     # --- inputs ----------------------------------------------------------------------------
     def _on_odom(self, msg: Odometry) -> None:
         try:
-            self._odom = odometry_state(msg, now_seconds(self), self._check)
+            self._odom = odometry_state(msg, now_seconds(self), self._check, self.gate)
         except InputError as err:
             self.odom_dropped += 1
             self.get_logger().warning(f'dropped odometry: {err}', throttle_duration_sec=2.0)
@@ -290,6 +295,7 @@ class MpcPlanner(Node):
         if now < self._last_tick_time:  # a new time base (the /clock source restarted)
             self.get_logger().warning('the clock jumped back: forgetting odometry and Delta')
             self._odom = self._snap = None
+            self.gate.forget()
         self._last_tick_time = now
         req = self._planner.request(now, self._odom, self._snap)
         if isinstance(req, MpcResult):
@@ -383,6 +389,7 @@ class MpcPlanner(Node):
                 ('busy_ticks', self.busy_ticks),
                 ('no_state_ticks', self._planner.no_state_ticks),
                 ('odom_dropped', self.odom_dropped),
+                ('odom_implausible', self.gate.dropped),
                 ('rejected_mu', self._anytime.rejected),
                 ('solver_errors', self._anytime.solver_errors),
                 ('tick_time', t_node), ('message', res.message)]

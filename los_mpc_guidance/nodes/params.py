@@ -31,6 +31,7 @@ from ..core.frames import EnuPath
 from ..core.guidance import GuidanceParams
 from ..core.model import VesselModel, VesselParams
 from ..core.mpc import MpcParams
+from ..core.plausibility import PlausibilityParams
 from ..core.stability import StabilityParams, StabilitySet
 from ..errors import ParameterError
 
@@ -107,6 +108,17 @@ MPC = Group('mpc', MpcParams, {
     'cse': _M('CasADi common-subexpression elimination when the MPC is built (slower build, '
               'faster solves)'),
     'qp_solver': _M("QP solver of the SQP: 'qpoases' or 'osqp'"),
+})
+PLAUSIBILITY = Group('plausibility', PlausibilityParams, {
+    'max_position': _M('odometry farther than this from the odom origin (|x| or |y|) is dropped, '
+                       'm (<= 1e150)', 0.0, 1e150),
+    'max_speed': _M('odometry faster than this through the water (sqrt(u^2 + v^2)), or whose '
+                    'position moved faster than this since the last accepted fix, is dropped, '
+                    'm/s (include any current)', 0.0, 1e150),
+    'max_yaw_rate': _M('odometry with |r| above this is dropped, rad/s', 0.0, 1e150),
+    'jump_tolerance': _M('allowed on top of max_speed * dt between two fixes, m', 0.0, 1e150),
+    'jump_reset': _M('after this long without an accepted fix the next one in bounds becomes '
+                     'the new jump reference, s', 0.0, 1e9),
 })
 PATH = Group('path', EnuPath, {
     'x0': _M('a point of the straight path, odom x (east), m'),

@@ -16,6 +16,7 @@ from los_mpc_guidance.core.frames import NedState
 from los_mpc_guidance.core.guidance import (Autopilot, GuidanceParams, StraightPath,
                                             los_reference, wrap_angle)
 from los_mpc_guidance.core.model import VesselModel
+from los_mpc_guidance.core.plausibility import PlausibilityParams
 from los_mpc_guidance.core.stability import DeltaIntegrator, StabilityParams, StabilitySet
 from los_mpc_guidance.errors import InputError
 
@@ -168,12 +169,13 @@ OPS = st.lists(st.one_of(st.tuples(st.just('odom'), STATES, ANY),
 
 
 @RUN
-@given(clamp=st.booleans(), ops=OPS)
-def test_controller_step_finite_delta_and_mu_in_their_boxes(clamp: bool,
+@given(clamp=st.booleans(), gate=st.booleans(), ops=OPS)
+def test_controller_step_finite_delta_and_mu_in_their_boxes(clamp: bool, gate: bool,
                                                             ops: list[tuple[str, object, object]]
                                                             ) -> None:
     ctl = GuidanceController(MODEL, GUIDANCE, SSET, StraightPath(), 6.0,
-                             ControllerSettings(clamp_per_step=clamp))
+                             ControllerSettings(clamp_per_step=clamp),
+                             plausibility=PlausibilityParams() if gate else None)
     for op, a, b in ops:
         try:
             if op == 'odom':
@@ -197,8 +199,10 @@ def test_odometry_at_1e155_is_controlled_not_a_crash() -> None:
     """The issue's crash: odometry 1e155 m off the path made StabilitySet.lambdas divide by
     zero inside the autopilot (Delta^2 + y^2 overflowed). Scaled, the state is an ordinary one:
     LOS points straight at the path (psi_d = -pi/2), mu stays admissible, the commands are
-    finite."""
-    ctl = GuidanceController(MODEL, GUIDANCE, SSET, StraightPath(), 6.0, ControllerSettings())
+    finite. (The plausibility gate, on by default, drops such odometry before it gets here:
+    test_plausibility.py.)"""
+    ctl = GuidanceController(MODEL, GUIDANCE, SSET, StraightPath(), 6.0, ControllerSettings(),
+                             plausibility=None)
     ctl.on_mu(-0.5, 0.0)
     ctl.on_odometry(NedState(x=0.0, y=1e155, psi=0.0, u=0.2, v=0.0, r=0.0), 0.0)
     out = ctl.step(0.0)
@@ -213,7 +217,8 @@ def test_unrepresentable_state_gives_zero_commands_and_the_controller_runs_on() 
     """Sway and yaw rates of 1e155 make v r overflow in F_u (3a): the control law refuses the
     state by name, the controller publishes zero commands, holds Delta, counts it and keeps
     running."""
-    ctl = GuidanceController(MODEL, GUIDANCE, SSET, StraightPath(), 6.0, ControllerSettings())
+    ctl = GuidanceController(MODEL, GUIDANCE, SSET, StraightPath(), 6.0, ControllerSettings(),
+                             plausibility=None)
     ctl.on_mu(-0.5, 0.0)
     ctl.on_odometry(NedState(x=0.0, y=4.0, psi=0.0, u=0.2, v=1e155, r=1e155), 0.0)
     out = ctl.step(0.0)

@@ -168,3 +168,44 @@ def test_odom_triggered_autopilot_commands_once_per_odometry(spinner: Spinner) -
     # ENU y = -4 - 0.1 i is 4 + 0.1 i m to starboard of the path along +x
     assert [round(y, 6) for y in ys if y > 0.0][-20:] == [round(4.0 + 0.1 * i, 6) for i in range(20)]
     assert probe.cmds[-1][1] < 0.0  # turning to port, towards the path
+
+
+@pytest.mark.parametrize('kind', ['jump_1km', 'at_1e12', 'at_1e155'])
+def test_autopilot_drops_implausible_odometry_and_keeps_commanding(spinner: Spinner,
+                                                                   kind: str) -> None:
+    """Good odometry (4 m to starboard), each followed by a fix that jumped 1 km or lies at
+    1e12 m / 1e155 m: the bad ones are dropped and counted, every published cross-track error is
+    the good one's, and the autopilot keeps commanding a turn towards the path."""
+    ap = spinner.add(AutopilotNode(context=spinner.ctx, cli_args=[
+        '--ros-args', '--params-file', str(CONFIG)]))
+    probe = spinner.add(Probe(spinner.ctx))
+    ys: list[float] = []
+    probe.create_subscription(Float64, 'guidance/cross_track_error',
+                              lambda m: ys.append(m.data), 10)
+    wait_for(lambda: probe.odom.get_subscription_count() > 0, 10.0, 'discovery')
+    for _ in range(100):  # the good stream first: it is the jump reference
+        probe.odom.publish(_odom(probe))
+        wait_for(lambda n=len(probe.cmds): len(probe.cmds) > n, 2.0, 'a control tick')
+        if len(ys) >= 3:
+            break
+    for _ in range(200):  # best effort, depth 1: one message per control tick
+        bad = _odom(probe)
+        if kind == 'jump_1km':
+            bad.pose.pose.position.y = -4.0 + 1000.0
+        elif kind == 'at_1e12':
+            bad.pose.pose.position.x = 1e12
+        else:
+            bad.pose.pose.position.y = 1e155
+        probe.odom.publish(bad)
+        wait_for(lambda n=len(probe.cmds): len(probe.cmds) > n, 2.0, 'a control tick')
+        probe.odom.publish(_odom(probe))
+        wait_for(lambda n=len(probe.cmds): len(probe.cmds) > n, 2.0, 'a control tick')
+        if ap.odom_dropped >= 10:
+            break
+    assert ap.odom_dropped >= 10
+    st = ap._ctl.status  # noqa: SLF001
+    assert st.odom_implausible == ap.odom_dropped
+    assert 'implausible odometry' in ap._last_drop_reason  # noqa: SLF001
+    assert ys and all(y == pytest.approx(4.0) for y in ys), 'a bad fix was used'
+    wait_for(lambda: probe.cmds[-1][1] < -1e-3, 2.0, 'a port rudder command')
+    assert st.nonfinite_commands == 0

@@ -31,6 +31,9 @@ class Feed(Node):
     def __init__(self, context: object) -> None:
         super().__init__('feed', context=context)
         self.bad = False
+        #: every other tick publish, instead of the good odometry, a copy at this (x, y) ENU
+        self.extra: tuple[float, float] | None = None
+        self._n = 0
         self.odom = self.create_publisher(Odometry, 'odom', 10)
         self.state = self.create_publisher(Float64MultiArray, 'guidance/state', 10)
         self.mu: list[float] = []
@@ -60,6 +63,9 @@ class Feed(Node):
         if self.bad:
             o.w = 0.0
         m.twist.twist.linear.x = 0.2
+        self._n += 1
+        if self.extra is not None and self._n % 2:
+            m.pose.pose.position.x, m.pose.pose.position.y = self.extra
         self.odom.publish(m)
         # the autopilot's guidance/state: [stamp, Delta, mu applied, cross-track error]
         t = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
@@ -104,3 +110,27 @@ def test_planner_without_good_odometry_publishes_zero(spinner: Spinner) -> None:
     assert all(s['status'] == 'fallback_zero' and s['message'] == 'no fresh odometry'
                for s in feed.status)
     assert math.isfinite(float(feed.status[-1]['no_state_ticks']))
+
+
+@pytest.mark.parametrize('extra', [(0.0, 996.0), (1e12, -4.0), (0.0, 1e155)])
+def test_planner_drops_implausible_odometry_and_solves_from_the_good(
+        spinner: Spinner, extra: tuple[float, float]) -> None:
+    """Odometry 1 km away from the last fix (a jump), at 1e12 m or at 1e155 m, after every good
+    one: dropped by the plausibility gate and counted; every tick's bounds are those of the good
+    state (y = 4 m, Delta = 6 m), so the bad odometry was never used."""
+    planner = _planner(spinner)
+    feed = spinner.add(Feed(spinner.ctx))
+    wait_for(lambda: len(feed.status) >= 1, 20.0, 'a first tick from good odometry')
+    feed.extra = extra
+    wait_for(lambda: len(feed.status) >= 5 and planner.gate.dropped > 10, 20.0,
+             '5 planner ticks and bad odometry dropped')
+    sset = planner._cfg.stability_set  # noqa: SLF001
+    want = sset.admissible_mu(4.0, 6.0, 0.2)
+    ticked = [b for b in feed.bounds]
+    assert ticked and all(b[0] == pytest.approx(want.low) and b[1] == pytest.approx(want.high)
+                          for b in ticked)
+    assert planner.odom_dropped == planner.gate.dropped
+    rule = 'jump' if extra[1] == 996.0 else 'position'
+    assert planner.gate.by_rule[rule] == planner.gate.dropped
+    assert int(feed.status[-1]['odom_implausible']) > 0
+    assert {s['status'] for s in feed.status} <= {'optimal', 'best_feasible'}
