@@ -23,6 +23,8 @@
       d33: 1.9
       y_delta: -0.2
       n_delta: 1.0
+      max_thrust_u: 2.0    # N, actuator limit |T_u| (core/model.py: source)
+      max_thrust_r: 20.0   # N m, |T_r|: a conservative bound, not a hardware figure
     guidance:
       u_d: 0.2         # m/s
       k_u: 5.0         # 1/s

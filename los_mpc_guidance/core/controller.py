@@ -15,11 +15,17 @@ One control instant ``t_k`` is two calls:
    the :class:`GuidanceSnapshot` at ``t_k`` - what the planner solves from;
 2. :meth:`~GuidanceController.control` picks ``mu_k`` (the newest fresh mu, 0 after
    ``mu_timeout``, clamped to the admissible interval of (11)-(12) for one nominal period unless
-   paper-faithful) and evaluates (4)-(6) at ``(y_k, Delta_k, mu_k)``.
+   paper-faithful) and evaluates (4)-(6) at ``(y_k, Delta_k, mu_k)``; the commands are
+   saturated to the vessel's actuator limits (``max_thrust_u``, ``max_thrust_r``, counted in
+   ``thrust_saturated``).
 
 In lockstep (``mu_period`` set) :meth:`~GuidanceController.mu_due` says when a planner tick's mu
-must arrive before step 2. Delta also stays in [Delta1, Delta2] by a hard clamp (it only bites
-in paper-faithful mode, counted in ``delta_clamped``).
+must arrive before step 2.
+
+Hard invariants, at every step and in both modes (``clamp_per_step`` false relaxes only the
+clamp to the admissible interval): Delta in [Delta1, Delta2] (11), by a hard clamp that only
+bites in paper-faithful mode (counted in ``delta_clamped``), and ``|mu| <= Delta_bar`` (12)
+(:class:`~.stability.DeltaIntegrator`; a step where it bites counts in ``clamped_steps``).
 """
 
 from __future__ import annotations
@@ -90,6 +96,7 @@ class ControlOutput:
     cross_track: float  # m (NaN without odometry)
     commanded: bool
     odom_stamp: float  # stamp of the odometry used (NaN without one)
+    saturated: bool = False  # the actuator limits bit (vessel.max_thrust_u / max_thrust_r)
 
 
 @dataclass
@@ -105,6 +112,9 @@ class ControllerStatus:
     clock_jumps: int = 0
     nonfinite_commands: int = 0
     odom_implausible: int = 0
+    #: control steps whose commands were saturated (vessel.max_thrust_u / max_thrust_r)
+    thrust_saturated: int = 0
+    saturating: bool = False
     mu_stale: bool = False
     odom_stale: bool = True
     mu_applied: float = 0.0
@@ -335,7 +345,17 @@ class GuidanceController:
             return ControlOutput(now, 0.0, 0.0, delta, 0.0, mu_cmd,
                                  y if math.isfinite(y) else math.nan, False, stamp)
         st.mu_commanded, st.mu_applied = mu_cmd, mu
-        return ControlOutput(now, out.thrust_u, out.thrust_r, delta, mu, mu_cmd, y, True, stamp)
+        t_u, t_r = self.autopilot.model.params.saturate(out.thrust_u, out.thrust_r)
+        sat = (t_u, t_r) != (out.thrust_u, out.thrust_r)
+        if sat:
+            st.thrust_saturated += 1
+            if not st.saturating:
+                st.events.append(f'actuator limits bite: (T_u, T_r) = ({out.thrust_u:.4g} N, '
+                                 f'{out.thrust_r:.4g} N m) saturated to ({t_u:.4g}, {t_r:.4g})')
+        elif st.saturating:
+            st.events.append('actuator limits no longer bite')
+        st.saturating = sat
+        return ControlOutput(now, t_u, t_r, delta, mu, mu_cmd, y, True, stamp, sat)
 
     def step(self, now: float) -> ControlOutput | None:
         """:meth:`advance` and :meth:`control` at ``now`` (None if time did not advance)."""

@@ -55,6 +55,21 @@ class VesselParams:
     Defaults: Cybership II, calibrated to the paper's X(u_d), Y(u_d) (module docstring).
     ``M = [[m11,0,0],[0,m22,m23],[0,m23,m33]]`` in kg, kg m, kg m^2;
     ``D = [[d11,0,0],[0,d22,d23],[0,d32,d33]]`` in kg/s, kg m/s, kg m^2/s.
+
+    Actuator limits ``|T_u| <= max_thrust_u`` (N) and ``|T_r| <= max_thrust_r`` (N m): the
+    autopilot saturates what it commands and the plant what it applies (both count it). The
+    paper assumes none; its experiment commands at most 1.53 N and 17.5 N m (the first second,
+    a 34-deg heading error times k_psi). Defaults:
+
+    - ``max_thrust_u = 2.0`` N: the order of the surge force of Cybership II's two main
+      propellers as quoted for Skjetne, Smogeli and Fossen (2004) in issue 10 ("about 2 N"; not
+      re-derived here from that paper's thrust coefficients). It does not bite in the paper's
+      experiment.
+    - ``max_thrust_r = 20.0`` N m: a conservative bound, **not** a hardware figure - the
+      smallest round bound above the 17.5 N m the paper's experiment commands, so it catches a
+      runaway control law without changing the paper's results. A real Cybership II makes far
+      less yaw moment (two rudders and a bow thruster on a 1.255-m hull); a model-scale study
+      should set its own figure, and the paper's initial transient then saturates.
     """
 
     m11: float = 25.8
@@ -68,13 +83,15 @@ class VesselParams:
     d33: float = 1.9
     y_delta: float = -0.2
     n_delta: float = 1.0
+    max_thrust_u: float = 2.0  # N
+    max_thrust_r: float = 20.0  # N m
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             if not math.isfinite(value):
                 raise ParameterError(f'vessel.{f.name} = {value!r} must be a finite number')
-        for name in ('m11', 'm22', 'm33', 'd11'):
+        for name in ('m11', 'm22', 'm33', 'd11', 'max_thrust_u', 'max_thrust_r'):
             if getattr(self, name) <= 0.0:
                 raise ParameterError(f'vessel.{name} = {getattr(self, name)} must be > 0')
         if np.any(np.linalg.eigvalsh(self.mass_matrix()) <= 0.0):
@@ -85,6 +102,12 @@ class VesselParams:
         if abs(denom) < 1e-12:
             raise ParameterError(
                 'vessel: m22 N_delta - m23 Y_delta must not be 0 (the body-frame shift is undefined)')
+
+    def saturate(self, t_u: float, t_r: float) -> tuple[float, float]:
+        """``(T_u, T_r)`` limited to ``[-max_thrust_u, max_thrust_u] x [-max_thrust_r,
+        max_thrust_r]``."""
+        lu, lr = self.max_thrust_u, self.max_thrust_r
+        return min(max(t_u, -lu), lu), min(max(t_r, -lr), lr)
 
     def mass_matrix(self) -> FloatArray:
         return np.array([[self.m11, 0.0, 0.0], [0.0, self.m22, self.m23], [0.0, self.m23, self.m33]])

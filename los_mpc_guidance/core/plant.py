@@ -52,6 +52,8 @@ class Plant:
         self.current_ned = current_ned
         #: integration steps taken so far
         self.steps = 0
+        #: :meth:`advance` calls whose thrust exceeded the actuator limits (and was saturated)
+        self.saturated = 0
 
     def steps_in(self, duration: float) -> int:
         """How many whole steps of ``dt`` make ``duration`` (s); must be whole."""
@@ -62,9 +64,21 @@ class Plant:
         return k
 
     def advance(self, duration: float, thrust: tuple[float, float]) -> None:
-        """Integrate ``duration`` s (a whole number of steps) with ``T = thrust`` held."""
+        """Integrate ``duration`` s (a whole number of steps) with ``T = thrust`` held, saturated
+        to the vessel's actuator limits (``max_thrust_u``, ``max_thrust_r``; counted in
+        :attr:`saturated`).
+
+        Raises:
+            InputError: a thrust is not finite (nothing is integrated).
+        """
         model, current = self.model, self.current_ned
         t_u, t_r = float(thrust[0]), float(thrust[1])
+        if not (math.isfinite(t_u) and math.isfinite(t_r)):
+            raise InputError(f'thrust ({t_u}, {t_r}) must be finite')
+        sat = model.params.saturate(t_u, t_r)
+        if sat != (t_u, t_r):
+            self.saturated += 1
+            t_u, t_r = sat
 
         def f(xv: np.ndarray) -> np.ndarray:
             return np.asarray(plant_rhs(model, xv, (t_u, t_r), current))
@@ -79,7 +93,9 @@ class Plant:
 
 @dataclass
 class CommandHold:
-    """The newest command per input, stale after ``timeout`` s (then 0), non-finite ones dropped.
+    """The newest command per input, stale after ``timeout`` s (then 0), non-finite ones dropped,
+    others saturated to ``limits`` (per key, e.g. the vessel's ``max_thrust_u``,
+    ``max_thrust_r``; None: no limit) and counted in :attr:`saturated`.
 
     ``put(key, value, t)`` stores a command received at time ``t`` (s, the plant's clock);
     ``thrust(t)`` gives ``(T_u, T_r)`` at ``t`` and counts each input going stale once.
@@ -87,12 +103,17 @@ class CommandHold:
 
     timeout: float
     keys: tuple[str, str] = ('surge', 'rudder')
+    limits: tuple[float, float] | None = None
     timeouts: int = 0
     dropped: int = 0
+    saturated: int = 0
     _cmd: dict[str, tuple[float, float] | None] = field(default_factory=dict)
     _stale: dict[str, bool] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        if self.limits is not None and not all(math.isfinite(x) and x > 0.0
+                                               for x in self.limits):
+            raise ParameterError(f'command limits {self.limits} must be finite numbers > 0')
         self._cmd = {k: None for k in self.keys}
         self._stale = {k: True for k in self.keys}
 
@@ -102,7 +123,13 @@ class CommandHold:
         if not math.isfinite(value):
             self.dropped += 1
             raise InputError(f'non-finite cmd/{key} ({value})')
-        self._cmd[key] = (float(value), t)
+        v = float(value)
+        if self.limits is not None:
+            lim = self.limits[self.keys.index(key)]
+            if abs(v) > lim:
+                self.saturated += 1
+                v = min(max(v, -lim), lim)
+        self._cmd[key] = (v, t)
 
     def forget(self) -> None:
         """Drop every command (a new time base)."""

@@ -37,6 +37,7 @@ from .model import VesselModel, VesselParams
 from .mpc import LosMpc, MpcParams, MpcResult, MpcStatus
 from .plant import Plant
 from .planner import AnytimeMpc, Planner
+from .plausibility import PlausibilityParams
 from .stability import StabilityParams
 
 Progress = Callable[[float, float], None]
@@ -75,6 +76,9 @@ class SimConfig:
     initial_ned: tuple[float, float, float, float, float, float] | None = None
     mu_timeout: float = 2.5  # s, the autopilot's
     odom_timeout: float = 0.5  # s, the autopilot's
+    #: the autopilot's plausibility gate on odometry (None: off); an implausible plant state
+    #: raises InputError out of :func:`simulate`
+    plausibility: PlausibilityParams | None = field(default_factory=PlausibilityParams)
 
     @property
     def control_period(self) -> float:
@@ -175,7 +179,8 @@ def simulate(config: SimConfig | None = None, progress: Progress | None = None,
     ctl = GuidanceController(
         nominal, cfg.guidance, mpc.stability if mpc is not None else None, cfg.path, cfg.delta0,
         ControllerSettings(period=h, clamp_per_step=cfg.clamp_per_step,
-                           mu_timeout=cfg.mu_timeout, odom_timeout=cfg.odom_timeout))
+                           mu_timeout=cfg.mu_timeout, odom_timeout=cfg.odom_timeout),
+        cfg.plausibility)
     plant = Plant(plant_model, _initial_state(cfg), cfg.dt, cfg.plant_integrator,
                   cfg.current_ned)
     steps_per_control = plant.steps_in(h)

@@ -294,7 +294,7 @@ class AutopilotNode(Node):
     def _log_events(self) -> None:
         log = self.get_logger()
         for text in self._ctl.status.take_events():
-            if 'arriving again' in text:
+            if 'arriving again' in text or 'no longer bite' in text:
                 log.info(text)
             else:
                 log.warning(text, throttle_duration_sec=2.0)
@@ -318,6 +318,7 @@ class AutopilotNode(Node):
             ('mu_timeouts', st.mu_timeouts), ('mu_dropped', st.mu_dropped),
             ('odom_dropped', self.odom_dropped), ('odom_implausible', st.odom_implausible),
             ('odom_timeouts', st.odom_timeouts), ('unusable_states', st.nonfinite_commands),
+            ('thrust_saturated', st.thrust_saturated),
             ('clock_jumps', st.clock_jumps), ('delta_clamped', st.delta_clamped),
             ('last_odom_drop', self._last_drop_reason or '-'), ('ticks', st.ticks)]
         values += self.out.counters()

@@ -76,6 +76,12 @@ VESSEL = Group('vessel', VesselParams, {
                   read_only=True),
     'n_delta': _M('B[2,1] N_delta, yaw moment per unit rudder input, 1 (paper: 1)',
                   read_only=True),
+    'max_thrust_u': _M('actuator limit |T_u| <= max_thrust_u, N (> 0): the autopilot saturates '
+                       'its commands, the plant what it applies (core/model.py: the source)',
+                       0.0, 1e6, read_only=True),
+    'max_thrust_r': _M('actuator limit |T_r| <= max_thrust_r, N m (> 0; default a conservative '
+                       'bound above what the paper experiment commands, core/model.py)',
+                       0.0, 1e6, read_only=True),
 })
 GUIDANCE = Group('guidance', GuidanceParams, {
     'u_d': _M('desired surge speed u_d, m/s (> 0; Assumption 1 is checked at u_d)', 0.0, 10.0),

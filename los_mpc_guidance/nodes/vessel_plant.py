@@ -5,7 +5,9 @@ The core's :class:`~los_mpc_guidance.core.plant.Plant` integrates the full 3-DOF
 ``odom`` -> ``base_link``, pose ENU, twist FLU, REP-103/105, core/frames.py) at ``odom_rate`` and
 takes ``cmd/surge`` (T_u, N) and ``cmd/rudder`` (T_r, N m, positive turns the bow to starboard)
 through the core's :class:`~los_mpc_guidance.core.plant.CommandHold` (older than ``cmd_timeout``
--> 0, NaN/inf dropped). The twist is the velocity relative to the water (nu of the model).
+-> 0, NaN/inf dropped, saturated to ``vessel.max_thrust_u`` / ``max_thrust_r`` and counted;
+:class:`~los_mpc_guidance.core.plant.Plant` saturates every thrust it integrates, the lockstep
+``cmd/stamped`` path too). The twist is the velocity relative to the water (nu of the model).
 
 Time. ``publish_clock: false``: the plant follows its node clock (honours ``use_sim_time``),
 integrating the elapsed time in whole ``dt`` steps. ``publish_clock: true``: the plant *is* the
@@ -207,7 +209,8 @@ class VesselPlant(Node):
         self.plant = Plant(VesselModel(cfg.vessel), [x, y, frames.yaw_enu_to_psi_ned(ini.yaw),
                                                      u, v, r],
                            s.dt, s.integrator, self._current_of(cfg.current))
-        self.hold = CommandHold(s.cmd_timeout)
+        self.hold = CommandHold(s.cmd_timeout, limits=(cfg.vessel.max_thrust_u,
+                                                       cfg.vessel.max_thrust_r))
         self.ticks = 0
         self._generation = 0
         self._period_ns = timebase.period_ns(s.odom_rate)
@@ -560,7 +563,9 @@ class VesselPlant(Node):
             msg = 'running'
         values: list[tuple[str, object]] = [
             ('sim_time', t), ('ticks', self.ticks), ('cmd_timeouts', self.hold.timeouts),
-            ('cmd_dropped', self.hold.dropped), ('thrust_surge', self.hold.value('surge')),
+            ('cmd_dropped', self.hold.dropped), ('cmd_saturated', self.hold.saturated),
+            ('thrust_saturated', self.plant.saturated),
+            ('thrust_surge', self.hold.value('surge')),
             ('thrust_rudder', self.hold.value('rudder')), ('waiting_for', waiting or '-')]
         values += self.out.counters()
         self.out.publish(c.DIAGNOSTICS, diagnostic_array(self, t, lvl, msg, values))

@@ -20,6 +20,7 @@ from ..core import frames
 from ..core.guidance import GuidanceParams
 from ..core.model import VesselParams
 from ..core.mpc import MpcParams
+from ..core.plausibility import PlausibilityParams
 from ..core.simulation import SimConfig
 from ..core.stability import StabilityParams
 from ..errors import ParameterError
@@ -80,4 +81,5 @@ def twin_config(files: Iterable[Path], duration: float) -> SimConfig:
         plant_vessel=_group(VesselParams, plant.get('vessel')), current_ned=current,
         guidance=_group(GuidanceParams, ap.get('guidance')),
         stability=_group(StabilityParams, ap.get('stability')),
-        mpc=_group(MpcParams, planner.get('mpc')))
+        mpc=_group(MpcParams, planner.get('mpc')),
+        plausibility=_group(PlausibilityParams, ap.get('plausibility')))

@@ -140,8 +140,8 @@ def test_plant_drops_non_finite_commands(spinner: Spinner) -> None:
         wait_for(lambda i=i: plant.cmd_dropped == i + 1, 5.0, f'{i + 1} dropped commands')
     assert all(math.isfinite(c) for c in plant.state_ned())
     assert plant._thrust_value('surge') == 0.0  # noqa: SLF001
-    probe.surge.publish(Float64(data=3.0))
-    wait_for(lambda: plant._thrust_value('surge') == 3.0, 5.0, 'the good command')  # noqa: SLF001
+    probe.surge.publish(Float64(data=1.5))  # within vessel.max_thrust_u = 2 N
+    wait_for(lambda: plant._thrust_value('surge') == 1.5, 5.0, 'the good command')  # noqa: SLF001
     assert plant.cmd_dropped == 6
 
 
