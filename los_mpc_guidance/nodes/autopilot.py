@@ -81,7 +81,8 @@ AUTOPILOT = Group('', AutopilotSettings, {
     'delta0': _M('initial lookahead Delta(0), m (must lie in [stability.delta1, '
                  'stability.delta2])', 0.0, 1000.0, read_only=True),
     'clamp_per_step': _M('clamp mu to the admissible interval at every control step (false: '
-                         'paper-faithful, mu held over the sample)'),
+                         'paper-faithful, mu held over the sample); read-only: a run is in one '
+                         'mode from start to end', read_only=True),
     'mu_timeout': _M('a mu older than this is replaced by mu = 0 (Delta held), s', 0.0, 3600.0),
     'odom_timeout': _M('with no good odometry for this long: zero commands, Delta held, s',
                        0.0, 3600.0),

@@ -103,7 +103,8 @@ PLANNER = Group('', PlannerSettings, {
 })
 TEST = Group('test', TestSettings, {
     'solve_delay_s': _M('TEST ONLY: wall seconds slept before every SQP iteration (injects '
-                        'slowness to test the deadline rule); 0 in operation', 0.0, 100.0),
+                        'slowness to test the deadline rule); 0 in operation; read-only, so a '
+                        'running planner cannot be slowed down', 0.0, 100.0, read_only=True),
 })
 
 

@@ -11,7 +11,10 @@ The dataclasses validate themselves (and :class:`StabilitySet` checks Assumption
 Theorem 1, e.g. ``Delta1 > 2 X_d / Y_d``); a failure is a :class:`ParameterError` that names the
 parameter and the rule. :class:`NodeParameters` turns that into a refusal to start (the node's
 ``main`` logs the message and exits with code 2) and validates live changes the same way
-(``SetParametersResult(successful=False, reason=...)``).
+(``SetParametersResult(successful=False, reason=...)``). Every refused live change is logged
+with its reason (a warning ``rejected parameter change: ...``) - the rule failures of the
+dataclasses and also rclpy's own refusals from the descriptors (read-only, type, range), which
+a pre-set callback finds first with the same checks.
 """
 
 from __future__ import annotations
@@ -239,8 +242,54 @@ class NodeParameters(Generic[T]):
         self.config: T = self._make({n: node.get_parameter(n).value for n in self._names})
         self.generation = 0
         self._pending: T | None = None
+        #: refused live changes (descriptor and rule refusals) and the reason of the last one
+        self.refused = 0
+        self.last_refusal = ''
+        node.add_pre_set_parameters_callback(self._pre_set)
         node.add_on_set_parameters_callback(self._on_set)
         node.add_post_set_parameters_callback(self._post_set)
+
+    def _refuse(self, reason: str) -> None:
+        self.refused += 1
+        self.last_refusal = reason
+        self._node.get_logger().warning(f'rejected parameter change: {reason}')
+
+    def _pre_set(self, params: list[Parameter]) -> list[Parameter]:
+        """Log the refusals rclpy makes itself from the descriptors (read-only, type, range),
+        before its own check and with the same outcome; the list is passed on unchanged."""
+        for p in params:
+            reason = self.descriptor_refusal(p)
+            if reason:
+                self._refuse(reason)
+        return list(params)
+
+    def descriptor_refusal(self, p: Parameter) -> str:
+        """Why rclpy's descriptor check refuses ``p`` ('' if it does not): what
+        ``Node._apply_descriptor`` checks - declared, read-only, type, range."""
+        node = self._node
+        if not node.has_parameter(p.name):
+            return f'{p.name} is not a parameter of this node'
+        d = node.describe_parameter(p.name)
+        shown = f'{p.name} = {p.value!r}'
+        if d.read_only:
+            return (f'{shown}: {p.name} is read-only (it cannot change while the node runs; '
+                    'restart the node with the new value)')
+        if not d.dynamic_typing:
+            if p.type_ == Parameter.Type.NOT_SET:
+                return f'{p.name} cannot be undeclared'
+            if p.type_.value != d.type:
+                want = Parameter.Type(d.type)
+                hint = (' (write 10.0, not 10, for a floating-point number)'
+                        if want == Parameter.Type.DOUBLE else '')
+                return (f'{shown} has type {p.type_.name.lower()}, expected '
+                        f'{want.name.lower()}{hint}')
+        rng = (d.floating_point_range if p.type_ == Parameter.Type.DOUBLE
+               else d.integer_range if p.type_ == Parameter.Type.INTEGER else [])
+        if rng:
+            lo, hi = sorted((rng[0].from_value, rng[0].to_value))
+            if not lo <= p.value <= hi:
+                return f'{shown} is outside its range [{lo}, {hi}]'
+        return 
 
     def _make(self, values: Mapping[str, Any]) -> T:
         def get(group: Group) -> Any:
@@ -261,7 +310,7 @@ class NodeParameters(Generic[T]):
             if self._live_check is not None:
                 self._live_check(cfg)
         except ParameterError as err:
-            self._node.get_logger().warning(f'rejected parameter change: {err}')
+            self._refuse(str(err))
             return SetParametersResult(successful=False, reason=str(err))
         self._pending = cfg
         return SetParametersResult(successful=True)

@@ -102,3 +102,53 @@ def test_live_changes_are_validated_like_start_up(ros_context: Context) -> None:
         assert node._params.generation == 1  # noqa: SLF001
     finally:
         node.destroy_node()
+
+
+def test_mode_and_test_knobs_are_read_only_at_run_time(ros_context: Context) -> None:
+    """clamp_per_step (the mode of a run) and test.* (test-only slowness) can be set at start
+    but not changed live: the set is refused with the reason, the value is unchanged."""
+    ap = AutopilotNode(context=ros_context, cli_args=FILE_ARGS,
+                       parameter_overrides=[Parameter('clamp_per_step', value=False)])
+    planner = MpcPlanner(context=ros_context, cli_args=FILE_ARGS)
+    try:
+        assert ap.get_parameter('clamp_per_step').value is False  # settable at start
+        res = ap.set_parameters([Parameter('clamp_per_step', value=True)])[0]
+        assert not res.successful and 'read-only' in res.reason.lower()
+        assert 'clamp_per_step' in res.reason
+        assert ap.get_parameter('clamp_per_step').value is False
+        assert ap._ctl.settings.clamp_per_step is False  # noqa: SLF001
+        res = planner.set_parameters([Parameter('test.solve_delay_s', value=0.5)])[0]
+        assert not res.successful and 'read-only' in res.reason.lower()
+        assert planner.get_parameter('test.solve_delay_s').value == 0.0
+    finally:
+        ap.destroy_node()
+        planner.destroy_node()
+
+
+@pytest.mark.parametrize('param, value, logged', [
+    ('clamp_per_step', False, r'clamp_per_step = False: clamp_per_step is read-only'),
+    ('mu_timeout', -1.0, r'mu_timeout = -1\.0 is outside its range \[0\.0, 3600\.0\]'),
+    ('guidance.k_psi', 8, r'guidance\.k_psi = 8 has type integer, expected double'),
+    ('stability.delta1', 3.0, r'stability\.delta1 = 3\.0 breaks Theorem 1'),
+])
+def test_every_refused_change_is_logged_with_its_reason(ros_context: Context,
+                                                        capfd: pytest.CaptureFixture[str],
+                                                        param: str, value: object,
+                                                        logged: str) -> None:
+    """rclpy's own refusals (read-only, range, type) and the rules' (Theorem 1) are all logged:
+    one warning 'rejected parameter change: <reason>'."""
+    import re
+    node = AutopilotNode(context=ros_context, cli_args=FILE_ARGS)
+    try:
+        capfd.readouterr()
+        res = node.set_parameters([Parameter(param, value=value)])[0]
+        assert not res.successful
+        err = capfd.readouterr().err
+        lines = [ln for ln in err.splitlines() if 'rejected parameter change' in ln]
+        assert len(lines) == 1 and re.search(logged, lines[0]), err
+        assert node._params.refused == 1 and re.search(logged, node._params.last_refusal)  # noqa: SLF001
+        ok = node.set_parameters([Parameter('guidance.k_psi', value=8.0)])[0]
+        assert ok.successful and node._params.refused == 1  # noqa: SLF001
+        assert 'rejected' not in capfd.readouterr().err
+    finally:
+        node.destroy_node()
