@@ -11,8 +11,14 @@
 #   --rtf F        free-running instead: the plant publishes /clock F times faster than real
 #                  time (1 = real time); the planner's deadline then depends on the machine
 #   --on-timeout   lockstep: what happens when a node stops answering (default stop)
-#   --out DIR      output directory (default runs/<UTC timestamp>): logs/<node>.log, bag/, report/
+#   --out DIR      output directory, which must not exist yet (default runs/<UTC timestamp>,
+#                  with -2, -3, ... appended when that exists; $LMG_RUNS_DIR instead of runs/):
+#                  logs/<node>.log, bag/, report/
 #   --no-record    do not start the recorder
+#
+# One stack per ROS domain: when a node of the stack (vessel_plant, autopilot, mpc_planner,
+# mcap_recorder) already runs on $ROS_DOMAIN_ID, it refuses to start (exit 2), naming the domain
+# and the nodes found; run the second stack on another ROS_DOMAIN_ID.
 #
 # Uses `ros2 run los_mpc_guidance <node>` when ros2 is on PATH (a real ROS 2 Jazzy install with
 # this package built and sourced), otherwise the same executables from the project's colcon
@@ -35,7 +41,7 @@ while [ $# -gt 0 ]; do
     --out) out="$2"; shift 2 ;;
     --no-record) record=0; shift ;;
     --on-timeout) on_timeout="$2"; shift 2 ;;
-    -h|--help) sed -n '2,22p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,28p' "$0"; exit 0 ;;
     *) echo "run_stack.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -78,7 +84,42 @@ have_exe() {
   else [ -x "$LMG_LIB/$1" ]; fi
 }
 
-out=${out:-"$here/runs/$(date -u +%Y%m%dT%H%M%SZ)"}
+# one stack per domain: its node names must not be on the graph already
+stack_nodes=(vessel_plant autopilot mpc_planner mcap_recorder)
+domain="${ROS_DOMAIN_ID:-0}"
+py=python3
+command -v "$py" >/dev/null 2>&1 || py=python
+set +e
+found=$("$py" -m los_mpc_guidance.tools.domain_check --wait "${LMG_DOMAIN_CHECK_WAIT:-2.0}" \
+        "${stack_nodes[@]}")
+check=$?
+set -e
+if [ "$check" = 1 ]; then
+  echo "run_stack.sh: ROS_DOMAIN_ID=$domain already has nodes of a stack: $(echo "$found" | paste -sd ' ' -)." \
+       "One stack per domain: stop that one, or start this one with another ROS_DOMAIN_ID." >&2
+  exit 2
+elif [ "$check" != 0 ]; then
+  echo "[run_stack] warning: could not check ROS_DOMAIN_ID=$domain for a running stack (exit $check): starting anyway" >&2
+fi
+
+# every run its own output folder, never an existing one (mkdir without -p is the test)
+if [ -n "$out" ]; then
+  if ! mkdir -- "$out" 2>/dev/null; then
+    echo "run_stack.sh: --out $out exists (or cannot be created): every run gets its own output folder" >&2
+    exit 2
+  fi
+else
+  runs="${LMG_RUNS_DIR:-$here/runs}"
+  mkdir -p "$runs"
+  base="$runs/$(date -u +%Y%m%dT%H%M%SZ)"
+  out=$base
+  n=1
+  until mkdir -- "$out" 2>/dev/null; do
+    n=$((n + 1))
+    out="$base-$n"
+    [ "$n" -gt 1000 ] && { echo "run_stack.sh: cannot create an output folder under $runs" >&2; exit 2; }
+  done
+fi
 mkdir -p "$out/logs"
 out=$(cd "$out" && pwd)
 export ROS_LOG_DIR="${ROS_LOG_DIR:-$out/logs/ros}"

@@ -145,3 +145,58 @@ def test_run_stack_uses_ros2_run_when_ros2_is_on_path(ros_env: dict[str, str],
     assert p.returncode == 0, p.stdout + p.stderr
     assert sorted(calls.read_text().split()) == ['autopilot', 'mpc_planner', 'vessel_plant']
     assert 'simulated 10.000 s' in (out_dir / 'logs' / 'vessel_plant.log').read_text()
+
+
+def _run_stack(env: dict[str, str], *args: str, timeout: float = 120.0
+               ) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([str(REPO / 'scripts' / 'run_stack.sh'), *args], env=env,
+                          capture_output=True, text=True, timeout=timeout,
+                          start_new_session=True)
+
+
+def test_run_stack_refuses_a_second_stack_on_its_domain(procs: Processes, ros_env: dict[str, str],
+                                                        tmp_path: Path) -> None:
+    """An autopilot already runs on this ROS_DOMAIN_ID: run_stack.sh refuses to start, naming
+    the domain and the node, and creates no output folder."""
+    procs.start('autopilot', ['--ros-args', '--params-file', str(CONFIG)])
+    env = dict(ros_env)
+    env.pop('ROS_LOG_DIR', None)
+    check = [str(Path(os.environ.get('VIRTUAL_ENV', '')) / 'bin' / 'python')
+             if os.environ.get('VIRTUAL_ENV') else 'python3',
+             '-m', 'los_mpc_guidance.tools.domain_check', '--wait', '1.0', 'autopilot']
+    wait_for(lambda: subprocess.run(check, env=env, capture_output=True, text=True,
+                                    timeout=30).returncode == 1, 60.0,
+             'the autopilot on the graph')
+    out_dir = tmp_path / 'run'
+    p = _run_stack(env, '--duration', '5', '--rtf', '10', '--no-record', '--out', str(out_dir))
+    assert p.returncode == 2, p.stdout + p.stderr
+    assert f'ROS_DOMAIN_ID={ros_env["ROS_DOMAIN_ID"]} already has nodes of a stack: /autopilot' \
+        in p.stderr
+    assert not out_dir.exists() and 'started' not in p.stdout
+    assert procs.procs['autopilot'].poll() is None  # the running stack is left alone
+
+
+def test_every_run_gets_its_own_output_folder(ros_env: dict[str, str], tmp_path: Path) -> None:
+    """--out naming an existing folder is refused; the default runs/<UTC time> gets a suffix
+    when that folder exists (here: every second of the next minutes is taken)."""
+    import datetime as dt
+    env = dict(ros_env)
+    env.pop('ROS_LOG_DIR', None)
+    taken = tmp_path / 'taken'
+    taken.mkdir()
+    p = _run_stack(env, '--duration', '2', '--rtf', '10', '--no-record', '--out', str(taken))
+    assert p.returncode == 2 and 'exists' in p.stderr and 'every run gets its own' in p.stderr
+    assert list(taken.iterdir()) == []  # nothing written into it
+    runs = tmp_path / 'runs'
+    now = dt.datetime.now(dt.timezone.utc)
+    stamps = {(now + dt.timedelta(seconds=s)).strftime('%Y%m%dT%H%M%SZ')
+              for s in range(-5, 180)}
+    for s in stamps:
+        (runs / s).mkdir(parents=True)
+    env['LMG_RUNS_DIR'] = str(runs)
+    p = _run_stack(env, '--duration', '2', '--rtf', '10', '--no-record')
+    assert p.returncode == 0, p.stdout + p.stderr
+    out = Path(p.stdout.rsplit('output: ', 1)[1].strip())
+    assert out.parent == runs and out.name.endswith('-2') and out.name[:-2] in stamps
+    assert (out / 'logs' / 'vessel_plant.log').is_file()
+    assert all(list((runs / s).iterdir()) == [] for s in stamps)  # none written into

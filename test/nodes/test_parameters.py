@@ -4,6 +4,7 @@ refused at start-up naming the rule, live changes validated the same way."""
 from __future__ import annotations
 
 import dataclasses
+import re
 from pathlib import Path
 
 import pytest
@@ -137,7 +138,6 @@ def test_every_refused_change_is_logged_with_its_reason(ros_context: Context,
                                                         logged: str) -> None:
     """rclpy's own refusals (read-only, range, type) and the rules' (Theorem 1) are all logged:
     one warning 'rejected parameter change: <reason>'."""
-    import re
     node = AutopilotNode(context=ros_context, cli_args=FILE_ARGS)
     try:
         capfd.readouterr()
