@@ -44,7 +44,8 @@ from .common import (LATEST_QOS, LOCKSTEP_QOS, OK, RELIABLE_QOS, WARN, OdomCheck
                      Readiness, diagnostic_array, now_seconds, odometry_state, run_node,
                      stamped_record)
 from .params import (GUIDANCE, LOCKSTEP, PATH, PLAUSIBILITY, STABILITY, VESSEL, Group,
-                     LockstepParams, Meta, NodeParameters, check_theorem1, finite_positive)
+                     LockstepParams, Meta, NodeParameters, check_plausibility, check_theorem1,
+                     finite_positive)
 
 NODE_NAME = 'autopilot'
 
@@ -126,8 +127,10 @@ def _build(get: Any) -> AutopilotConfig:
     vessel, guidance, stability = get(VESSEL), get(GUIDANCE), get(STABILITY)
     settings = get(AUTOPILOT)
     sset = check_theorem1(vessel, guidance, stability)
+    plausibility = get(PLAUSIBILITY)
+    check_plausibility(vessel, plausibility)
     return AutopilotConfig(vessel, guidance, stability, get(PATH), settings, get(LOCKSTEP),
-                           get(PLAUSIBILITY), sset)
+                           plausibility, sset)
 
 
 class AutopilotNode(Node):

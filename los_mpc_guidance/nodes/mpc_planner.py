@@ -49,8 +49,8 @@ from ..errors import InputError, ParameterError, SolverError
 from .common import (ERROR, LATEST_QOS, LOCKSTEP_QOS, OK, WARN, OdomCheck, Outputs, Readiness,
                      diagnostic_array, now_seconds, odometry_state, run_node, stamped_record)
 from .params import (GUIDANCE, LOCKSTEP, MPC, PATH, PLAUSIBILITY, STABILITY, VESSEL, Group,
-                     LockstepParams, Meta, NodeParameters, check_theorem1, finite_nonneg,
-                     finite_positive)
+                     LockstepParams, Meta, NodeParameters, check_plausibility, check_theorem1,
+                     finite_nonneg, finite_positive)
 
 NODE_NAME = 'mpc_planner'
 
@@ -138,8 +138,10 @@ def _build(get: Any) -> PlannerConfig:
         raise ParameterError(
             f'lockstep.mu_period = {lockstep.mu_period} s must equal mpc.sample_time = '
             f'{mpc.sample_time} s (the autopilot and plant wait for the planner at its period)')
+    plausibility = get(PLAUSIBILITY)
+    check_plausibility(vessel, plausibility)
     return PlannerConfig(vessel, guidance, stability, mpc, get(PATH), settings, get(TEST),
-                         lockstep, get(PLAUSIBILITY), check_theorem1(vessel, guidance, stability))
+                         lockstep, plausibility, check_theorem1(vessel, guidance, stability))
 
 
 @dataclass

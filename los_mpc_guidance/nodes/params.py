@@ -215,6 +215,18 @@ def check_theorem1(vessel: VesselParams, guidance: GuidanceParams,
     return StabilitySet(VesselModel(vessel), guidance.u_d, stability)
 
 
+def check_plausibility(vessel: VesselParams, plausibility: PlausibilityParams) -> None:
+    """The speed gate must let the vessel's own top speed through: ``plausibility.max_speed``
+    >= ``max_thrust_u / d11`` (the steady surge speed at full thrust with the linear damping of
+    (2)), or the gate would drop odometry of a vessel at full thrust."""
+    top = vessel.max_thrust_u / vessel.d11
+    if plausibility.max_speed < top:
+        raise ParameterError(
+            f'plausibility.max_speed = {plausibility.max_speed} m/s is below the vessel\'s top '
+            f'speed vessel.max_thrust_u / vessel.d11 = {top:.4g} m/s: odometry of the vessel at '
+            'full thrust would be dropped')
+
+
 T = TypeVar('T')
 Builder = Callable[[Callable[[Group], Any]], T]
 

@@ -71,6 +71,12 @@ def test_every_dataclass_field_is_a_parameter_with_its_default(ros_context: Cont
     (AutopilotNode, [('mu_timeout', -1.0)], r'mu_timeout is outside its range'),
     (AutopilotNode, [('control_rate', 50)], r'control_rate must be of type double'),
     (MpcPlanner, [('deadline', 1.5)], r'deadline = 1\.5 s must be shorter than'),
+    (AutopilotNode, [('plausibility.max_speed', 1.0)],
+     r"plausibility\.max_speed = 1\.0 m/s is below the vessel's top speed vessel\.max_thrust_u "
+     r'/ vessel\.d11 = 2\.778 m/s'),
+    (MpcPlanner, [('plausibility.jump_reset', 0.0)], r'plausibility\.jump_reset = 0\.0 must be '
+                                                     r'a finite number > 0'),
+    (AutopilotNode, [('vessel.max_thrust_r', 0.0)], r'vessel\.max_thrust_r = 0\.0 must be > 0'),
     (MpcPlanner, [('mpc.substep', 0.3)], r'mpc\.substep = 0\.3 must divide'),
     (VesselPlant, [('odom_rate', 30.0)], r'whole number of integration steps'),
     (VesselPlant, [('real_time_factor', 5.0)], r'needs publish_clock: true'),
