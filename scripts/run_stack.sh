@@ -18,7 +18,8 @@
 #
 # One stack per ROS domain: when a node of the stack (vessel_plant, autopilot, mpc_planner,
 # mcap_recorder) already runs on $ROS_DOMAIN_ID, it refuses to start (exit 2), naming the domain
-# and the nodes found; run the second stack on another ROS_DOMAIN_ID.
+# and the nodes found; run the second stack on another ROS_DOMAIN_ID. It watches the graph for
+# $LMG_DOMAIN_CHECK_WAIT seconds (default 2.0) before it decides.
 #
 # Uses `ros2 run los_mpc_guidance <node>` when ros2 is on PATH (a real ROS 2 Jazzy install with
 # this package built and sourced), otherwise the same executables from the project's colcon
@@ -41,7 +42,7 @@ while [ $# -gt 0 ]; do
     --out) out="$2"; shift 2 ;;
     --no-record) record=0; shift ;;
     --on-timeout) on_timeout="$2"; shift 2 ;;
-    -h|--help) sed -n '2,28p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,30p' "$0"; exit 0 ;;
     *) echo "run_stack.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
 done

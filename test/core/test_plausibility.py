@@ -7,6 +7,8 @@ from __future__ import annotations
 import math
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from los_mpc_guidance.core.controller import ControllerSettings, GuidanceController
 from los_mpc_guidance.core.frames import NedState
@@ -116,3 +118,27 @@ def test_headless_runs_pass_the_gate_untouched() -> None:
         r = simulate(cfg)
         assert all(math.isfinite(y) for y in r.cross_track)
         assert abs(r.cross_track[-1]) < abs(r.cross_track[0])
+
+
+FLOATS = st.floats(allow_nan=False, allow_infinity=False)
+
+
+@settings(max_examples=300, deadline=None)
+@given(fixes=st.lists(st.tuples(st.builds(NedState, x=FLOATS, y=FLOATS, psi=FLOATS, u=FLOATS,
+                                          v=FLOATS, r=FLOATS), FLOATS), min_size=1,
+                      max_size=10))
+def test_gate_accepts_within_its_bounds_or_names_the_rule(
+        fixes: list[tuple[NedState, float]]) -> None:
+    """Any finite fixes (1e308, subnormals, ...): accepted only inside the bounds, otherwise an
+    InputError naming a rule; the counters add up."""
+    gate = OdometryGate()
+    p = gate.params
+    for s, t in fixes:
+        try:
+            gate.check(s, t)
+        except InputError as err:
+            assert any(f'({rule})' in str(err) for rule in OdometryGate.RULES)
+            continue
+        assert abs(s.x) <= p.max_position and abs(s.y) <= p.max_position
+        assert math.hypot(s.u, s.v) <= p.max_speed and abs(s.r) <= p.max_yaw_rate
+    assert gate.dropped == sum(gate.by_rule.values())
