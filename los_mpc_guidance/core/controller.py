@@ -15,11 +15,17 @@ One control instant ``t_k`` is two calls:
    the :class:`GuidanceSnapshot` at ``t_k`` - what the planner solves from;
 2. :meth:`~GuidanceController.control` picks ``mu_k`` (the newest fresh mu, 0 after
    ``mu_timeout``, clamped to the admissible interval of (11)-(12) for one nominal period unless
-   paper-faithful) and evaluates (4)-(6) at ``(y_k, Delta_k, mu_k)``.
+   paper-faithful) and evaluates (4)-(6) at ``(y_k, Delta_k, mu_k)``; the commands are
+   saturated to the vessel's actuator limits (``max_thrust_u``, ``max_thrust_r``, counted in
+   ``thrust_saturated``).
 
 In lockstep (``mu_period`` set) :meth:`~GuidanceController.mu_due` says when a planner tick's mu
-must arrive before step 2. Delta also stays in [Delta1, Delta2] by a hard clamp (it only bites
-in paper-faithful mode, counted in ``delta_clamped``).
+must arrive before step 2.
+
+Hard invariants, at every step and in both modes (``clamp_per_step`` false relaxes only the
+clamp to the admissible interval): Delta in [Delta1, Delta2] (11), by a hard clamp that only
+bites in paper-faithful mode (counted in ``delta_clamped``), and ``|mu| <= Delta_bar`` (12)
+(:class:`~.stability.DeltaIntegrator`; a step where it bites counts in ``clamped_steps``).
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ from ..errors import InputError, ParameterError
 from .frames import NedState
 from .guidance import Autopilot, GuidanceParams, StraightPath
 from .model import VesselModel
+from .plausibility import OdometryGate, PlausibilityParams
 from .stability import DeltaIntegrator, StabilitySet
 
 
@@ -75,8 +82,10 @@ class GuidanceSnapshot:
 
 @dataclass(frozen=True)
 class ControlOutput:
-    """One control instant's result. ``commanded`` is False when there was no fresh odometry
-    (then the thrusts are 0 and Delta is held)."""
+    """One control instant's result. ``commanded`` is False when there was no fresh odometry,
+    or the control law could not use it (a state beyond the float range; counted in
+    ``nonfinite_commands``): then the thrusts are 0 and Delta is held. Every field but
+    ``cross_track`` and ``odom_stamp`` (NaN without odometry) is finite."""
 
     stamp: float
     thrust_u: float  # N
@@ -87,6 +96,7 @@ class ControlOutput:
     cross_track: float  # m (NaN without odometry)
     commanded: bool
     odom_stamp: float  # stamp of the odometry used (NaN without one)
+    saturated: bool = False  # the actuator limits bit (vessel.max_thrust_u / max_thrust_r)
 
 
 @dataclass
@@ -101,6 +111,10 @@ class ControllerStatus:
     odom_timeouts: int = 0
     clock_jumps: int = 0
     nonfinite_commands: int = 0
+    odom_implausible: int = 0
+    #: control steps whose commands were saturated (vessel.max_thrust_u / max_thrust_r)
+    thrust_saturated: int = 0
+    saturating: bool = False
     mu_stale: bool = False
     odom_stale: bool = True
     mu_applied: float = 0.0
@@ -124,11 +138,14 @@ class GuidanceController:
         path: the straight path (NED).
         delta0: Delta(0), m (in [Delta1, Delta2] unless ``stability`` is None).
         settings: timing.
+        plausibility: the physical plausibility gate on odometry (:mod:`.plausibility`);
+            None accepts every finite odometry.
     """
 
     def __init__(self, model: VesselModel, guidance: GuidanceParams,
                  stability: StabilitySet | None, path: StraightPath, delta0: float,
-                 settings: ControllerSettings) -> None:
+                 settings: ControllerSettings,
+                 plausibility: PlausibilityParams | None = PlausibilityParams()) -> None:
         if not (math.isfinite(delta0) and delta0 > 0.0):
             raise ParameterError(f'delta0 = {delta0!r} must be > 0 (LOS needs Delta > 0)')
         self.autopilot = Autopilot(model, guidance)
@@ -142,13 +159,16 @@ class GuidanceController:
         self._mu: tuple[float, float] | None = None
         self._t_last: float | None = None
         self._t_start: float | None = None
+        self.gate = OdometryGate(plausibility) if plausibility is not None else None
         self.status = ControllerStatus()
 
     # --- configuration ---------------------------------------------------------------------
     def reconfigure(self, model: VesselModel, guidance: GuidanceParams,
                     stability: StabilitySet | None, path: StraightPath,
-                    settings: ControllerSettings) -> None:
-        """Apply new parameters at the next step; Delta, counters and inputs are kept.
+                    settings: ControllerSettings,
+                    plausibility: PlausibilityParams | None = None) -> None:
+        """Apply new parameters at the next step; Delta, counters and inputs are kept
+        (``plausibility`` None keeps the gate as it is; the jump reference is kept).
 
         Raises:
             ParameterError: the current Delta lies outside the new [Delta1, Delta2].
@@ -167,6 +187,11 @@ class GuidanceController:
             self._integ = DeltaIntegrator(stability, old.delta, clamp=settings.clamp_per_step)
             self._integ.steps, self._integ.violations = old.steps, old.violations
         self.stability = stability
+        if plausibility is not None:
+            if self.gate is None:
+                self.gate = OdometryGate(plausibility)
+            else:
+                self.gate.params = plausibility
 
     # --- state -------------------------------------------------------------------------------
     @property
@@ -191,7 +216,23 @@ class GuidanceController:
 
     # --- inputs ------------------------------------------------------------------------------
     def on_odometry(self, state: NedState, stamp: float) -> None:
-        """A usable (already checked) odometry stamped ``stamp`` s."""
+        """A well-formed odometry stamped ``stamp`` s; used once it passes the plausibility
+        gate (position, speed, jump bounds, :mod:`.plausibility`).
+
+        Raises:
+            InputError: a field or the stamp is not finite, or the odometry is implausible
+                (the message names the rule; counted in ``status.odom_implausible``). Nothing
+                changes: the previous odometry stays in use until it times out.
+        """
+        vals = (state.x, state.y, state.psi, state.u, state.v, state.r, stamp)
+        if not all(math.isfinite(v) for v in vals):
+            raise InputError(f'odometry has a non-finite field or stamp: {vals}')
+        if self.gate is not None:
+            try:
+                self.gate.check(state, stamp)
+            except InputError:
+                self.status.odom_implausible += 1
+                raise
         self._odom = (state, stamp)
 
     def on_mu(self, mu: float, t: float) -> None:
@@ -211,7 +252,7 @@ class GuidanceController:
         if period is None or self.stability is None:
             return False
         n = stamp / period
-        if abs(n - round(n)) > 1e-6:
+        if not math.isfinite(n) or abs(n - round(n)) > 1e-6:
             return False
         return self._mu is None or abs(self._mu[1] - stamp) > 1e-6
 
@@ -221,7 +262,12 @@ class GuidanceController:
 
         A clock that went back (a restarted ``/clock`` source) starts a new time base: the
         odometry and mu received on the old one are forgotten, Delta is kept.
+
+        Raises:
+            InputError: ``now`` is not finite (nothing changes).
         """
+        if not math.isfinite(now):
+            raise InputError(f'the control instant now = {now!r} s must be finite')
         st = self.status
         if self._t_last is not None:
             dt = now - self._t_last
@@ -231,6 +277,8 @@ class GuidanceController:
                                  'and mu')
                 self._odom = None
                 self._mu = None
+                if self.gate is not None:
+                    self.gate.forget()
                 self._t_last = self._t_start = now
                 st.mu_applied = 0.0
                 return None
@@ -277,22 +325,37 @@ class GuidanceController:
         state, stamp = odom
         _, y = self.path.errors(state.x, state.y)
         psi_rel = self.path.relative_heading(state.psi)
-        if self._integ is not None:
-            mu_cmd = self._current_mu(now)
-            mu = self._integ.choose(mu_cmd, y, s.period)
-            if abs(mu - mu_cmd) > 1e-12:
-                st.clamped_steps += 1
-        else:
-            mu_cmd = mu = 0.0
-        st.mu_commanded, st.mu_applied = mu_cmd, mu
-        out = self.autopilot.compute(y, psi_rel, state.u, state.v, state.r, delta, mu,
-                                     self.path.course)
-        t_u, t_r = out.thrust_u, out.thrust_r
-        if not (math.isfinite(t_u) and math.isfinite(t_r)):
+        mu_cmd = self._current_mu(now) if self._integ is not None else 0.0
+        try:
+            if self._integ is not None:
+                mu = self._integ.choose(mu_cmd, y, s.period)
+                if abs(mu - mu_cmd) > 1e-12:
+                    st.clamped_steps += 1
+            else:
+                mu = 0.0
+            out = self.autopilot.compute(y, psi_rel, state.u, state.v, state.r, delta, mu,
+                                         self.path.course)
+        except InputError as err:
+            # a state the control law cannot represent (values whose squares overflow, ...):
+            # zero commands and Delta held, as without odometry; the run goes on
             st.nonfinite_commands += 1
-            st.events.append('the control law gave a non-finite command: publishing 0')
-            t_u = t_r = 0.0
-        return ControlOutput(now, t_u, t_r, delta, mu, mu_cmd, y, True, stamp)
+            st.events.append(f'the control law cannot use this state ({err}): zero commands, '
+                             'Delta held')
+            st.mu_commanded, st.mu_applied = mu_cmd, 0.0
+            return ControlOutput(now, 0.0, 0.0, delta, 0.0, mu_cmd,
+                                 y if math.isfinite(y) else math.nan, False, stamp)
+        st.mu_commanded, st.mu_applied = mu_cmd, mu
+        t_u, t_r = self.autopilot.model.params.saturate(out.thrust_u, out.thrust_r)
+        sat = (t_u, t_r) != (out.thrust_u, out.thrust_r)
+        if sat:
+            st.thrust_saturated += 1
+            if not st.saturating:
+                st.events.append(f'actuator limits bite: (T_u, T_r) = ({out.thrust_u:.4g} N, '
+                                 f'{out.thrust_r:.4g} N m) saturated to ({t_u:.4g}, {t_r:.4g})')
+        elif st.saturating:
+            st.events.append('actuator limits no longer bite')
+        st.saturating = sat
+        return ControlOutput(now, t_u, t_r, delta, mu, mu_cmd, y, True, stamp, sat)
 
     def step(self, now: float) -> ControlOutput | None:
         """:meth:`advance` and :meth:`control` at ``now`` (None if time did not advance)."""

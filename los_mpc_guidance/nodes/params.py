@@ -11,7 +11,10 @@ The dataclasses validate themselves (and :class:`StabilitySet` checks Assumption
 Theorem 1, e.g. ``Delta1 > 2 X_d / Y_d``); a failure is a :class:`ParameterError` that names the
 parameter and the rule. :class:`NodeParameters` turns that into a refusal to start (the node's
 ``main`` logs the message and exits with code 2) and validates live changes the same way
-(``SetParametersResult(successful=False, reason=...)``).
+(``SetParametersResult(successful=False, reason=...)``). Every refused live change is logged
+with its reason (a warning ``rejected parameter change: ...``) - the rule failures of the
+dataclasses and also rclpy's own refusals from the descriptors (read-only, type, range), which
+a pre-set callback finds first with the same checks.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from ..core.frames import EnuPath
 from ..core.guidance import GuidanceParams
 from ..core.model import VesselModel, VesselParams
 from ..core.mpc import MpcParams
+from ..core.plausibility import PlausibilityParams
 from ..core.stability import StabilityParams, StabilitySet
 from ..errors import ParameterError
 
@@ -75,6 +79,12 @@ VESSEL = Group('vessel', VesselParams, {
                   read_only=True),
     'n_delta': _M('B[2,1] N_delta, yaw moment per unit rudder input, 1 (paper: 1)',
                   read_only=True),
+    'max_thrust_u': _M('actuator limit |T_u| <= max_thrust_u, N (> 0): the autopilot saturates '
+                       'its commands, the plant what it applies (core/model.py: the source)',
+                       0.0, 1e6, read_only=True),
+    'max_thrust_r': _M('actuator limit |T_r| <= max_thrust_r, N m (> 0; default a conservative '
+                       'bound above what the paper experiment commands, core/model.py)',
+                       0.0, 1e6, read_only=True),
 })
 GUIDANCE = Group('guidance', GuidanceParams, {
     'u_d': _M('desired surge speed u_d, m/s (> 0; Assumption 1 is checked at u_d)', 0.0, 10.0),
@@ -107,6 +117,17 @@ MPC = Group('mpc', MpcParams, {
     'cse': _M('CasADi common-subexpression elimination when the MPC is built (slower build, '
               'faster solves)'),
     'qp_solver': _M("QP solver of the SQP: 'qpoases' or 'osqp'"),
+})
+PLAUSIBILITY = Group('plausibility', PlausibilityParams, {
+    'max_position': _M('odometry farther than this from the odom origin (|x| or |y|) is dropped, '
+                       'm (<= 1e150)', 0.0, 1e150),
+    'max_speed': _M('odometry faster than this through the water (sqrt(u^2 + v^2)), or whose '
+                    'position moved faster than this since the last accepted fix, is dropped, '
+                    'm/s (include any current)', 0.0, 1e150),
+    'max_yaw_rate': _M('odometry with |r| above this is dropped, rad/s', 0.0, 1e150),
+    'jump_tolerance': _M('allowed on top of max_speed * dt between two fixes, m', 0.0, 1e150),
+    'jump_reset': _M('after this long without an accepted fix the next one in bounds becomes '
+                     'the new jump reference, s', 0.0, 1e9),
 })
 PATH = Group('path', EnuPath, {
     'x0': _M('a point of the straight path, odom x (east), m'),
@@ -194,6 +215,18 @@ def check_theorem1(vessel: VesselParams, guidance: GuidanceParams,
     return StabilitySet(VesselModel(vessel), guidance.u_d, stability)
 
 
+def check_plausibility(vessel: VesselParams, plausibility: PlausibilityParams) -> None:
+    """The speed gate must let the vessel's own top speed through: ``plausibility.max_speed``
+    >= ``max_thrust_u / d11`` (the steady surge speed at full thrust with the linear damping of
+    (2)), or the gate would drop odometry of a vessel at full thrust."""
+    top = vessel.max_thrust_u / vessel.d11
+    if plausibility.max_speed < top:
+        raise ParameterError(
+            f'plausibility.max_speed = {plausibility.max_speed} m/s is below the vessel\'s top '
+            f'speed vessel.max_thrust_u / vessel.d11 = {top:.4g} m/s: odometry of the vessel at '
+            'full thrust would be dropped')
+
+
 T = TypeVar('T')
 Builder = Callable[[Callable[[Group], Any]], T]
 
@@ -221,8 +254,54 @@ class NodeParameters(Generic[T]):
         self.config: T = self._make({n: node.get_parameter(n).value for n in self._names})
         self.generation = 0
         self._pending: T | None = None
+        #: refused live changes (descriptor and rule refusals) and the reason of the last one
+        self.refused = 0
+        self.last_refusal = ''
+        node.add_pre_set_parameters_callback(self._pre_set)
         node.add_on_set_parameters_callback(self._on_set)
         node.add_post_set_parameters_callback(self._post_set)
+
+    def _refuse(self, reason: str) -> None:
+        self.refused += 1
+        self.last_refusal = reason
+        self._node.get_logger().warning(f'rejected parameter change: {reason}')
+
+    def _pre_set(self, params: list[Parameter]) -> list[Parameter]:
+        """Log the refusals rclpy makes itself from the descriptors (read-only, type, range),
+        before its own check and with the same outcome; the list is passed on unchanged."""
+        for p in params:
+            reason = self.descriptor_refusal(p)
+            if reason:
+                self._refuse(reason)
+        return list(params)
+
+    def descriptor_refusal(self, p: Parameter) -> str:
+        """Why rclpy's descriptor check refuses ``p`` ('' if it does not): what
+        ``Node._apply_descriptor`` checks - declared, read-only, type, range."""
+        node = self._node
+        if not node.has_parameter(p.name):
+            return f'{p.name} is not a parameter of this node'
+        d = node.describe_parameter(p.name)
+        shown = f'{p.name} = {p.value!r}'
+        if d.read_only:
+            return (f'{shown}: {p.name} is read-only (it cannot change while the node runs; '
+                    'restart the node with the new value)')
+        if not d.dynamic_typing:
+            if p.type_ == Parameter.Type.NOT_SET:
+                return f'{p.name} cannot be undeclared'
+            if p.type_.value != d.type:
+                want = Parameter.Type(d.type)
+                hint = (' (write 10.0, not 10, for a floating-point number)'
+                        if want == Parameter.Type.DOUBLE else '')
+                return (f'{shown} has type {p.type_.name.lower()}, expected '
+                        f'{want.name.lower()}{hint}')
+        rng = (d.floating_point_range if p.type_ == Parameter.Type.DOUBLE
+               else d.integer_range if p.type_ == Parameter.Type.INTEGER else [])
+        if rng:
+            lo, hi = sorted((rng[0].from_value, rng[0].to_value))
+            if not lo <= p.value <= hi:
+                return f'{shown} is outside its range [{lo}, {hi}]'
+        return 
 
     def _make(self, values: Mapping[str, Any]) -> T:
         def get(group: Group) -> Any:
@@ -243,7 +322,7 @@ class NodeParameters(Generic[T]):
             if self._live_check is not None:
                 self._live_check(cfg)
         except ParameterError as err:
-            self._node.get_logger().warning(f'rejected parameter change: {err}')
+            self._refuse(str(err))
             return SetParametersResult(successful=False, reason=str(err))
         self._pending = cfg
         return SetParametersResult(successful=True)
