@@ -107,4 +107,4 @@ mcap_recorder:
     split_size_mb: 0.0       # MiB per file, 0 = no split
     split_duration_s: 0.0    # s of log time per file, 0 = no split
     discovery_period_s: 0.2  # s, ROS graph poll
-    qos_depth: 1000          # keep-last depth of every subscription: a slow recorder buffers
+    qos_depth: 10000         # keep-last depth of every subscription: a slow recorder buffers

@@ -10,7 +10,7 @@
   the bag with its first publisher or message (no publisher, no channel: e.g. /clock in real
   time), with the offered QoS known then, which it keeps (like rosbag2).
 - Subscriptions are raw (serialized CDR, no deserialise/serialise round trip), keep-last
-  ``qos_depth`` (1000: a slow recorder buffers, and reliable publishers back-pressure). QoS:
+  ``qos_depth`` (10000: a recorder starved of CPU buffers tens of seconds of the stack). QoS:
   reliable if every publisher offers reliable, else best effort (so best-effort publishers
   match); transient-local if every publisher offers it. A new publisher with weaker QoS makes
   the recorder re-subscribe: the new subscription is created first and the old one kept until
@@ -103,7 +103,7 @@ class RecorderConfig:
     split_size_mb: float = 0.0
     split_duration_s: float = 0.0
     discovery_period_s: float = 0.2
-    qos_depth: int = 1000
+    qos_depth: int = 10000
 
     def __post_init__(self) -> None:
         rules: list[tuple[bool, str]] = [

@@ -20,7 +20,6 @@ from typing import Any, Iterator, Mapping
 import yaml
 
 from ..errors import GuidanceError
-from ..tools.stack_bench import RECORDER, Stack, default_config
 from .domains import leased_domain
 from .run import RunData, read_run
 
@@ -135,6 +134,8 @@ def run_stack(duration: float, *, workdir: Path | str, domain: Domain | None = N
 def _run(duration: float, workdir: Path, dom: Domain, params: dict[str, dict[str, Any]],
          record: bool, lockstep: bool, rtf: float, config: Path | None,
          timeout: float | None) -> StackRun:
+    # (imported here: stack_bench uses this package's process harness)
+    from ..tools.stack_bench import RECORDER, Stack, default_config
     workdir.mkdir(parents=True, exist_ok=True)
     bag = workdir / 'bag' if record else None
     names = ([RECORDER] if record else []) + list(NODES)

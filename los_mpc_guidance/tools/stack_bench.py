@@ -42,8 +42,6 @@ import argparse
 import bisect
 import math
 import os
-import signal
-import subprocess
 import sys
 import tempfile
 import threading
@@ -53,6 +51,8 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
+
+from ..testing.processes import NodeProcess, wait_until  # the one process harness
 
 PACKAGE = 'los_mpc_guidance'
 NODES = ('vessel_plant', 'autopilot', 'mpc_planner')
@@ -104,98 +104,6 @@ def stack_env(domain_id: int, log_dir: Path, base: dict[str, str] | None = None)
     env.setdefault('ROS_LOG_DIR', str(log_dir / 'ros'))
     env.setdefault('ROS_HOME', str(log_dir / 'ros_home'))
     return env
-
-
-def wait_until(cond: Callable[[], bool], timeout: float, period: float = 0.02) -> bool:
-    """Poll ``cond`` until it is true or ``timeout`` (s) has passed; returns its last value."""
-    end = time.monotonic() + timeout
-    while True:
-        if cond():
-            return True
-        if time.monotonic() >= end:
-            return False
-        time.sleep(period)
-
-
-# --- processes -----------------------------------------------------------------------------
-@dataclass
-class NodeProcess:
-    """One node in its own process group, output to ``log``."""
-
-    name: str
-    argv: list[str]
-    env: dict[str, str]
-    log: Path
-    popen: subprocess.Popen[bytes] | None = None
-    starts: int = 0
-
-    def start(self) -> None:
-        """Start (or restart) the process; the log is appended to."""
-        if self.alive():
-            raise RuntimeError(f'{self.name} is already running (pid {self.pid})')
-        self.log.parent.mkdir(parents=True, exist_ok=True)
-        with open(self.log, 'ab') as out:
-            out.write(f'--- start {self.starts + 1}: {" ".join(self.argv)}\n'.encode())
-            out.flush()
-            self.popen = subprocess.Popen(self.argv, env=self.env, stdout=out,
-                                          stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                          start_new_session=True)
-        self.starts += 1
-
-    @property
-    def pid(self) -> int:
-        """Process id (= process group id) of the current process."""
-        if self.popen is None:
-            raise RuntimeError(f'{self.name} was never started')
-        return self.popen.pid
-
-    def alive(self) -> bool:
-        """Started and not exited."""
-        return self.popen is not None and self.popen.poll() is None
-
-    def returncode(self) -> int | None:
-        """Exit code (negative: killed by that signal), None while running."""
-        return None if self.popen is None else self.popen.poll()
-
-    def _signal_group(self, sig: int) -> None:
-        if self.popen is None:
-            return
-        try:
-            os.killpg(self.popen.pid, sig)
-        except ProcessLookupError:
-            pass
-
-    def kill9(self, timeout: float = 5.0) -> None:
-        """SIGKILL the whole process group and reap it (bounded)."""
-        self._signal_group(signal.SIGKILL)
-        if self.popen is not None:
-            try:
-                self.popen.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                pass
-
-    def stop(self, timeout: float = 5.0) -> int | None:
-        """SIGINT, then SIGTERM, then SIGKILL of the process group, each after a bounded wait;
-        returns the exit code."""
-        if self.popen is None:
-            return None
-        for sig, wait_s in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0),
-                            (signal.SIGKILL, 3.0)):
-            if self.popen.poll() is not None:
-                break
-            self._signal_group(sig)
-            try:
-                self.popen.wait(timeout=wait_s)
-            except subprocess.TimeoutExpired:
-                continue
-        self._signal_group(signal.SIGKILL)  # stray children of the group, if any
-        return self.popen.poll()
-
-    def log_text(self) -> str:
-        try:
-            return self.log.read_text(errors='replace')
-        except FileNotFoundError:
-            return ''
 
 
 class Stack:

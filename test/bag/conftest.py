@@ -7,11 +7,12 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Callable, Iterator, Sequence
 
 import pytest
+
+from los_mpc_guidance.testing.processes import ProcessGroup, wait_for as shared_wait_for
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
@@ -28,65 +29,41 @@ def f64_cdr(value: float) -> bytes:
 
 
 def wait_for(cond: Callable[[], bool], timeout: float, what: str, period: float = 0.05) -> None:
-    """Poll ``cond`` until it holds; fail the test after ``timeout`` seconds."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return
-        time.sleep(period)
-    if cond():
-        return
-    pytest.fail(f'timed out after {timeout} s waiting for {what}')
+    """Poll ``cond`` until it holds; fail the test after ``timeout`` seconds (the one harness's
+    bounded wait, failing as a pytest failure)."""
+    try:
+        shared_wait_for(cond, timeout, what, period)
+    except AssertionError as err:
+        pytest.fail(str(err))
 
 
-class Procs:
-    """Child processes, each in its own session; all killed (group) at teardown."""
+class Procs(ProcessGroup):
+    """Child processes, each in its own session; all stopped (group) at teardown. Started
+    with the repository as their working folder."""
 
     def __init__(self, env: dict[str, str], logdir: Path) -> None:
-        self.env = env
-        self.logdir = logdir
-        self.procs: list[subprocess.Popen[bytes]] = []
-        self.logs: dict[int, Path] = {}
+        super().__init__(env, logdir, cwd=REPO)
 
-    def start(self, name: str, argv: Sequence[str], env: dict[str, str] | None = None
-              ) -> subprocess.Popen[bytes]:
-        """Start ``argv`` with stdout+stderr in ``logdir/name.log``."""
-        log = self.logdir / f'{name}.log'
-        fh = open(log, 'wb')  # noqa: SIM115 - the child owns it
-        p = subprocess.Popen(list(argv), env=env or self.env, stdout=fh,
-                             stderr=subprocess.STDOUT, start_new_session=True, cwd=str(REPO))
-        fh.close()
-        self.procs.append(p)
-        self.logs[p.pid] = log
-        return p
+    def start(self, name: str, argv: Sequence[str],  # type: ignore[override]
+              env: dict[str, str] | None = None) -> subprocess.Popen[bytes]:
+        return super().start(name, list(argv), env)
 
-    def log(self, p: subprocess.Popen[bytes]) -> str:
-        """What the process printed so far."""
-        return self.logs[p.pid].read_text(errors='replace')
-
-    def stop(self, p: subprocess.Popen[bytes], sig: int = signal.SIGINT,
+    def stop(self, p: subprocess.Popen[bytes] | str, sig: int = signal.SIGINT,  # type: ignore[override]
              timeout: float = 10.0) -> int:
-        """Send ``sig`` to the process and wait (bounded) for it to exit; returns the code."""
-        if p.poll() is None:
-            p.send_signal(sig)
-        try:
-            return p.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            pytest.fail(f'{p.args!r} did not exit within {timeout} s of signal {sig}:\n'
-                        + self.log(p)[-3000:])
-
-    def close(self) -> None:
-        """Kill every process group still alive."""
-        for p in self.procs:
-            if p.poll() is None:
-                try:
-                    os.killpg(p.pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
-                try:
-                    p.wait(timeout=5)
-                except subprocess.TimeoutExpired:
-                    pass
+        """Send ``sig`` and wait (bounded) for the exit; a process that does not exit fails the
+        test with its log."""
+        node = self._node(p)
+        if node.popen is not None and node.popen.poll() is None:
+            node._signal_group(sig)
+            try:
+                return node.popen.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                log = node.log_text()[-3000:]
+                node.stop(timeout=1.0)
+                pytest.fail(f'{node.argv!r} did not exit within {timeout} s of signal {sig}:\n'
+                            + log)
+        assert node.popen is not None
+        return int(node.popen.poll() or 0)
 
 
 @pytest.fixture

@@ -137,7 +137,7 @@ def test_live_run_mu_admissible_and_y_converges(live_bag: Path) -> None:
 
 
 def test_replayed_stream_reproduces_mu(live_bag: Path, procs: Procs, tmp_path: Path) -> None:
-    """Replay odom + guidance/delta (with /clock) into a fresh planner: same mu per tick."""
+    """Replay odom + guidance/state (with /clock) into a fresh planner: same mu per tick."""
     recorded = _planner_ticks(open_bag(live_bag))
     bag2 = tmp_path / 'replanned'
     rec = procs.start('recorder', recorder_argv(
@@ -145,7 +145,7 @@ def test_replayed_stream_reproduces_mu(live_bag: Path, procs: Procs, tmp_path: P
     wait_for(lambda: 'recording' in procs.log(rec), 20, 'the recorder')
     mpc = _node(procs, 'mpc_planner', '-p', 'use_sim_time:=true')
     play = procs.start('replay', [str(LIB / 'los_mpc_bag'), 'replay', str(live_bag), '--topics',
-                                  '/odom', '/guidance/delta', '--clock', '200', '--rate',
+                                  '/odom', '/guidance/state', '--clock', '200', '--rate',
                                   str(RTF), '--wait-for-subscribers', '20'])
     try:
         assert play.wait(timeout=SIM_S / RTF * 4 + 60) == 0, procs.log(play)

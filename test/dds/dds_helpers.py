@@ -4,14 +4,11 @@ groups (killed at teardown), write overlay parameter files, observe topics from 
 from __future__ import annotations
 
 import math
-import os
-import signal
 import subprocess
 import threading
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Mapping
 
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
@@ -24,66 +21,24 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64, Float64MultiArray
 
 from los_mpc_guidance.core import frames
+from los_mpc_guidance.testing.processes import ProcessGroup, wait_for  # noqa: F401 (re-export)
 
 REPO = Path(__file__).resolve().parents[2]
 LIB = REPO / 'install' / 'los_mpc_guidance' / 'lib' / 'los_mpc_guidance'
 CONFIG = REPO / 'config' / 'guidance.yaml'
 
 
-def wait_for(cond: Callable[[], bool], timeout: float, what: str | Callable[[], str],
-             poll: float = 0.02) -> None:
-    """Poll ``cond`` until true; fail after ``timeout`` s (``what`` may be a callable, evaluated
-    at the failure)."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return
-        time.sleep(poll)
-    text = what() if callable(what) else what
-    raise AssertionError(f'timed out after {timeout} s waiting for {text}')
+class Processes(ProcessGroup):
+    """The package's executables (``install/.../lib/los_mpc_guidance/<name>``) in a
+    :class:`~los_mpc_guidance.testing.processes.ProcessGroup`; an argv starting with
+    ``--python`` runs the rest as given."""
 
-
-class Processes:
-    """Child processes, each in its own session/process group; :meth:`close` stops them all
-    (SIGINT, then SIGKILL of the group after a bound)."""
-
-    def __init__(self, env: Mapping[str, str], log_dir: Path) -> None:
-        self.env = dict(env)
-        self.log_dir = log_dir
-        self.procs: dict[str, subprocess.Popen[bytes]] = {}
-        log_dir.mkdir(parents=True, exist_ok=True)
-
-    def start(self, name: str, argv: list[str], exe: str | None = None) -> subprocess.Popen[bytes]:
+    def start(self, name: str, argv: list[str], exe: str | None = None,  # type: ignore[override]
+              env: Mapping[str, str] | None = None) -> subprocess.Popen[bytes]:
         if not LIB.is_dir():
             raise AssertionError('no colcon install: run scripts/setup.sh (scripts/test.sh does)')
         cmd = [str(LIB / (exe or name)), *argv] if not argv or argv[0] != '--python' else argv[1:]
-        log = open(self.log_dir / f'{name}.log', 'wb')  # noqa: SIM115 (closed with the process)
-        p = subprocess.Popen(cmd, env=self.env, stdout=log, stderr=subprocess.STDOUT,
-                             start_new_session=True)
-        log.close()
-        self.procs[name] = p
-        return p
-
-    def log(self, name: str) -> str:
-        return (self.log_dir / f'{name}.log').read_text(errors='replace')
-
-    def stop(self, name: str, sig: int = signal.SIGINT, timeout: float = 5.0) -> int:
-        p = self.procs[name]
-        if p.poll() is None:
-            try:
-                os.killpg(p.pid, sig)
-            except ProcessLookupError:
-                pass
-            try:
-                p.wait(timeout)
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait(5.0)
-        return p.returncode
-
-    def close(self) -> None:
-        for name in reversed(list(self.procs)):
-            self.stop(name)
+        return super().start(name, cmd, env)
 
 
 def write_overlay(path: Path, params: Mapping[str, Mapping[str, Any]]) -> Path:
