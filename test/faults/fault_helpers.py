@@ -46,6 +46,16 @@ def wait_sim(obs: Observer, stack: Stack, t_sim: float, timeout: float) -> None:
     wait_or_fail(lambda: obs.sim_now() >= t_sim, timeout, f'simulated time {t_sim} s', stack)
 
 
+def plant_time_at(obs: Observer, stack: Stack, wall: float, timeout: float = 60.0) -> Any:
+    """The plant's last odometry published at or before ``wall`` (``time.time()``; its value[3]
+    is the simulated time then), by the DDS source timestamps. Waits (bounded) until the
+    observer has received odometry published after ``wall``: on a loaded machine the observer
+    runs behind, so its newest sample (``sim_now``) can be seconds older than the plant's."""
+    wait_or_fail(lambda: (s := obs.last('odom')) is not None and s.src > wall, timeout,
+                 'the observer to receive odometry published after the event', stack)
+    return [s for s in obs.samples('odom') if s.src <= wall][-1]
+
+
 def config_value(stack: Stack, node: str, key: str) -> Any:
     """``key`` of ``node``'s block in the stack's parameter file (dotted keys nested)."""
     import yaml

@@ -12,8 +12,8 @@ import math
 import time
 
 import pytest
-from fault_helpers import RTF, StackFactory, config_value, diag_where, sim_time_params, \
-    wait_or_fail, wait_sim
+from fault_helpers import RTF, StackFactory, config_value, diag_where, plant_time_at, \
+    sim_time_params, wait_or_fail, wait_sim
 
 from los_mpc_guidance.tools.stack_bench import Observer
 
@@ -43,9 +43,9 @@ def test_planner_killed_autopilot_holds_delta_vessel_converges_planner_resumes(
     mu_timeout = float(config_value(stack, 'autopilot', 'mu_timeout'))
 
     stack['mpc_planner'].kill9()
-    t_kill = obs.sim_now()
-    y_kill = obs.last('odom').value[0]
-    n_mu = obs.count('guidance/mu')
+    wall_kill = time.time()  # after the kill: nothing it sends can be stamped later
+    at_kill = plant_time_at(obs, stack, wall_kill)  # the plant's own time at the kill
+    t_kill, y_kill = at_kill.value[3], at_kill.value[0]
     wait_or_fail(lambda: diag_where(obs, 'autopilot',
                                     lambda d: d.num('mu_timeouts') >= 1) is not None,
                  _wall(mu_timeout + SLACK), 'autopilot reports the mu timeout', stack)
@@ -55,18 +55,20 @@ def test_planner_killed_autopilot_holds_delta_vessel_converges_planner_resumes(
     assert first.stamp <= t_kill + mu_timeout + SLACK, (first.stamp, t_kill)
     assert first.stamp >= t_kill - 1.0 + mu_timeout - SLACK, (first.stamp, t_kill)
     assert first.num('mu_applied') == 0.0 and 'mu timed out' in first.message
-    held_since = time.monotonic()
+    held_since = time.time()  # the timeout has happened: from now on Delta is held
 
     # the vessel converges on the held Delta (Theorem 1 with mu = 0)
     wait_sim(obs, stack, t_kill + 45.0, _wall(45.0))
     assert stack.dead() == ['mpc_planner'], stack.logs()
-    deltas = [s.value for s in obs.samples('guidance/delta', held_since)]
+    # by DDS source timestamps: a loaded observer may still be taking samples sent earlier
+    deltas = [s.value for s in obs.samples('guidance/delta') if s.src >= held_since]
     assert len(deltas) > 100 and max(deltas) == min(deltas), 'Delta not held with mu = 0'
     delta1 = float(config_value(stack, '/**', 'stability.delta1'))
     assert deltas[0] > delta1, (deltas[0], 'killed too late: Delta already back at Delta1')
     y_end = obs.last('odom').value[0]
     assert abs(y_end) < 0.3 and abs(y_end) < 0.5 * abs(y_kill), (y_kill, y_end)
-    assert obs.count('guidance/mu') == n_mu, 'mu published while the planner was dead'
+    assert not [s for s in obs.samples('guidance/mu') if s.src > wall_kill], \
+        'mu published while the planner was dead'
     ap = obs.last_diag('autopilot')
     assert ap.num('mu_timeouts') == 1 and ap.num('violations_at_steps') == 0, ap.values
 
@@ -102,8 +104,9 @@ def test_autopilot_killed_plant_zeroes_commands_restarted_autopilot_picks_up(
     planner_pid = stack['mpc_planner'].pid
 
     stack['autopilot'].kill9()
-    t_kill = obs.sim_now()
+    wall_kill = time.time()  # after the kill: nothing it sends can be stamped later
     killed = time.monotonic()
+    t_kill = plant_time_at(obs, stack, wall_kill).value[3]  # the plant's own time at the kill
     zero = lambda d: (d.num('cmd_timeouts') >= 1 and d.num('thrust_surge') == 0.0  # noqa: E731
                       and d.num('thrust_rudder') == 0.0)
     wait_or_fail(lambda: diag_where(obs, 'vessel_plant', zero, killed) is not None,
@@ -155,11 +158,15 @@ def test_plant_restarted_autopilot_and_planner_recover_on_their_own(
     assert abs(y_before - y0) > 1.0, (y_before, y0)
 
     stack['vessel_plant'].kill9()
-    t_kill = obs.sim_now()
-    killed = time.monotonic()
-    # the plant is the clock: with it gone, nothing ticks (a bounded observation window)
-    time.sleep(1.0)
-    assert obs.count('cmd/surge', killed + 0.5) == 0 and obs.count('guidance/mu', killed + 0.5) == 0
+    wall_kill = time.time()  # after the kill: nothing it sends can be stamped later
+    # the plant is the clock: with it gone, nothing ticks (a bounded observation window). By
+    # DDS source timestamps, not receipt: a loaded observer still takes what was sent before
+    # the kill. 0.5 s after it: the nodes may still take the last /clock they were sent.
+    time.sleep(2.0)
+    after = lambda topic: [s for s in obs.samples(topic) if s.src > wall_kill + 0.5]  # noqa: E731
+    assert not after('cmd/surge') and not after('guidance/mu'), (after('cmd/surge'),
+                                                                 after('guidance/mu'))
+    t_kill = obs.sim_now()  # the last odometry the plant sent (received by now)
 
     restarted = time.monotonic()
     stack.start('vessel_plant')  # a fresh process: time from 0, the initial state again
