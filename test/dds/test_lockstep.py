@@ -58,8 +58,24 @@ class RawObserver(Node):
                                                  KEEP_ALL, raw=True))
         # part of the start barrier, as the recorder is: ready once every topic is matched
         self.ready = Readiness(self, subs, [])
+        # what every node announced on stack/ready (for failure messages)
+        self.announced: dict[str, str] = {}
+        from std_msgs.msg import String
+        from los_mpc_guidance.nodes.common import READY_QOS
+        self.create_subscription(String, c.READY, self._on_ready, READY_QOS)
 
         self.frozen = False
+
+    def _on_ready(self, msg: Any) -> None:
+        with self._lock:
+            self.announced[msg.data.split()[0]] = msg.data
+
+    def barrier(self, procs: Processes) -> str:
+        """The start barrier as seen from here, and the plant's log (for failure messages)."""
+        with self._lock:
+            told = dict(self.announced)
+        return (f'stack/ready: {told}; this observer ready: {self.ready.ready}; odom '
+                f'publishers {self.count_publishers(c.ODOM)}\n' + procs.log('vessel_plant'))
 
     def _store(self, topic: str, data: bytes) -> None:
         with self._lock:
@@ -174,7 +190,8 @@ def test_killed_autopilot_is_named_and_the_outcome_follows(
     overlay = _lockstep_overlay(tmp_path, 1000.0, timeout=3.0, on_timeout=outcome)
     for n in ('vessel_plant', 'autopilot', 'mpc_planner'):
         procs.start(n, stack_argv(overlay))
-    wait_for(lambda: len(obs.raw[c.ODOM]) > 200, 60.0, 'the lockstep run going')
+    wait_for(lambda: len(obs.raw[c.ODOM]) > 200, 60.0,
+             lambda: 'the lockstep run going; ' + obs.barrier(procs))
     ap = procs.procs['autopilot']
     os.killpg(ap.pid, signal.SIGKILL)
     ap.wait(5)
