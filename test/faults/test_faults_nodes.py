@@ -46,10 +46,13 @@ def test_planner_killed_autopilot_holds_delta_vessel_converges_planner_resumes(
     wall_kill = time.time()  # after the kill: nothing it sends can be stamped later
     at_kill = plant_time_at(obs, stack, wall_kill)  # the plant's own time at the kill
     t_kill, y_kill = at_kill.value[3], at_kill.value[0]
-    wait_or_fail(lambda: diag_where(obs, 'autopilot',
-                                    lambda d: d.num('mu_timeouts') >= 1) is not None,
+    # mu timeouts before the kill (free-running on a loaded machine, a late mu can time out)
+    n_to = max((d.num('mu_timeouts') for d in obs.diag('autopilot') if d.stamp <= t_kill),
+               default=0.0)
+    timed_out = lambda d: d.stamp > t_kill and d.num('mu_timeouts') > n_to  # noqa: E731
+    wait_or_fail(lambda: diag_where(obs, 'autopilot', timed_out) is not None,
                  _wall(mu_timeout + SLACK), 'autopilot reports the mu timeout', stack)
-    first = diag_where(obs, 'autopilot', lambda d: d.num('mu_timeouts') >= 1)
+    first = diag_where(obs, 'autopilot', timed_out)
     # noticed within its timeout (the last mu came at most 1 s = one planner period before the
     # kill), and not before
     assert first.stamp <= t_kill + mu_timeout + SLACK, (first.stamp, t_kill)
@@ -70,7 +73,7 @@ def test_planner_killed_autopilot_holds_delta_vessel_converges_planner_resumes(
     assert not [s for s in obs.samples('guidance/mu') if s.src > wall_kill], \
         'mu published while the planner was dead'
     ap = obs.last_diag('autopilot')
-    assert ap.num('mu_timeouts') == 1 and ap.num('violations_at_steps') == 0, ap.values
+    assert ap.num('mu_timeouts') == n_to + 1 and ap.num('violations_at_steps') == 0, ap.values
 
     # restart the planner only: it resumes, the autopilot takes its mu again
     t_restart = time.monotonic()
@@ -84,7 +87,7 @@ def test_planner_killed_autopilot_holds_delta_vessel_converges_planner_resumes(
     plan = [d for d in obs.diag('mpc_planner', t_restart) if 'status' in d.values]
     assert any(d.values['status'] in ('optimal', 'best_feasible') for d in plan), \
         [(d.values.get('status'), d.message) for d in plan]
-    assert obs.last_diag('autopilot').num('mu_timeouts') == 1
+    assert obs.last_diag('autopilot').num('mu_timeouts') == n_to + 1
     assert {n: stack[n].pid for n in pids} == pids and all(stack[n].alive() for n in pids)
     assert stack['vessel_plant'].starts == stack['autopilot'].starts == 1
 

@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
-from fault_helpers import RTF, StackFactory, sim_time_params, wait_sim
+from fault_helpers import RTF, StackFactory, plant_time_at, sim_time_params, wait_sim
 
 from los_mpc_guidance.tools.stack_bench import Observer, node_command
 
@@ -34,12 +34,20 @@ def _read_odom_stamps(bag: Path) -> list[float]:
     return stamps
 
 
-def _commands_per_odometry(obs: Observer, t_from: float, t_to: float) -> float:
-    """cmd/surge messages per odometry message received in the wall window [t_from, t_to]
-    (1.0 when the autopilot ticks at the plant's rate, whatever the real-time factor)."""
-    n_odom = len([s for s in obs.samples('odom', t_from) if s.recv <= t_to])
-    assert n_odom >= 20, f'{n_odom} odometry messages in [{t_from}, {t_to}]'
-    return len([s for s in obs.samples('cmd/surge', t_from) if s.recv <= t_to]) / n_odom
+def _rate(obs: Observer, node: str, key: str, t0: float, t1: float) -> float:
+    """Per simulated second, how fast ``node``'s own counter ``key`` (diagnostics) grew between
+    its statuses stamped in [t0, t1]. The nodes' counters and stamps, not what this observer
+    received when: on a loaded machine it runs behind by seconds."""
+    ds = [d for d in obs.diag(node) if t0 <= d.stamp <= t1 and key in d.values]
+    assert len(ds) >= 3, (node, key, t0, t1, [d.stamp for d in obs.diag(node)])
+    return (ds[-1].num(key) - ds[0].num(key)) / (ds[-1].stamp - ds[0].stamp)
+
+
+def _commands_per_odometry(obs: Observer, t0: float, t1: float) -> float:
+    """cmd/surge the autopilot published per odometry message the plant published, in the
+    simulated window [t0, t1] (1.0 when the autopilot ticks at the plant's rate)."""
+    return (_rate(obs, 'autopilot', 'published./cmd/surge', t0, t1)
+            / _rate(obs, 'vessel_plant', 'published./odom', t0, t1))
 
 
 def test_recorder_killed_nothing_else_affected_bag_readable_to_last_chunk(
@@ -57,21 +65,20 @@ def test_recorder_killed_nothing_else_affected_bag_readable_to_last_chunk(
     pids = {n: stack[n].pid for n in others}
 
     stack['mcap_recorder'].kill9()
+    wall_kill = time.time()
     assert stack['mcap_recorder'].returncode() == -9
-    t_kill = obs.sim_now()
-    killed = time.monotonic()
-    n_mu = obs.count('guidance/mu')
-    wait_sim(obs, stack, t_kill + 6.0, 3.0 * 6.0 / RTF + 10.0)
-    t_after = obs.sim_now()
-    span = t_after - t_kill
+    t_kill = plant_time_at(obs, stack, wall_kill).value[3]  # the plant's own time at the kill
+    wait_sim(obs, stack, t_kill + 7.0, 3.0 * 7.0 / RTF + 10.0)
+    t_after = t_kill + 6.0  # + 1 s: the nodes' statuses up to there have been received
     # the others go on as before: commands per odometry message after
     # the kill at least 80 % of those before it (load on a shared machine costs some ticks
     # either way); the planner one mu per simulated second (deadline misses are not counted
     # here: at x4 its wall deadline is 62 ms, which machine load alone can break)
-    before = _commands_per_odometry(obs, killed - 1.5, killed)
-    after = _commands_per_odometry(obs, killed + 0.2, time.monotonic())
+    before = _commands_per_odometry(obs, t_kill - 6.0, t_kill)
+    after = _commands_per_odometry(obs, t_kill + 0.5, t_after)
     assert after >= 0.8 * before and after >= 0.7, (before, after)
-    assert obs.count('guidance/mu') - n_mu >= int(span) - 1
+    mu_per_s = _rate(obs, 'mpc_planner', 'published./guidance/mu', t_kill, t_after)
+    assert mu_per_s >= 0.8, mu_per_s  # one mu per simulated second (ticks at 1 Hz)
     assert {n: stack[n].pid for n in others} == pids and stack.dead() == ['mcap_recorder'], \
         stack.logs()
     ap = obs.last_diag('autopilot')
