@@ -77,6 +77,18 @@ class RawObserver(Node):
         return (f'stack/ready: {told}; this observer ready: {self.ready.ready}; odom '
                 f'publishers {self.count_publishers(c.ODOM)}\n' + procs.log('vessel_plant'))
 
+    def missing_steps(self, n_steps: int) -> dict[str, list[int]]:
+        """For the stamped topics: the 20-ms steps (0..n_steps-1) of which nothing arrived."""
+        out = {}
+        for topic in (c.ODOM, c.CMD_STAMPED):
+            if topic == c.ODOM:
+                got = {round((m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec) * 50)
+                       for m in self.decoded(topic)}
+            else:
+                got = {round(m.data[0] * 50) for m in self.decoded(topic)}
+            out[topic] = sorted(set(range(n_steps)) - got)[:20]
+        return out
+
     def _store(self, topic: str, data: bytes) -> None:
         with self._lock:
             if not self.frozen:
@@ -111,7 +123,8 @@ def _run(procs: Processes, spin: Spin, tmp: Path, duration: float) -> RawObserve
     n_odom = int(round(duration * 50)) + 1
     wait_for(lambda: len(obs.raw[c.ODOM]) >= n_odom and len(obs.raw[c.CMD_STAMPED]) >= n_odom,
              20.0, lambda: 'every odometry message and its commands at the observer: '
-             f'{ {t: len(v) for t, v in obs.raw.items()} } of {n_odom}')
+             f'{ {t: len(v) for t, v in obs.raw.items()} } of {n_odom}; steps missing: '
+             f'{obs.missing_steps(n_odom)}')
     for n in ('autopilot', 'mpc_planner'):
         assert procs.procs[n].poll() is None, procs.log(n)
         procs.stop(n)
