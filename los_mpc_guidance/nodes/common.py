@@ -34,6 +34,14 @@ from ..errors import InputError, ParameterError
 
 PUB_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
                      history=HistoryPolicy.KEEP_LAST, depth=10)
+#: publishers in lockstep: as PUB_QOS but a deep writer history. Reliable keep-last drops a sample
+#: a slow reader has not acknowledged once ``depth`` newer ones were written; in lockstep the
+#: nodes write one per step as fast as the handshake goes, so a reader that is not part of the
+#: handshake (a recorder, an observer) and is starved for 10 steps on a loaded machine lost
+#: samples, and the run was no longer the same loaded and idle (a test saw 12 steps missing).
+LOCKSTEP_PUB_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.VOLATILE,
+                              history=HistoryPolicy.KEEP_LAST, depth=1000)
 LATEST_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
                         durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST,
                         depth=1)
@@ -177,13 +185,14 @@ READY_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
 class Outputs:
     """A node's publishers, each counting what it sent (``published.<topic>`` in diagnostics)."""
 
-    def __init__(self, node: Node) -> None:
+    def __init__(self, node: Node, qos: QoSProfile = PUB_QOS) -> None:
         self._node = node
+        self._qos = qos
         self._pubs: dict[str, Any] = {}
         self._counts: dict[str, int] = {}
 
-    def add(self, topic: str, msg_type: type, qos: QoSProfile = PUB_QOS) -> None:
-        pub = self._node.create_publisher(msg_type, topic, qos)
+    def add(self, topic: str, msg_type: type, qos: QoSProfile | None = None) -> None:
+        pub = self._node.create_publisher(msg_type, topic, qos or self._qos)
         self._pubs[topic] = pub
         self._counts[topic] = 0
 

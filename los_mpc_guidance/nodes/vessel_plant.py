@@ -46,7 +46,8 @@ from ..core.integrators import STEPPERS
 from ..core.model import VesselModel, VesselParams
 from ..core.plant import CommandHold, Plant
 from ..errors import InputError, ParameterError
-from .common import (ERROR, LATEST_QOS, LOCKSTEP_QOS, OK, READY_QOS, WARN, NodeFinished, Outputs,
+from .common import (ERROR, LATEST_QOS, LOCKSTEP_PUB_QOS, LOCKSTEP_QOS, OK, PUB_QOS, READY_QOS, WARN,
+                     NodeFinished, Outputs,
                      RunFailed, diagnostic_array, now_seconds, run_node, time_msg)
 from .params import (LOCKSTEP, VESSEL, Group, LockstepParams, Meta, NodeParameters, finite_nonneg,
                      finite_positive)
@@ -214,7 +215,7 @@ class VesselPlant(Node):
         self._sim_ns = 0
         self._finished = False
 
-        self.out = Outputs(self)
+        self.out = Outputs(self, LOCKSTEP_PUB_QOS if self._ls.enabled else PUB_QOS)
         self.out.add(c.ODOM, Odometry)
         self.out.add(c.DIAGNOSTICS, DiagnosticArray)
         self.create_subscription(Float64, c.CMD_SURGE, lambda m: self._on_cmd('surge', m),
