@@ -164,7 +164,12 @@ def test_odom_triggered_autopilot_commands_once_per_odometry(spinner: Spinner) -
         probe.odom.publish(_odom(probe, y_enu=-4.0 - 0.1 * i))
         wait_for(lambda n=i: ap.ticks - ticks0 >= n + 1, 2.0, 'a command for this odometry')
     assert ap.ticks - ticks0 == 20  # the slow timer added none while odometry was fresh
-    wait_for(lambda: len([y for y in ys if y > 0.0]) >= 20, 2.0, 'the cross-track errors')
-    # ENU y = -4 - 0.1 i is 4 + 0.1 i m to starboard of the path along +x
-    assert [round(y, 6) for y in ys if y > 0.0][-20:] == [round(4.0 + 0.1 * i, 6) for i in range(20)]
+    # ENU y = -4 - 0.1 i is 4 + 0.1 i m to starboard of the path along +x. The node counts a
+    # tick when it publishes; this probe takes the message a little later (a loaded machine:
+    # the 20th was not there yet), so wait for the last one, not for a count that the first
+    # step's 3.0 already fills.
+    want = [round(4.0 + 0.1 * i, 6) for i in range(20)]
+    got = lambda: [round(y, 6) for y in ys if y > 0.0][-20:]  # noqa: E731
+    wait_for(lambda: want[-1] in got(), 5.0, 'the cross-track error of the last odometry')
+    assert got() == want
     assert probe.cmds[-1][1] < 0.0  # turning to port, towards the path
