@@ -188,13 +188,14 @@ READY_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
 class Outputs:
     """A node's publishers, each counting what it sent (``published.<topic>`` in diagnostics)."""
 
-    def __init__(self, node: Node) -> None:
+    def __init__(self, node: Node, qos: QoSProfile = PUB_QOS) -> None:
         self._node = node
+        self._qos = qos
         self._pubs: dict[str, Any] = {}
         self._counts: dict[str, int] = {}
 
-    def add(self, topic: str, msg_type: type, qos: QoSProfile = PUB_QOS) -> None:
-        pub = self._node.create_publisher(msg_type, topic, qos)
+    def add(self, topic: str, msg_type: type, qos: QoSProfile | None = None) -> None:
+        pub = self._node.create_publisher(msg_type, topic, qos or self._qos)
         self._pubs[topic] = pub
         self._counts[topic] = 0
 

@@ -49,7 +49,8 @@ from ..core.lockstep import StepGate, barrier_missing
 from ..core.model import VesselModel, VesselParams
 from ..core.plant import CommandHold, Plant
 from ..errors import InputError, ParameterError
-from .common import (ERROR, LATEST_QOS, LOCKSTEP_QOS, OK, READY_QOS, WARN, NodeFinished, Outputs,
+from .common import (ERROR, LATEST_QOS, LOCKSTEP_QOS, OK, PUB_QOS, READY_QOS, WARN,
+                     NodeFinished, Outputs,
                      RunFailed, diagnostic_array, now_seconds, run_node, time_msg)
 from .params import (LOCKSTEP, VESSEL, Group, LockstepParams, Meta, NodeParameters, finite_nonneg,
                      finite_positive)
@@ -221,7 +222,7 @@ class VesselPlant(Node):
         self._finished = False
         self._started = False  # free-running on /clock: odometry of t = 0 published
 
-        self.out = Outputs(self)
+        self.out = Outputs(self, PUB_QOS)
         self.out.add(c.ODOM, Odometry)
         self.out.add(c.DIAGNOSTICS, DiagnosticArray)
         self.create_subscription(Float64, c.CMD_SURGE, lambda m: self._on_cmd('surge', m),

@@ -58,8 +58,36 @@ class RawObserver(Node):
                                                  KEEP_ALL, raw=True))
         # part of the start barrier, as the recorder is: ready once every topic is matched
         self.ready = Readiness(self, subs, [])
+        # what every node announced on stack/ready (for failure messages)
+        self.announced: dict[str, str] = {}
+        from std_msgs.msg import String
+        from los_mpc_guidance.nodes.common import READY_QOS
+        self.create_subscription(String, c.READY, self._on_ready, READY_QOS)
 
         self.frozen = False
+
+    def _on_ready(self, msg: Any) -> None:
+        with self._lock:
+            self.announced[msg.data.split()[0]] = msg.data
+
+    def barrier(self, procs: Processes) -> str:
+        """The start barrier as seen from here, and the plant's log (for failure messages)."""
+        with self._lock:
+            told = dict(self.announced)
+        return (f'stack/ready: {told}; this observer ready: {self.ready.ready}; odom '
+                f'publishers {self.count_publishers(c.ODOM)}\n' + procs.log('vessel_plant'))
+
+    def missing_steps(self, n_steps: int) -> dict[str, list[int]]:
+        """For the stamped topics: the 20-ms steps (0..n_steps-1) of which nothing arrived."""
+        out = {}
+        for topic in (c.ODOM, c.CMD_STAMPED):
+            if topic == c.ODOM:
+                got = {round((m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec) * 50)
+                       for m in self.decoded(topic)}
+            else:
+                got = {round(m.data[0] * 50) for m in self.decoded(topic)}
+            out[topic] = sorted(set(range(n_steps)) - got)[:20]
+        return out
 
     def _store(self, topic: str, data: bytes) -> None:
         with self._lock:
@@ -95,7 +123,8 @@ def _run(procs: Processes, spin: Spin, tmp: Path, duration: float) -> RawObserve
     n_odom = int(round(duration * 50)) + 1
     wait_for(lambda: len(obs.raw[c.ODOM]) >= n_odom and len(obs.raw[c.CMD_STAMPED]) >= n_odom,
              20.0, lambda: 'every odometry message and its commands at the observer: '
-             f'{ {t: len(v) for t, v in obs.raw.items()} } of {n_odom}')
+             f'{ {t: len(v) for t, v in obs.raw.items()} } of {n_odom}; steps missing: '
+             f'{obs.missing_steps(n_odom)}')
     for n in ('autopilot', 'mpc_planner'):
         assert procs.procs[n].poll() is None, procs.log(n)
         procs.stop(n)
@@ -174,7 +203,8 @@ def test_killed_autopilot_is_named_and_the_outcome_follows(
     overlay = _lockstep_overlay(tmp_path, 1000.0, timeout=3.0, on_timeout=outcome)
     for n in ('vessel_plant', 'autopilot', 'mpc_planner'):
         procs.start(n, stack_argv(overlay))
-    wait_for(lambda: len(obs.raw[c.ODOM]) > 200, 60.0, 'the lockstep run going')
+    wait_for(lambda: len(obs.raw[c.ODOM]) > 200, 60.0,
+             lambda: 'the lockstep run going; ' + obs.barrier(procs))
     ap = procs.procs['autopilot']
     os.killpg(ap.pid, signal.SIGKILL)
     ap.wait(5)
