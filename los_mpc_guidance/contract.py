@@ -56,6 +56,11 @@ MU_STAMPED = 'guidance/mu_stamped'
 MU_BOUNDS = 'guidance/mu_bounds'
 PREDICTED_DELTA = 'guidance/predicted_delta'
 READY = 'stack/ready'
+#: the recorder: simulated time (s) up to which it has written /clock, cmd/stamped and
+#: guidance/state, published each whole second; the lockstep plant waits on it (back-pressure)
+RECORDED_UP_TO = 'stack/recorded'
+#: the topics whose progress :data:`RECORDED_UP_TO` reports
+PROGRESS_TOPICS: tuple[str, ...] = (CLOCK, CMD_STAMPED, GUIDANCE_STATE)
 
 #: relative (or absolute) topic name -> ROS type, of everything the stack publishes
 TYPES: dict[str, str] = {
@@ -73,6 +78,7 @@ TYPES: dict[str, str] = {
     MU_BOUNDS: 'std_msgs/msg/Float64MultiArray',
     PREDICTED_DELTA: 'std_msgs/msg/Float64MultiArray',
     READY: 'std_msgs/msg/String',
+    RECORDED_UP_TO: 'std_msgs/msg/Float64',
 }
 
 #: what the recorder records by default (the readiness topic is not part of a run)

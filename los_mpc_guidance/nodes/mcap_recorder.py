@@ -61,7 +61,7 @@ from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
                        ReliabilityPolicy)
 from rclpy.subscription import Subscription
-from std_msgs.msg import String
+from std_msgs.msg import Float64, String
 
 from los_mpc_guidance import contract
 from los_mpc_guidance.bag import types as bagtypes
@@ -239,6 +239,10 @@ class McapRecorder(Node):
             custom_data={'recorder': 'los_mpc_guidance mcap_recorder'})
         self._wanted = {self.resolve_topic_name(t) for t in self.config.topics}
         self._writer.open()
+        self._progress = {self.resolve_topic_name(t): -1 for t in contract.PROGRESS_TOPICS
+                          if self.resolve_topic_name(t) in self._wanted}
+        self._progress_sent = -1
+        self._progress_pub = self.create_publisher(Float64, contract.RECORDED_UP_TO, 10)
         self._excluded = {self.resolve_topic_name(t) for t in self.config.exclude}
         # what the audit should expect in the bag
         if self.config.all:
@@ -618,7 +622,18 @@ class McapRecorder(Node):
                                         throttle_duration_sec=5.0)
                 return
             rec.count += 1
+            if topic in self._progress:
+                self._report_progress(topic, log_ns)
         return on_message
+
+    def _report_progress(self, topic: str, log_ns: int) -> None:
+        """Publish ``stack/recorded`` = the least of the latest log times of the progress topics,
+        when it crosses a whole simulated second (the lockstep plant's back-pressure)."""
+        self._progress[topic] = max(self._progress[topic], log_ns)
+        up_to = min(self._progress.values())
+        if up_to // 1_000_000_000 > self._progress_sent // 1_000_000_000:
+            self._progress_sent = up_to
+            self._progress_pub.publish(Float64(data=up_to * 1e-9))
 
     # -- writing --------------------------------------------------------------------------
     def _flush_timer(self) -> None:

@@ -19,7 +19,10 @@ clock; each step integrates ``1 / odom_rate`` simulated seconds, publishes ``/cl
   odometry stamp has arrived and, at each multiple of ``lockstep.mu_period``, that tick's
   ``guidance/mu_stamped`` (``with_planner``). A node that does not answer is named in the log and
   in ``/diagnostics``; after ``lockstep.timeout`` wall s the run stops (exit 1) or goes on
-  free-running (``on_timeout``).
+  free-running (``on_timeout``). With the recorder in ``wait_for_ready``, each planner instant
+  also waits until the recorder has written the run up to one period before
+  (``stack/recorded``): a slow recorder slows the run instead of losing messages (after
+  ``lockstep.timeout`` the run goes on without it, and the bag audit says what is missing).
 
 Start hold: simulated time stays at 0, and nothing is published (so that a recording holds the
 whole run) until ``odom`` has ``wait_for_subscribers`` subscribers, each of ``wait_for_nodes`` subscribes
@@ -45,7 +48,7 @@ from std_msgs.msg import Float64, Float64MultiArray, String
 from .. import contract as c
 from ..core import frames, timebase
 from ..core.integrators import STEPPERS
-from ..core.lockstep import StepGate, barrier_missing
+from ..core.lockstep import StepGate, barrier_missing, on_grid
 from ..core.model import VesselModel, VesselParams
 from ..core.plant import CommandHold, Plant
 from ..errors import InputError, ParameterError
@@ -186,6 +189,8 @@ class PlantConfig:
     lockstep: LockstepParams
 
 
+#: the recorder's node name (its ``stack/recorded`` back-pressures a lockstep run)
+RECORDER = 'mcap_recorder'
 #: wall s between the start barrier and the first step (see ``_lockstep_watch``)
 SETTLE_S = 0.3
 
@@ -244,6 +249,11 @@ class VesselPlant(Node):
             self._wait_start = time.monotonic()
             self._lockstep_on = self._ls.enabled
             self._settle_until: float | None = None
+            #: lockstep back-pressure: what the recorder has written (s), whether a step is held
+            #: for it, and whether it was given up on (lockstep.timeout)
+            self._recorded = -1.0
+            self._held_since: float | None = None
+            self._recorder_dropped = False
             self._blamed = ''
             self._known_pubs: dict[str, list[str]] = {}
             if self._ls.enabled:
@@ -251,6 +261,9 @@ class VesselPlant(Node):
                     Float64MultiArray, c.CMD_STAMPED, self._on_cmd_stamped, LOCKSTEP_QOS)
                 self._mu_sub = self.create_subscription(
                     Float64MultiArray, c.MU_STAMPED, self._on_mu_stamped, LOCKSTEP_QOS)
+                if RECORDER in self._wait_ready:
+                    self.create_subscription(Float64, c.RECORDED_UP_TO, self._on_recorded,
+                                             LOCKSTEP_QOS)
                 self._timer = self.create_timer(0.05, self._lockstep_watch, clock=self._steady)
             else:
                 self._timer = self.create_timer(period / s.real_time_factor, self._tick_clock,
@@ -372,6 +385,22 @@ class VesselPlant(Node):
             self._begin_step()
             self._publish_clock_and_odom()
             return
+        if self._held_since is not None:
+            waited = now - self._held_since
+            if waited > 1.0 and self._blamed != RECORDER:
+                self._blamed = RECORDER
+                self.get_logger().warning(
+                    f'lockstep: waiting {waited:.1f} s for {RECORDER} (it has written up to '
+                    f't = {self._recorded:.2f} s)')
+            if waited > self._ls.timeout:
+                self.get_logger().error(
+                    f'lockstep: {RECORDER} is more than lockstep.timeout = {self._ls.timeout} s '
+                    'behind: running on without waiting for it (the bag audit will say what is '
+                    'missing)')
+                self._recorder_dropped = True
+                self._held_since = None
+                self._publish_step()
+            return
         missing = self.gate.missing()
         if not missing:
             return
@@ -439,9 +468,30 @@ class VesselPlant(Node):
             self._maybe_finish(self.sim_time())
             return
         self._integrate(thrust)
+        if self._recorder_behind():
+            self._held_since = time.monotonic()  # published once it has caught up
+            return
+        self._publish_step()
+
+    def _publish_step(self) -> None:
         self._begin_step()  # before publishing: the answers to it may come at once
         self._publish_clock_and_odom()
         self._maybe_diagnostics(self.sim_time())
+
+    def _recorder_behind(self) -> bool:
+        """Lockstep with the recorder in the barrier: at each planner instant the recorder must
+        have written the run up to one planner period before it (``stack/recorded``), so that a
+        slow recorder slows the run instead of losing messages."""
+        if RECORDER not in self._wait_ready or self._recorder_dropped:
+            return False
+        t = self.sim_time()
+        return on_grid(t, self._ls.mu_period) and self._recorded < t - self._ls.mu_period - 1e-6
+
+    def _on_recorded(self, msg: Float64) -> None:
+        self._recorded = max(self._recorded, float(msg.data))
+        if self._held_since is not None and not self._recorder_behind():
+            self._held_since = None
+            self._publish_step()
 
     def _tick_follow(self) -> None:
         t = now_seconds(self)
