@@ -224,3 +224,39 @@ def test_killed_autopilot_is_named_and_the_outcome_follows(
         assert plant.poll() is None, log()
         assert 'cmd_timeout' in log()
         assert math.isfinite(len(obs.raw[c.ODOM]))
+
+
+def test_a_stalled_recorder_slows_the_run_and_loses_nothing(tmp_path: Path,
+                                                            ros_env: dict[str, str],
+                                                            ros_domain_id: int) -> None:
+    """SIGSTOP the recorder mid-run (a recorder starved of CPU, in the extreme): the plant waits
+    for it at the next planner instant and says so; after SIGCONT the run ends and the bag is
+    complete (the audit finds every message the nodes counted)."""
+    from los_mpc_guidance.testing import assert_bag_complete, read_run
+    from los_mpc_guidance.tools.stack_bench import Stack
+    stack = Stack(ros_domain_id, tmp_path, env=ros_env, params={
+        '/**': {'use_sim_time': True, 'lockstep.enabled': True},
+        'vessel_plant': {'use_sim_time': False, 'publish_clock': True, 'duration': 40.0,
+                         'wait_for_ready': 'mcap_recorder,autopilot,mpc_planner'},
+        'mcap_recorder': {'output_dir': str(tmp_path / 'bag')}})
+    try:
+        for n in ('mcap_recorder', 'vessel_plant', 'autopilot', 'mpc_planner'):
+            stack.start(n)
+        rec, plant = stack['mcap_recorder'], stack['vessel_plant']
+        wait_for(lambda: (tmp_path / 'bag').is_dir() and 'simulated time starts'
+                 in plant.log_text(), 90.0, 'the run to start')
+        os.kill(rec.pid, signal.SIGSTOP)
+        try:
+            wait_for(lambda: 'for mcap_recorder' in plant.log_text(), 60.0,
+                     lambda: 'the plant to wait for the stopped recorder:\n' + plant.log_text())
+            assert plant.alive()
+        finally:
+            os.kill(rec.pid, signal.SIGCONT)
+        wait_for(lambda: not plant.alive(), 180.0, 'the run to end')
+        assert plant.returncode() == 0, plant.log_text()
+    finally:
+        stack.stop_all()
+    assert 'running on without waiting' not in plant.log_text()
+    run = read_run(tmp_path / 'bag')
+    assert_bag_complete(run)
+    assert len(run.ticks) == 41
