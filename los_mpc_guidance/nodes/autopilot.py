@@ -40,12 +40,12 @@ from ..core.model import VesselModel, VesselParams
 from ..core.plausibility import PlausibilityParams
 from ..core.stability import StabilityParams, StabilitySet
 from ..errors import InputError, ParameterError
-from .common import (LATEST_QOS, LOCKSTEP_QOS, OK, RELIABLE_QOS, WARN, OdomCheck, Outputs,
-                     Readiness, diagnostic_array, now_seconds, odometry_state, run_node,
+from .common import (ERROR, LATEST_QOS, LOCKSTEP_QOS, OK, RELIABLE_QOS, WARN, OdomCheck, Outputs,
+                     Readiness, Trust, diagnostic_array, now_seconds, odometry_state, run_node,
                      stamped_record)
-from .params import (GUIDANCE, LOCKSTEP, PATH, PLAUSIBILITY, STABILITY, VESSEL, Group,
-                     LockstepParams, Meta, NodeParameters, check_plausibility, check_theorem1,
-                     finite_positive)
+from .params import (GUIDANCE, LOCKSTEP, PATH, PLAUSIBILITY, STABILITY, TRUSTED, VESSEL, Group,
+                     LockstepParams, Meta, NodeParameters, TrustedParams, check_plausibility,
+                     check_theorem1, finite_positive)
 
 NODE_NAME = 'autopilot'
 
@@ -111,6 +111,7 @@ class AutopilotConfig:
     lockstep: LockstepParams
     plausibility: PlausibilityParams
     stability_set: StabilitySet
+    trusted: TrustedParams = TrustedParams()
 
     @property
     def path_ned(self) -> StraightPath:
@@ -130,7 +131,7 @@ def _build(get: Any) -> AutopilotConfig:
     plausibility = get(PLAUSIBILITY)
     check_plausibility(vessel, plausibility)
     return AutopilotConfig(vessel, guidance, stability, get(PATH), settings, get(LOCKSTEP),
-                           plausibility, sset)
+                           plausibility, sset, get(TRUSTED))
 
 
 class AutopilotNode(Node):
@@ -139,7 +140,7 @@ class AutopilotNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._params = NodeParameters(self, [VESSEL, GUIDANCE, STABILITY, PATH, AUTOPILOT,
-                                             LOCKSTEP, PLAUSIBILITY], _build,
+                                             LOCKSTEP, PLAUSIBILITY, TRUSTED], _build,
                                       live_check=self._live_check)
         cfg = self._cfg = self._params.config
         st = cfg.stability
@@ -165,18 +166,21 @@ class AutopilotNode(Node):
                            (c.CROSS_TRACK, Float64), (c.GUIDANCE_STATE, Float64MultiArray),
                            (c.DIAGNOSTICS, DiagnosticArray)):
             self.out.add(topic, typ)
-        odom_sub = self.create_subscription(Odometry, c.ODOM, self._on_odom,
-                                            LOCKSTEP_QOS if self._lockstep else LATEST_QOS)
+        tr = cfg.trusted
+        self.trust = Trust(self)
+        odom_sub = self.trust.subscribe(Odometry, c.ODOM, self._on_odom,
+                                        LOCKSTEP_QOS if self._lockstep else LATEST_QOS, tr.plant)
+        self.trust.watch(c.CLOCK, tr.plant)
         if self._lockstep:
-            mu_sub = self.create_subscription(Float64MultiArray, c.MU_STAMPED,
-                                              self._on_mu_stamped, LOCKSTEP_QOS)
+            mu_sub = self.trust.subscribe(Float64MultiArray, c.MU_STAMPED,
+                                          self._on_mu_stamped, LOCKSTEP_QOS, tr.planner)
             self.ready = Readiness(self, [odom_sub] + ([mu_sub] if cfg.lockstep.with_planner
                                                        else []),
                                    [self.out.publisher(c.CMD_STAMPED)]
                                    + ([self.out.publisher(c.GUIDANCE_STATE)]
                                       if cfg.lockstep.with_planner else []))
         else:
-            self.create_subscription(Float64, c.MU, self._on_mu, RELIABLE_QOS)
+            self.trust.subscribe(Float64, c.MU, self._on_mu, RELIABLE_QOS, tr.planner)
             self.ready = Readiness(self, [odom_sub], [self.out.publisher(c.CMD_SURGE)])
         self._period = 1.0 / cfg.settings.control_rate
         self._timer = self.create_timer(self._period, self._on_timer)
@@ -313,8 +317,9 @@ class AutopilotNode(Node):
             problems.append('no good odometry: zero commands')
         if st.mu_stale:
             problems.append('mu timed out: mu = 0')
-        level = WARN if problems else OK
-        message = '; '.join(problems) or 'running'
+        foreign = self.trust.problems()
+        level = ERROR if foreign else WARN if problems else OK
+        message = '; '.join(foreign + problems) or 'running'
         values: list[tuple[str, object]] = [
             ('delta', self._ctl.delta), ('mu_applied', st.mu_applied),
             ('mu_commanded', st.mu_commanded), ('clamped_steps', st.clamped_steps),
@@ -325,6 +330,7 @@ class AutopilotNode(Node):
             ('thrust_saturated', st.thrust_saturated),
             ('clock_jumps', st.clock_jumps), ('delta_clamped', st.delta_clamped),
             ('last_odom_drop', self._last_drop_reason or '-'), ('ticks', st.ticks)]
+        values += self.trust.values()
         values += self.out.counters()
         self.out.publish(c.DIAGNOSTICS, diagnostic_array(self, now, level, message, values))
 

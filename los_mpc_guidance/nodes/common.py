@@ -33,6 +33,7 @@ from .. import contract
 from ..core.frames import NedState, enu_odometry_to_ned
 from ..core.plausibility import OdometryGate
 from ..errors import InputError, ParameterError
+from ..trust import TrustedSource
 
 #: every publisher: reliable; a deep history so that a reader that stalls for a while (the
 #: recorder writing a chunk on a loaded machine) is served from it instead of losing samples
@@ -248,3 +249,104 @@ class Readiness:
             if ready:
                 self._node.get_logger().info('ready: handshake inputs and outputs matched')
         return ready
+
+
+class Trust:
+    """Trusted publishers of a node's inputs (the rule: los_mpc_guidance/trust.py).
+
+    :meth:`subscribe` is ``create_subscription`` whose callback gets only the messages the rule
+    accepts; :meth:`watch` reports foreign publishers of a topic the node does not take itself
+    (``/clock``: rclpy's time source takes it, so its messages cannot be dropped here). The graph
+    is read again every second (steady clock), and at once when a subscription's count of matched
+    writers changes or a message comes from a writer it does not know. A foreign publisher is
+    logged once as an error naming its node; :meth:`problems` and :meth:`values` put it and the
+    drops (``foreign_dropped``) into the node's diagnostics.
+    """
+
+    def __init__(self, node: Node) -> None:
+        self._node = node
+        self._entries: list[tuple[TrustedSource, Any]] = []
+        self._timer = node.create_timer(1.0, self.refresh,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def subscribe(self, msg_type: type, topic: str, callback: Callable[[Any], None],
+                  qos: QoSProfile, trusted: str) -> Any:
+        if not trusted:
+            sub = self._node.create_subscription(msg_type, topic, callback, qos)
+            self._entries.append((TrustedSource(sub.topic_name, ''), sub))
+            return sub
+        src = TrustedSource(self._node.resolve_topic_name(topic), trusted)
+        holder: list[Any] = []
+
+        def guarded(msg: Any, info: Any) -> None:
+            if self._allowed(src, holder[0], info):
+                callback(msg)
+        sub = self._node.create_subscription(msg_type, topic, guarded, qos)
+        holder.append(sub)
+        self._entries.append((src, sub))
+        self._refresh(src, sub)
+        return sub
+
+    def watch(self, topic: str, trusted: str) -> None:
+        if trusted:
+            src = TrustedSource(self._node.resolve_topic_name(topic), trusted)
+            self._entries.append((src, None))
+            self._refresh(src, None)
+
+    def _allowed(self, src: TrustedSource, sub: Any, info: Any) -> bool:
+        gid = info.get('publisher_gid') if isinstance(info, dict) else None
+        if isinstance(gid, dict):
+            gid = gid.get('data')
+        gid = bytes(gid) if gid is not None else None
+        if sub.get_publisher_count() != src.matched or (gid is not None and not src.knows(gid)):
+            self._refresh(src, sub)
+        if src.accept(gid):
+            return True
+        self._node.get_logger().error(
+            f'dropped a message on {src.topic}: published by {", ".join(src.foreign())}, not '
+            f'only by the trusted {src.trusted} ({src.foreign_dropped} dropped)',
+            throttle_duration_sec=2.0)
+        return False
+
+    def _refresh(self, src: TrustedSource, sub: Any) -> None:
+        me = (self._node.get_name(), self._node.get_namespace())
+        try:
+            infos = self._node.get_publishers_info_by_topic(src.topic)
+            matched = sub.get_publisher_count() if sub is not None else None
+        except (RCLError, RuntimeError):  # shutting down
+            return
+        endpoints = [(i.node_name, bytes(i.endpoint_gid)) for i in infos
+                     if (i.node_name, i.node_namespace) != me]
+        for name in src.update(endpoints, matched):
+            self._node.get_logger().error(
+                f'foreign publisher {name} on {src.topic}: only {src.trusted} may publish there'
+                + (': its messages are not used' if sub is not None else
+                   ' (reported only: rclpy takes this topic itself)'))
+
+    def refresh(self) -> None:
+        for src, sub in self._entries:
+            if src.trusted:
+                self._refresh(src, sub)
+
+    @property
+    def foreign_dropped(self) -> int:
+        return sum(src.foreign_dropped for src, _ in self._entries)
+
+    def problems(self) -> list[str]:
+        """One line per topic with a foreign publisher."""
+        out = []
+        for src, sub in self._entries:
+            foreign = src.foreign()
+            if foreign:
+                out.append(f'foreign publisher {", ".join(foreign)} on {src.topic} (trusted: '
+                           f'{src.trusted})' + (': not used' if sub is not None else ''))
+        return out
+
+    def values(self) -> list[tuple[str, object]]:
+        by: list[str] = []
+        for src, _ in self._entries:
+            by += [f'{n}@{src.topic}:{k}' for n, k in sorted(src.dropped_by.items())]
+        foreign = [f'{n}@{src.topic}' for src, _ in self._entries for n in src.foreign()]
+        return [('foreign_dropped', self.foreign_dropped),
+                ('foreign_publishers', ' '.join(foreign) or '-'),
+                ('foreign_dropped_by', ' '.join(by) or '-')]

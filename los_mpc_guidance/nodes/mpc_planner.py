@@ -47,10 +47,11 @@ from ..core.planner import AnytimeMpc, Planner, PlannerTimeouts, PlanRequest, ze
 from ..core.stability import StabilityParams, StabilitySet
 from ..errors import InputError, ParameterError, SolverError
 from .common import (ERROR, LATEST_QOS, LOCKSTEP_QOS, OK, WARN, OdomCheck, Outputs, Readiness,
+                     Trust,
                      diagnostic_array, now_seconds, odometry_state, run_node, stamped_record)
-from .params import (GUIDANCE, LOCKSTEP, MPC, PATH, PLAUSIBILITY, STABILITY, VESSEL, Group,
-                     LockstepParams, Meta, NodeParameters, check_plausibility, check_theorem1,
-                     finite_nonneg, finite_positive)
+from .params import (GUIDANCE, LOCKSTEP, MPC, PATH, PLAUSIBILITY, STABILITY, TRUSTED, VESSEL,
+                     Group, LockstepParams, Meta, NodeParameters, TrustedParams,
+                     check_plausibility, check_theorem1, finite_nonneg, finite_positive)
 
 NODE_NAME = 'mpc_planner'
 
@@ -120,6 +121,7 @@ class PlannerConfig:
     lockstep: LockstepParams
     plausibility: PlausibilityParams
     stability_set: StabilitySet
+    trusted: TrustedParams = TrustedParams()
 
     @property
     def path_ned(self) -> StraightPath:
@@ -141,7 +143,8 @@ def _build(get: Any) -> PlannerConfig:
     plausibility = get(PLAUSIBILITY)
     check_plausibility(vessel, plausibility)
     return PlannerConfig(vessel, guidance, stability, mpc, get(PATH), settings, get(TEST),
-                         lockstep, plausibility, check_theorem1(vessel, guidance, stability))
+                         lockstep, plausibility, check_theorem1(vessel, guidance, stability),
+                         get(TRUSTED))
 
 
 @dataclass
@@ -161,7 +164,7 @@ class MpcPlanner(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._params = NodeParameters(self, [VESSEL, GUIDANCE, STABILITY, MPC, PATH, PLANNER,
-                                             TEST, LOCKSTEP, PLAUSIBILITY], _build)
+                                             TEST, LOCKSTEP, PLAUSIBILITY, TRUSTED], _build)
         cfg = self._cfg = self._params.config
         self._generation = 0
         self._anytime = self._build_mpc(cfg)
@@ -188,9 +191,11 @@ class MpcPlanner(Node):
                            (c.MU_BOUNDS, Float64MultiArray), (c.DIAGNOSTICS, DiagnosticArray)):
             self.out.add(topic, typ)
         qos = LOCKSTEP_QOS if self._lockstep else LATEST_QOS
-        odom_sub = self.create_subscription(Odometry, c.ODOM, self._on_odom, qos)
-        state_sub = self.create_subscription(Float64MultiArray, c.GUIDANCE_STATE, self._on_state,
-                                             qos)
+        self.trust = Trust(self)
+        odom_sub = self.trust.subscribe(Odometry, c.ODOM, self._on_odom, qos, cfg.trusted.plant)
+        state_sub = self.trust.subscribe(Float64MultiArray, c.GUIDANCE_STATE, self._on_state,
+                                         qos, cfg.trusted.autopilot)
+        self.trust.watch(c.CLOCK, cfg.trusted.plant)
         self.ready = Readiness(self, [odom_sub, state_sub],
                                [self.out.publisher(c.MU_STAMPED if self._lockstep else c.MU)])
         self._solver = threading.Thread(target=self._solver_loop, name='mpc_solver', daemon=True)
@@ -377,9 +382,11 @@ class MpcPlanner(Node):
             if res.status is MpcStatus.FALLBACK_ZERO and count and req is not None:
                 self.fallbacks += 1
             self.last_status = res.status.value
-            if res.rejected or res.error:
+            foreign = self.trust.problems()
+            if res.rejected or res.error or foreign:
                 level = ERROR
-                self.get_logger().error(res.message)
+                if res.rejected or res.error:
+                    self.get_logger().error(res.message)
             elif res.status is MpcStatus.OPTIMAL or (res.status is MpcStatus.BEST_FEASIBLE
                                                      and not res.deadline_hit):
                 level = OK
@@ -399,9 +406,10 @@ class MpcPlanner(Node):
                 ('rejected_mu', self._anytime.rejected),
                 ('solver_errors', self._anytime.solver_errors),
                 ('tick_time', t_node), ('message', res.message)]
+            values += self.trust.values()
             values += self.out.counters()
-            self.out.publish(c.DIAGNOSTICS, diagnostic_array(self, t_node, level, res.message,
-                                                            values))
+            self.out.publish(c.DIAGNOSTICS, diagnostic_array(
+                self, t_node, level, '; '.join(foreign + [res.message]), values))
 
     def destroy_node(self) -> None:
         """Stop the worker thread (bounded join), then destroy the node."""

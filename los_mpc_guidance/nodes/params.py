@@ -385,3 +385,24 @@ LOCKSTEP = Group('lockstep', LockstepParams, {
     'on_timeout': Meta("'stop': end the run with an error naming the node; 'free_run': go on "
                        'without it (zero commands after cmd_timeout, mu = 0)', read_only=True),
 })
+
+
+@dataclass(frozen=True)
+class TrustedParams:
+    """Which node may publish a node's inputs, by node name ('' accepts any publisher):
+    ``planner`` on ``guidance/mu`` and ``guidance/mu_stamped``, ``autopilot`` on ``cmd/*`` and
+    ``guidance/state``, ``plant`` on ``odom`` and ``/clock`` (los_mpc_guidance/trust.py)."""
+
+    planner: str = ''
+    autopilot: str = ''
+    plant: str = ''
+
+
+TRUSTED = Group('trusted', TrustedParams, {
+    'planner': Meta("the only node whose guidance/mu(_stamped) is used ('' = any)",
+                    read_only=True),
+    'autopilot': Meta("the only node whose cmd/surge, cmd/rudder, cmd/stamped and guidance/state "
+                      "are used ('' = any)", read_only=True),
+    'plant': Meta("the only node whose odom is used and that may publish /clock ('' = any)",
+                  read_only=True),
+})

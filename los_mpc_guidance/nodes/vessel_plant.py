@@ -50,9 +50,9 @@ from ..core.model import VesselModel, VesselParams
 from ..core.plant import CommandHold, Plant
 from ..errors import InputError, ParameterError
 from .common import (ERROR, LATEST_QOS, LOCKSTEP_QOS, OK, READY_QOS, WARN, NodeFinished, Outputs,
-                     RunFailed, diagnostic_array, now_seconds, run_node, time_msg)
-from .params import (LOCKSTEP, VESSEL, Group, LockstepParams, Meta, NodeParameters, finite_nonneg,
-                     finite_positive)
+                     RunFailed, Trust, diagnostic_array, now_seconds, run_node, time_msg)
+from .params import (LOCKSTEP, TRUSTED, VESSEL, Group, LockstepParams, Meta, NodeParameters,
+                     TrustedParams, finite_nonneg, finite_positive)
 
 NODE_NAME = 'vessel_plant'
 
@@ -183,6 +183,7 @@ class PlantConfig:
     initial: InitialState
     current: Current
     lockstep: LockstepParams
+    trusted: TrustedParams = TrustedParams()
 
 
 #: wall s between the start barrier and the first step (see ``_lockstep_watch``)
@@ -195,9 +196,9 @@ class VesselPlant(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._params = NodeParameters(
-            self, [VESSEL, PLANT, INITIAL, CURRENT, LOCKSTEP],
+            self, [VESSEL, PLANT, INITIAL, CURRENT, LOCKSTEP, TRUSTED],
             lambda get: PlantConfig(get(VESSEL), get(PLANT), get(INITIAL), get(CURRENT),
-                                    get(LOCKSTEP)))
+                                    get(LOCKSTEP), get(TRUSTED)))
         cfg = self._params.config
         s = self._settings = cfg.settings
         self._ls = cfg.lockstep
@@ -224,15 +225,18 @@ class VesselPlant(Node):
         self.out = Outputs(self)
         self.out.add(c.ODOM, Odometry)
         self.out.add(c.DIAGNOSTICS, DiagnosticArray)
-        self.create_subscription(Float64, c.CMD_SURGE, lambda m: self._on_cmd('surge', m),
-                                 LATEST_QOS)
-        self.create_subscription(Float64, c.CMD_RUDDER, lambda m: self._on_cmd('rudder', m),
-                                 LATEST_QOS)
+        tr = cfg.trusted
+        self.trust = Trust(self)
+        self.trust.subscribe(Float64, c.CMD_SURGE, lambda m: self._on_cmd('surge', m),
+                             LATEST_QOS, tr.autopilot)
+        self.trust.subscribe(Float64, c.CMD_RUDDER, lambda m: self._on_cmd('rudder', m),
+                             LATEST_QOS, tr.autopilot)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         period = 1.0 / s.odom_rate
         self._last_diag = -math.inf
         if s.publish_clock:
             self.out.add(c.CLOCK, ClockMsg)
+            self.trust.watch(c.CLOCK, tr.plant)
             self._wait_nodes = _names(s.wait_for_nodes)
             self._wait_ready = _names(s.wait_for_ready)
             self._ready: dict[str, c.Ready] = {}
@@ -246,10 +250,12 @@ class VesselPlant(Node):
             self._blamed = ''
             self._known_pubs: dict[str, list[str]] = {}
             if self._ls.enabled:
-                self._cmd_sub = self.create_subscription(
-                    Float64MultiArray, c.CMD_STAMPED, self._on_cmd_stamped, LOCKSTEP_QOS)
-                self._mu_sub = self.create_subscription(
-                    Float64MultiArray, c.MU_STAMPED, self._on_mu_stamped, LOCKSTEP_QOS)
+                self._cmd_sub = self.trust.subscribe(
+                    Float64MultiArray, c.CMD_STAMPED, self._on_cmd_stamped, LOCKSTEP_QOS,
+                    tr.autopilot)
+                self._mu_sub = self.trust.subscribe(
+                    Float64MultiArray, c.MU_STAMPED, self._on_mu_stamped, LOCKSTEP_QOS,
+                    tr.planner)
                 self._timer = self.create_timer(0.05, self._lockstep_watch, clock=self._steady)
             else:
                 self._timer = self.create_timer(period / s.real_time_factor, self._tick_clock,
@@ -525,18 +531,24 @@ class VesselPlant(Node):
         lvl = WARN if (stale and self.ticks > 0) or waiting else OK
         if level is not None:
             lvl = level
+        foreign = self.trust.problems()
+        if foreign:
+            lvl = ERROR
         if waiting:
             msg = f'lockstep: waiting for {waiting}'
         elif stale:
             msg = 'no fresh command on ' + ', '.join(f'cmd/{k}' for k in stale) + ' (using 0)'
         else:
             msg = 'running'
+        if foreign:
+            msg = '; '.join(foreign + [msg])
         values: list[tuple[str, object]] = [
             ('sim_time', t), ('ticks', self.ticks), ('cmd_timeouts', self.hold.timeouts),
             ('cmd_dropped', self.hold.dropped + self.gate.dropped),
             ('cmd_saturated', self.hold.saturated), ('thrust_saturated', self.plant.saturated),
             ('thrust_surge', self.hold.value('surge')),
             ('thrust_rudder', self.hold.value('rudder')), ('waiting_for', waiting or '-')]
+        values += self.trust.values()
         values += self.out.counters()
         self.out.publish(c.DIAGNOSTICS, diagnostic_array(self, t, lvl, msg, values))
 

@@ -1,0 +1,89 @@
+"""Who may publish on a node's inputs: the rule, ROS-free (the nodes' wrapper is
+:class:`los_mpc_guidance.nodes.common.Trust`).
+
+Every input topic of a node has a *trusted* publisher, a node name (``trusted.planner``,
+``trusted.autopilot``, ``trusted.plant``; ``''`` accepts any publisher). The node keeps what the
+ROS graph says about the topic's publishers - ``(node name, endpoint GID)`` of each, and how many
+writers its subscription has matched - and asks :meth:`TrustedSource.accept` for every message:
+
+- with the publisher's GID (an rclpy whose ``message_info`` carries ``publisher_gid``): a message
+  is used iff that GID belongs to the trusted node;
+- without it (rclpy of Jazzy: ``message_info`` has timestamps and sequence numbers only, no
+  writer identity), a message cannot be attributed to one writer: it is used iff every writer
+  matched on the topic belongs to the trusted node. While another node publishes there, *no*
+  message on that topic is used - the node falls back as for a silent input (mu = 0 after
+  ``mu_timeout``, zero thrust after ``cmd_timeout``), which is safe, instead of taking commands
+  that may be the foreign node's.
+
+A writer the subscription has matched but the graph cannot name yet counts as foreign. Node
+names are not authenticated: a malicious process can take the trusted name. Only SROS2 (README,
+"Security") authenticates publishers.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Iterable
+
+#: the name of a writer matched by the subscription but not (yet) in the graph
+UNNAMED = '<unnamed publisher>'
+
+
+@dataclass
+class TrustedSource:
+    """The trusted publisher of one topic and what is known of its publishers."""
+
+    topic: str
+    trusted: str
+    #: endpoint GID -> node name, of every publisher on the topic but the node itself
+    publishers: dict[bytes, str] = field(default_factory=dict)
+    #: writers matched by the subscription (``Subscription.get_publisher_count``)
+    matched: int = 0
+    foreign_dropped: int = 0
+    #: foreign node -> messages dropped while it published (attributed to all foreign ones
+    #: when the message carries no GID)
+    dropped_by: Counter[str] = field(default_factory=Counter)
+    #: foreign publishers already reported (the node logs each once)
+    reported: set[str] = field(default_factory=set)
+
+    def update(self, endpoints: Iterable[tuple[str, bytes]], matched: int | None = None) -> list[str]:
+        """New graph information; returns the foreign publishers not reported before."""
+        self.publishers = {bytes(gid): name for name, gid in endpoints}
+        if matched is not None:
+            self.matched = matched
+        new = [n for n in self.foreign() if n not in self.reported]
+        self.reported.update(new)
+        return new
+
+    def foreign(self) -> list[str]:
+        """The publishers that may not command here (sorted; :data:`UNNAMED` for writers matched
+        but not in the graph)."""
+        if not self.trusted:
+            return []
+        out = sorted({n for n in self.publishers.values() if n != self.trusted})
+        if self.matched > len(self.publishers):
+            out.append(UNNAMED)
+        return out
+
+    def knows(self, gid: bytes) -> bool:
+        return bytes(gid) in self.publishers
+
+    def accept(self, gid: bytes | None = None) -> bool:
+        """Whether a message (from the writer ``gid``, if known) may be used; counts a drop."""
+        if not self.trusted:
+            return True
+        if gid is not None and bytes(gid) in self.publishers:
+            name = self.publishers[bytes(gid)]
+            if name == self.trusted:
+                return True
+            self.foreign_dropped += 1
+            self.dropped_by[name] += 1
+            return False
+        foreign = self.foreign()
+        if gid is None and not foreign:
+            return True
+        self.foreign_dropped += 1
+        for name in foreign or [UNNAMED]:
+            self.dropped_by[name] += 1
+        return False
