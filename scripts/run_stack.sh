@@ -142,9 +142,13 @@ if [ "$record" = 1 ] && have_exe mcap_recorder; then wait_nodes="mcap_recorder,$
 overlay="$out/run_params.yaml"
 {
   echo "# written by scripts/run_stack.sh, applied on top of $config"
+  echo "/**:"
+  echo "  ros__parameters:"
+  echo "    trusted:  # who may command (README, \"Security\"): other publishers are dropped"
+  echo "      planner: mpc_planner"
+  echo "      autopilot: autopilot"
+  echo "      plant: vessel_plant"
   if [ "$lockstep" = 1 ]; then
-    echo "/**:"
-    echo "  ros__parameters:"
     echo "    lockstep:"
     echo "      enabled: true"
     echo "      on_timeout: $on_timeout"

@@ -78,7 +78,9 @@ class RawObserver(Node):
 def _lockstep_overlay(tmp: Path, duration: float, **lockstep: Any) -> Path:
     ls = {'enabled': True, 'timeout': 60.0, **lockstep}
     return write_overlay(tmp / 'lockstep.yaml', {
-        '/**': {'lockstep': ls},
+        # who may command: as scripts/run_stack.sh sets it (the checks must not change a run)
+        '/**': {'lockstep': ls, 'trusted': {'planner': 'mpc_planner', 'autopilot': 'autopilot',
+                                            'plant': 'vessel_plant'}},
         'vessel_plant': {'publish_clock': True, 'duration': float(duration),
                          'wait_for_ready': 'autopilot,mpc_planner,test_observer',
                          'wait_timeout': 60.0}})
