@@ -41,7 +41,7 @@ from ..core.plausibility import PlausibilityParams
 from ..core.stability import StabilityParams, StabilitySet
 from ..errors import InputError, ParameterError
 from .common import (ERROR, LATEST_QOS, LOCKSTEP_QOS, OK, RELIABLE_QOS, WARN, OdomCheck, Outputs,
-                     Readiness, Trust, diagnostic_array, now_seconds, odometry_state, run_node,
+                     DiagnosticsWatch, Readiness, Trust, diagnostic_array, now_seconds, odometry_state, run_node,
                      stamped_record)
 from .params import (GUIDANCE, LOCKSTEP, PATH, PLAUSIBILITY, STABILITY, TRUSTED, VESSEL, Group,
                      LockstepParams, Meta, NodeParameters, TrustedParams, check_plausibility,
@@ -184,6 +184,9 @@ class AutopilotNode(Node):
             self.ready = Readiness(self, [odom_sub], [self.out.publisher(c.CMD_SURGE)])
         self._period = 1.0 / cfg.settings.control_rate
         self._timer = self.create_timer(self._period, self._on_timer)
+        #: a status also without steps (no odometry, a lockstep wait, the clock held at 0)
+        self.diag_watch = DiagnosticsWatch(self, cfg.settings.diagnostics_period,
+                                           lambda: self._diagnostics(now_seconds(self)))
 
     @staticmethod
     def _odom_check(cfg: AutopilotConfig) -> OdomCheck:
@@ -308,9 +311,13 @@ class AutopilotNode(Node):
                 log.warning(text, throttle_duration_sec=2.0)
 
     def _maybe_diagnostics(self, now: float) -> None:
-        if now - self._last_diag < self._cfg.settings.diagnostics_period:
-            return
+        if 0.0 <= now - self._last_diag < self._cfg.settings.diagnostics_period:
+            return  # (a clock jump back: a status at once)
+        self._diagnostics(now)
+
+    def _diagnostics(self, now: float) -> None:
         self._last_diag = now
+        self.diag_watch.sent()
         st = self._ctl.status
         problems = []
         if st.odom_stale:

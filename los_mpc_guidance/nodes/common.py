@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
@@ -350,3 +351,31 @@ class Trust:
         return [('foreign_dropped', self.foreign_dropped),
                 ('foreign_publishers', ' '.join(foreign) or '-'),
                 ('foreign_dropped_by', ' '.join(by) or '-')]
+
+
+class DiagnosticsWatch:
+    """The steady-clock fallback of a node's ``/diagnostics``.
+
+    A node publishes its status every ``period`` of its node clock (from its own steps or
+    timer); this watch (a steady timer every quarter period) calls ``publish()`` once no status
+    has gone out for 1.25 ``period`` of wall time - the node clock held at 0 (no ``/clock``
+    yet, the plant's start barrier), paused, jumped back or stalled, a lockstep wait, no input to
+    step on - so statuses are at most 1.5 ``period`` s of wall time apart whatever the node clock
+    does. ``publish`` must call
+    :meth:`sent` (every status the node publishes should).
+    """
+
+    def __init__(self, node: Node, period: float, publish: Callable[[], None]) -> None:
+        self.period = period
+        self._publish = publish
+        self._last = time.monotonic()
+        self._timer = node.create_timer(period / 4.0, self._check,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def sent(self) -> None:
+        self._last = time.monotonic()
+
+    def _check(self) -> None:
+        if time.monotonic() - self._last >= 1.25 * self.period:
+            self._publish()
+            self._last = time.monotonic()

@@ -47,7 +47,7 @@ from ..core.planner import AnytimeMpc, Planner, PlannerTimeouts, PlanRequest, ze
 from ..core.stability import StabilityParams, StabilitySet
 from ..errors import InputError, ParameterError, SolverError
 from .common import (ERROR, LATEST_QOS, LOCKSTEP_QOS, OK, WARN, OdomCheck, Outputs, Readiness,
-                     Trust,
+                     DiagnosticsWatch, Trust,
                      diagnostic_array, now_seconds, odometry_state, run_node, stamped_record)
 from .params import (GUIDANCE, LOCKSTEP, MPC, PATH, PLAUSIBILITY, STABILITY, TRUSTED, VESSEL,
                      Group, LockstepParams, Meta, NodeParameters, TrustedParams,
@@ -203,6 +203,8 @@ class MpcPlanner(Node):
         self._timer = None if self._lockstep else self.create_timer(cfg.mpc.sample_time,
                                                                     self._tick)
         self._deadline_timer: Any = None
+        #: a status also without ticks (no inputs, a lockstep wait, the clock held at 0)
+        self.diag_watch = DiagnosticsWatch(self, cfg.mpc.sample_time, self._idle_diagnostics)
         self.get_logger().info(
             f'MPC: T_s = {cfg.mpc.sample_time} s, H_p = {cfg.mpc.horizon}, '
             + ('lockstep (solved to the end at every sample)' if self._lockstep else
@@ -410,6 +412,27 @@ class MpcPlanner(Node):
             values += self.out.counters()
             self.out.publish(c.DIAGNOSTICS, diagnostic_array(
                 self, t_node, level, '; '.join(foreign + [res.message]), values))
+            self.diag_watch.sent()
+
+    def _idle_diagnostics(self) -> None:
+        """The steady fallback: no tick for 1.5 periods of wall time - say what is missing."""
+        missing = [n for n, v in (('odometry', self._odom), ('guidance/state', self._snap))
+                   if v is None]
+        text = ('no tick: waiting for ' + ', '.join(missing) if missing else
+                'no tick: waiting for the next sample' + (' (lockstep)' if self._lockstep else ''))
+        foreign = self.trust.problems()
+        level = ERROR if foreign else WARN
+        with self._lock:
+            values: list[tuple[str, object]] = [
+                ('status', 'idle'), ('ticks', self.ticks), ('fallbacks', self.fallbacks),
+                ('deadline_misses', self.deadline_misses), ('odom_dropped', self.odom_dropped),
+                ('odom_implausible', self.gate.dropped), ('tick_time', now_seconds(self)),
+                ('message', text)]
+            values += self.trust.values()
+            values += self.out.counters()
+            self.out.publish(c.DIAGNOSTICS, diagnostic_array(
+                self, now_seconds(self), level, '; '.join(foreign + [text]), values))
+            self.diag_watch.sent()
 
     def destroy_node(self) -> None:
         """Stop the worker thread (bounded join), then destroy the node."""

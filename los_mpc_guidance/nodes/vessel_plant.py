@@ -50,7 +50,7 @@ from ..core.model import VesselModel, VesselParams
 from ..core.plant import CommandHold, Plant
 from ..errors import InputError, ParameterError
 from .common import (ERROR, LATEST_QOS, LOCKSTEP_QOS, OK, READY_QOS, WARN, NodeFinished, Outputs,
-                     RunFailed, Trust, diagnostic_array, now_seconds, run_node, time_msg)
+                     RunFailed, DiagnosticsWatch, Trust, diagnostic_array, now_seconds, run_node, time_msg)
 from .params import (LOCKSTEP, TRUSTED, VESSEL, Group, LockstepParams, Meta, NodeParameters,
                      TrustedParams, finite_nonneg, finite_positive)
 
@@ -264,6 +264,9 @@ class VesselPlant(Node):
             self._last_t = self._t0 = now_seconds(self)
             self._carry = 0.0
             self._timer = self.create_timer(period, self._tick_follow)
+        #: a status also while nothing steps (the start barrier, a lockstep wait, a stalled
+        #: node clock)
+        self.diag_watch = DiagnosticsWatch(self, s.diagnostics_period, self._idle_diagnostics)
         self.get_logger().info(
             f'plant: dt={s.dt} s ({s.integrator}), odom {s.odom_rate} Hz, '
             + ('lockstep, publishing /clock' if self._ls.enabled else
@@ -520,12 +523,24 @@ class VesselPlant(Node):
         self.out.publish(c.ODOM, msg)
 
     def _maybe_diagnostics(self, t: float) -> None:
-        if t - self._last_diag >= self._settings.diagnostics_period:
-            self._diagnostics(t)
+        if not 0.0 <= t - self._last_diag < self._settings.diagnostics_period:
+            self._diagnostics(t)  # (a clock jump back: a status at once)
+
+    def _idle_diagnostics(self) -> None:
+        """The steady fallback: a status with what holds the plant, if anything."""
+        if self._finished:
+            return
+        waiting = ''
+        if self._settings.publish_clock and self._waiting:
+            waiting = 'the start barrier (simulated time held at 0)'
+        elif self._settings.publish_clock and self._lockstep_on and self.gate.active:
+            waiting = self.gate.missing() or ''
+        self._diagnostics(self.sim_time(), waiting=waiting)
 
     def _diagnostics(self, t: float, waiting: str = '',
                      level: int | None = None) -> None:
         self._last_diag = t
+        self.diag_watch.sent()
         stale = self.hold.stale() if not (self._settings.publish_clock and self._lockstep_on) \
             else []
         lvl = WARN if (stale and self.ticks > 0) or waiting else OK
