@@ -63,6 +63,63 @@ case "$on_timeout" in stop|free_run) ;; *) echo "run_stack.sh: --on-timeout must
 # floats for ROS parameters ("10" would be an integer parameter)
 rtf_f=$(awk "BEGIN{printf \"%.6f\", $rtf}")
 
+# Ctrl-C / SIGTERM at any moment, set-up included: the traps come before the first step
+pids=()
+names=()
+alive() { kill -0 "$1" 2>/dev/null; }
+stop_pid() {  # SIGINT, then SIGTERM after 5 s, then SIGKILL after 3 s more
+  # each child leads its own process group (setsid): signal the group, so that with
+  # `ros2 run` both the launcher and the node it runs get the signal
+  local pid=$1 name=$2 i
+  alive "$pid" || return 0
+  kill -INT -- "-$pid" 2>/dev/null || kill -INT "$pid" 2>/dev/null || true
+  for i in $(seq 50); do alive "$pid" || return 0; sleep 0.1; done
+  echo "[run_stack] $name did not stop on SIGINT: SIGTERM" >&2
+  kill -TERM -- "-$pid" 2>/dev/null || kill -TERM "$pid" 2>/dev/null || true
+  for i in $(seq 30); do alive "$pid" || return 0; sleep 0.1; done
+  echo "[run_stack] $name did not stop on SIGTERM: SIGKILL" >&2
+  kill -KILL -- "-$pid" 2>/dev/null || kill -KILL "$pid" 2>/dev/null || true
+}
+stopped=0
+stop_all() {
+  [ "$stopped" = 1 ] && return 0
+  stopped=1
+  local i
+  # reverse start order: the recorder (started first) stops last
+  for ((i=${#pids[@]}-1; i>=0; i--)); do stop_pid "${pids[$i]}" "${names[$i]}"; done
+  for pid in "${pids[@]}"; do wait "$pid" 2>/dev/null || true; done
+}
+interrupted=0
+status=0
+setup_tmp=""
+on_signal() {  # leave the set-up step or the wait loop; then stop, report and say where it went
+  interrupted=1
+}
+trap on_signal INT TERM
+trap 'stop_all; [ -n "$setup_tmp" ] && rm -f "$setup_tmp"' EXIT
+setup_step() {  # setup_step KILL_SIGNAL CMD...: a set-up command, its own process group, that a
+  # Ctrl-C/SIGTERM of this script stops at once (KILL_SIGNAL to its group, SIGKILL after 3 s),
+  # the script then exits 130 with nothing started; else returns the command's exit code
+  local sig=$1 n=0 rc=0; shift
+  setsid "$@" &
+  setup_child=$!
+  while alive "$setup_child"; do
+    if [ "$interrupted" = 1 ]; then
+      [ "$n" = 0 ] && kill "-$sig" -- "-$setup_child" 2>/dev/null
+      [ "$n" = 30 ] && kill -KILL -- "-$setup_child" 2>/dev/null
+      n=$((n + 1))
+    fi
+    sleep 0.1
+  done
+  wait "$setup_child" || rc=$?
+  setup_child=""
+  if [ "$interrupted" = 1 ]; then
+    echo "[run_stack] interrupted during set-up: nothing was started" >&2
+    exit 130
+  fi
+  return "$rc"
+}
+
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 if command -v ros2 >/dev/null 2>&1 && ros2 pkg prefix los_mpc_guidance >/dev/null 2>&1; then
   launcher=(ros2 run los_mpc_guidance)
@@ -70,7 +127,7 @@ if command -v ros2 >/dev/null 2>&1 && ros2 pkg prefix los_mpc_guidance >/dev/nul
   [ -f "$config" ] || config="$here/config/guidance.yaml"
   bag_tool=$(command -v los_mpc_bag || true)
 else
-  "$here/scripts/setup.sh"
+  setup_step TERM "$here/scripts/setup.sh"
   set +u  # install/setup.sh reads unset variables
   # shellcheck disable=SC1091
   . "$here/scripts/env.sh"
@@ -96,11 +153,12 @@ stack_nodes=(vessel_plant autopilot mpc_planner mcap_recorder)
 domain="${ROS_DOMAIN_ID:-0}"
 py=python3
 command -v "$py" >/dev/null 2>&1 || py=python
-set +e
-found=$("$py" -m los_mpc_guidance.tools.domain_check --wait "${LMG_DOMAIN_CHECK_WAIT:-2.0}" \
-        "${stack_nodes[@]}")
-check=$?
-set -e
+setup_tmp=$(mktemp -t lmg-domain-check.XXXXXX)
+# (a read-only probe: on Ctrl-C it is killed outright)
+check=0
+setup_step KILL "$py" -m los_mpc_guidance.tools.domain_check \
+  --wait "${LMG_DOMAIN_CHECK_WAIT:-2.0}" "${stack_nodes[@]}" >"$setup_tmp" || check=$?
+found=$(cat "$setup_tmp")
 if [ "$check" = 1 ]; then
   echo "run_stack.sh: ROS_DOMAIN_ID=$domain already has nodes of a stack: $(echo "$found" | paste -sd ' ' -)." \
        "One stack per domain: stop that one, or start this one with another ROS_DOMAIN_ID." >&2
@@ -163,8 +221,7 @@ overlay="$out/run_params.yaml"
 plant_args=(--params-file "$overlay")
 sim_args+=(--params-file "$overlay")
 
-pids=()
-names=()
+
 start() {  # start NAME ARGS...: one node, its own process group, log in $out/logs/NAME.log
   local name=$1; shift
   # shellcheck disable=SC2046
@@ -173,34 +230,6 @@ start() {  # start NAME ARGS...: one node, its own process group, log in $out/lo
   names+=("$name")
   echo "[run_stack] started $name (pid $!)"
 }
-alive() { kill -0 "$1" 2>/dev/null; }
-stop_pid() {  # SIGINT, then SIGTERM after 5 s, then SIGKILL after 3 s more
-  # each child leads its own process group (setsid): signal the group, so that with
-  # `ros2 run` both the launcher and the node it runs get the signal
-  local pid=$1 name=$2 i
-  alive "$pid" || return 0
-  kill -INT -- "-$pid" 2>/dev/null || kill -INT "$pid" 2>/dev/null || true
-  for i in $(seq 50); do alive "$pid" || return 0; sleep 0.1; done
-  echo "[run_stack] $name did not stop on SIGINT: SIGTERM" >&2
-  kill -TERM -- "-$pid" 2>/dev/null || kill -TERM "$pid" 2>/dev/null || true
-  for i in $(seq 30); do alive "$pid" || return 0; sleep 0.1; done
-  echo "[run_stack] $name did not stop on SIGTERM: SIGKILL" >&2
-  kill -KILL -- "-$pid" 2>/dev/null || kill -KILL "$pid" 2>/dev/null || true
-}
-stopped=0
-stop_all() {
-  [ "$stopped" = 1 ] && return 0
-  stopped=1
-  local i
-  # reverse start order: the recorder (started first) stops last
-  for ((i=${#pids[@]}-1; i>=0; i--)); do stop_pid "${pids[$i]}" "${names[$i]}"; done
-  for pid in "${pids[@]}"; do wait "$pid" 2>/dev/null || true; done
-}
-interrupted=0
-status=0
-trap 'interrupted=1' INT TERM  # leave the wait loop, then stop, report and say where it went
-trap 'stop_all' EXIT
-
 recording=0
 audit_line=""
 if [ "$record" = 1 ] && have_exe mcap_recorder; then

@@ -360,7 +360,12 @@ class MpcPlanner(Node):
             if res is not None:
                 if res.deadline_hit:
                     self.deadline_misses += 1
-                self._publish(job.req, res, job.req.stamp, job.t_wall, job.req.state.delta)
+                try:
+                    self._publish(job.req, res, job.req.stamp, job.t_wall, job.req.state.delta)
+                except Exception:  # noqa: BLE001 - Ctrl-C mid-solve: the context is gone
+                    if self.context.ok():
+                        raise
+                    return
 
     # --- output ----------------------------------------------------------------------------
     def _publish_bounds(self, req: PlanRequest) -> None:
