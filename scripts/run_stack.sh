@@ -66,7 +66,7 @@ rtf_f=$(awk "BEGIN{printf \"%.6f\", $rtf}")
 # Ctrl-C / SIGTERM at any moment, set-up included: the traps come before the first step
 pids=()
 names=()
-alive() { kill -0 "$1" 2>/dev/null; }
+alive() { kill -0 -- "$1" 2>/dev/null; }  # a pid, or -pgid: any of the group
 stop_pid() {  # SIGINT, then SIGTERM after 5 s, then SIGKILL after 3 s more
   # each child leads its own process group (setsid): signal the group, so that with
   # `ros2 run` both the launcher and the node it runs get the signal
@@ -103,7 +103,8 @@ setup_step() {  # setup_step KILL_SIGNAL CMD...: a set-up command, its own proce
   local sig=$1 n=0 rc=0; shift
   setsid "$@" &
   setup_child=$!
-  while alive "$setup_child"; do
+  # (the whole group: colcon under setup.sh may outlive its parent for a moment)
+  while alive "$setup_child" || { [ "$interrupted" = 1 ] && alive "-$setup_child"; }; do
     if [ "$interrupted" = 1 ]; then
       [ "$n" = 0 ] && kill "-$sig" -- "-$setup_child" 2>/dev/null
       [ "$n" = 30 ] && kill -KILL -- "-$setup_child" 2>/dev/null
