@@ -15,7 +15,10 @@ writers its subscription has matched - and asks :meth:`TrustedSource.accept` for
   ``mu_timeout``, zero thrust after ``cmd_timeout``), which is safe, instead of taking commands
   that may be the foreign node's.
 
-A writer the subscription has matched but the graph cannot name yet counts as foreign. Node
+A writer the subscription has matched but the graph cannot name yet (not in the graph, or named
+``_NODE_NAME_UNKNOWN_`` until its node's discovery information arrives) counts as foreign for
+the messages - they are not used - but is reported only once it has stayed unnamed for
+:data:`UNNAMED_GRACE_S`: a trusted node that has just started is not an error. Node
 names are not authenticated: a malicious process can take the trusted name. Only SROS2 (README,
 "Security") authenticates publishers.
 """
@@ -26,8 +29,12 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import Iterable
 
-#: the name of a writer matched by the subscription but not (yet) in the graph
+#: the name of a writer matched by the subscription but not (yet) named in the graph
 UNNAMED = '<unnamed publisher>'
+#: the node name the ROS graph gives an endpoint before its node's discovery info arrived
+GRAPH_UNKNOWN = '_NODE_NAME_UNKNOWN_'
+#: s an unnamed writer may stay unnamed before it is reported
+UNNAMED_GRACE_S = 3.0
 
 
 @dataclass
@@ -46,23 +53,40 @@ class TrustedSource:
     dropped_by: Counter[str] = field(default_factory=Counter)
     #: foreign publishers already reported (the node logs each once)
     reported: set[str] = field(default_factory=set)
+    #: since when (caller's clock, s) a writer has been unnamed, None while all are named
+    unnamed_since: float | None = None
 
-    def update(self, endpoints: Iterable[tuple[str, bytes]], matched: int | None = None) -> list[str]:
-        """New graph information; returns the foreign publishers not reported before."""
-        self.publishers = {bytes(gid): name for name, gid in endpoints}
+    def update(self, endpoints: Iterable[tuple[str, bytes]], matched: int | None = None,
+               now: float = 0.0) -> list[str]:
+        """New graph information (at ``now``, a steady clock in s); returns the foreign
+        publishers to report that were not reported before."""
+        self.publishers = {bytes(gid): (UNNAMED if name == GRAPH_UNKNOWN else name)
+                           for name, gid in endpoints}
         if matched is not None:
             self.matched = matched
-        new = [n for n in self.foreign() if n not in self.reported]
+        if UNNAMED in self.foreign():
+            if self.unnamed_since is None:
+                self.unnamed_since = now
+        else:
+            self.unnamed_since = None
+            self.reported.discard(UNNAMED)
+        new = [n for n in self.reportable(now) if n not in self.reported]
         self.reported.update(new)
         return new
+
+    def reportable(self, now: float) -> list[str]:
+        """:meth:`foreign`, without an unnamed writer within its grace period."""
+        grace = self.unnamed_since is None or now - self.unnamed_since < UNNAMED_GRACE_S
+        return [n for n in self.foreign() if not (n == UNNAMED and grace)]
 
     def foreign(self) -> list[str]:
         """The publishers that may not command here (sorted; :data:`UNNAMED` for writers matched
         but not in the graph)."""
         if not self.trusted:
             return []
-        out = sorted({n for n in self.publishers.values() if n != self.trusted})
-        if self.matched > len(self.publishers):
+        out = sorted({n for n in self.publishers.values()
+                      if n != self.trusted and n != UNNAMED})
+        if self.matched > len(self.publishers) or UNNAMED in self.publishers.values():
             out.append(UNNAMED)
         return out
 

@@ -299,10 +299,16 @@ class Trust:
         if isinstance(gid, dict):
             gid = gid.get('data')
         gid = bytes(gid) if gid is not None else None
-        if sub.get_publisher_count() != src.matched or (gid is not None and not src.knows(gid)):
+        if (sub.get_publisher_count() != src.matched or src.unnamed_since is not None
+                or (gid is not None and not src.knows(gid))):
             self._refresh(src, sub)
         if src.accept(gid):
             return True
+        if not src.reportable(time.monotonic()):  # a writer the graph has not named yet
+            self._node.get_logger().info(
+                f'dropped a message on {src.topic}: a publisher is not named in the graph yet '
+                f'({src.foreign_dropped} dropped)', throttle_duration_sec=2.0)
+            return False
         self._node.get_logger().error(
             f'dropped a message on {src.topic}: published by {", ".join(src.foreign())}, not '
             f'only by the trusted {src.trusted} ({src.foreign_dropped} dropped)',
@@ -318,7 +324,7 @@ class Trust:
             return
         endpoints = [(i.node_name, bytes(i.endpoint_gid)) for i in infos
                      if (i.node_name, i.node_namespace) != me]
-        for name in src.update(endpoints, matched):
+        for name in src.update(endpoints, matched, time.monotonic()):
             self._node.get_logger().error(
                 f'foreign publisher {name} on {src.topic}: only {src.trusted} may publish there'
                 + (': its messages are not used' if sub is not None else
@@ -336,8 +342,9 @@ class Trust:
     def problems(self) -> list[str]:
         """One line per topic with a foreign publisher."""
         out = []
+        now = time.monotonic()
         for src, sub in self._entries:
-            foreign = src.foreign()
+            foreign = src.reportable(now)
             if foreign:
                 out.append(f'foreign publisher {", ".join(foreign)} on {src.topic} (trusted: '
                            f'{src.trusted})' + (': not used' if sub is not None else ''))
@@ -347,7 +354,8 @@ class Trust:
         by: list[str] = []
         for src, _ in self._entries:
             by += [f'{n}@{src.topic}:{k}' for n, k in sorted(src.dropped_by.items())]
-        foreign = [f'{n}@{src.topic}' for src, _ in self._entries for n in src.foreign()]
+        now = time.monotonic()
+        foreign = [f'{n}@{src.topic}' for src, _ in self._entries for n in src.reportable(now)]
         return [('foreign_dropped', self.foreign_dropped),
                 ('foreign_publishers', ' '.join(foreign) or '-'),
                 ('foreign_dropped_by', ' '.join(by) or '-')]

@@ -40,7 +40,8 @@ def test_with_a_gid_the_trusted_writer_is_used_and_the_foreign_one_dropped() -> 
 
 def test_a_matched_writer_the_graph_cannot_name_is_foreign() -> None:
     src = TrustedSource('/odom', 'vessel_plant')
-    assert src.update([('vessel_plant', A)], 2) == [UNNAMED]
+    assert src.update([('vessel_plant', A)], 2, now=0.0) == []  # within the grace
+    assert src.update([('vessel_plant', A)], 2, now=5.0) == [UNNAMED]
     assert not src.accept(None)
     src.update([('vessel_plant', A)], 1)  # it left
     assert src.foreign() == [] and src.accept(None)
@@ -50,3 +51,16 @@ def test_the_trusted_name_alone_is_not_foreign() -> None:
     src = TrustedSource('/odom', 'vessel_plant')
     src.update([], 0)
     assert src.foreign() == [] and src.accept(None)
+
+
+def test_an_endpoint_the_graph_names_later_is_dropped_but_reported_only_after_a_grace() -> None:
+    from los_mpc_guidance.trust import GRAPH_UNKNOWN, UNNAMED_GRACE_S
+    src = TrustedSource('/cmd/surge', 'autopilot')
+    assert src.update([(GRAPH_UNKNOWN, A)], 1, now=10.0) == []  # just started: not an error
+    assert not src.accept(None)  # but not used either
+    assert src.reportable(10.0 + UNNAMED_GRACE_S / 2) == []
+    assert src.update([('autopilot', A)], 1, now=11.0) == []  # named: the trusted node
+    assert src.accept(None) and src.unnamed_since is None
+    assert src.update([(GRAPH_UNKNOWN, B), ('autopilot', A)], 2, now=20.0) == []
+    assert src.update([(GRAPH_UNKNOWN, B), ('autopilot', A)], 2,
+                      now=20.0 + UNNAMED_GRACE_S + 0.1) == [UNNAMED]
