@@ -35,6 +35,7 @@ setup(
             'los_mpc_bag = los_mpc_guidance.tools.bag_cli:main',
             'los_mpc_stack_bench = los_mpc_guidance.tools.stack_bench:main',
             'los_mpc_recorder_bench = los_mpc_guidance.tools.recorder_bench:main',
+            'los_mpc_fuzz = los_mpc_guidance.tools.fuzz:main',
         ],
         # the pytest plugin of the public testing API (los_mpc_guidance.testing)
         'pytest11': ['los_mpc_guidance = los_mpc_guidance.testing.plugin'],

@@ -1,0 +1,342 @@
+"""``los_mpc_fuzz``: malformed and wild messages into every input of a running stack.
+
+Starts ``vessel_plant``, ``autopilot`` and ``mpc_planner`` free-running on a leased private
+ROS domain (the plant the ``/clock`` source at ``--rtf``), and from this foreign process sends
+``--messages`` (default 10,000) messages on each input topic, one group of topics after the
+other, after ``--quiet`` simulated seconds of a normal run:
+
+==========  =========================================================  =========================
+phase       topics                                                      inputs of
+==========  =========================================================  =========================
+odom        ``odom``                                                    autopilot, planner
+mu          ``guidance/mu``, ``guidance/mu_stamped``                    autopilot (plant: lockstep)
+cmd         ``cmd/surge``, ``cmd/rudder``, ``cmd/stamped``              plant
+state       ``guidance/state``                                          planner
+==========  =========================================================  =========================
+
+The values: NaN, +/-inf, +/-1e308, subnormals, -0.0, 1e155, random; odometry also with 1 km
+jumps, wrong ``frame_id`` / ``child_frame_id``, stamps 100 s in the past and the future, at 0 and
+at the largest second, zero and non-unit quaternions; the ``Float64MultiArray`` records also
+empty, one element, oversized (10,000 elements) and of the right length stamped at the current
+simulated time with wild values.
+
+Every output is checked all the time (the fuzzer's writers are best effort, its checking
+readers reliable, so they never match; only ``guidance/mu`` is fuzzed reliably, to reach the
+autopilot's reliable subscription, and is not checked during its phase): commands finite and within the
+vessel's actuator limits, Delta in [Delta1, Delta2], abs(mu) <= Delta_bar, odometry finite.
+At the end it prints crashes (a node that exited early, exit code != 0, or a ``Traceback``),
+the bad outputs, the drops each node counted (its last ``/diagnostics``) and whether the vessel
+still settled (abs(y) over the last 10 simulated seconds below ``--settle-m``). Exit code 0 if
+all holds, 1 otherwise. ``--trusted`` runs the stack with ``trusted.*`` set (then every
+fuzzed topic is refused while the fuzzer publishes on it: README, "Who may command").
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import random
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from .. import contract as c
+
+WILD = (math.nan, math.inf, -math.inf, 1e308, -1e308, 5e-324, -5e-324, 2.2250738585072014e-308,
+        -0.0, 0.0, 1e155, -1e155)
+
+PHASES: dict[str, tuple[str, ...]] = {
+    'odom': (c.ODOM,),
+    'mu': (c.MU, c.MU_STAMPED),
+    'cmd': (c.CMD_SURGE, c.CMD_RUDDER, c.CMD_STAMPED),
+    'state': (c.GUIDANCE_STATE,),
+}
+
+
+def wild(rng: random.Random) -> float:
+    if rng.random() < 0.7:
+        return rng.choice(WILD)
+    return rng.uniform(-1e3, 1e3) * 10.0 ** rng.randint(-3, 5)
+
+
+@dataclass
+class Report:
+    sent: dict[str, int] = field(default_factory=dict)
+    checked: dict[str, int] = field(default_factory=dict)
+    bad: list[str] = field(default_factory=list)
+    delta_range: list[float] = field(default_factory=lambda: [math.inf, -math.inf])
+    diag: dict[str, dict[str, str]] = field(default_factory=dict)
+    y_tail: list[tuple[float, float]] = field(default_factory=list)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog='los_mpc_fuzz', description=__doc__.split('\n\n')[0])
+    ap.add_argument('--messages', type=int, default=10000, help='per input topic')
+    ap.add_argument('--duration', type=float, default=150.0, help='simulated s of the run')
+    ap.add_argument('--quiet', type=float, default=10.0, help='simulated s before the fuzzing')
+    ap.add_argument('--rtf', type=float, default=2.0, help='real-time factor of the run')
+    ap.add_argument('--settle-m', type=float, default=0.2, help='abs(y) bound of "settled", m')
+    ap.add_argument('--seed', type=int, default=1)
+    ap.add_argument('--trusted', action='store_true', help='run the stack with trusted.* set')
+    ap.add_argument('--workdir', type=Path, default=None, help='logs (default: a temp folder)')
+    args = ap.parse_args(argv)
+    if args.workdir is None:
+        args.workdir = Path(tempfile.mkdtemp(prefix='lmg-fuzz-'))
+    from ..testing.stack import private_domain
+    with private_domain() as dom:
+        return _run(args, dom)
+
+
+def _run(args: argparse.Namespace, dom: Any) -> int:
+    import rclpy
+    import yaml
+    from diagnostic_msgs.msg import DiagnosticArray
+    from nav_msgs.msg import Odometry
+    from rclpy.context import Context
+    from rclpy.duration import Duration
+    from rclpy.event_handler import PublisherEventCallbacks
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.qos import qos_profile_sensor_data
+    from rosgraph_msgs.msg import Clock as ClockMsg
+    from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
+
+    from ..core import frames
+    from .stack_bench import Stack, default_config
+
+    config = default_config()
+    shared = yaml.safe_load(config.read_text())['/**']['ros__parameters']
+    st, vs = shared['stability'], shared['vessel']
+    d1, d2, dbar = float(st['delta1']), float(st['delta2']), float(st['delta_bar'])
+    tu, tr = float(vs['max_thrust_u']), float(vs['max_thrust_r'])
+    path = frames.EnuPath(**{k: float(v) for k, v in shared['path'].items()}).to_ned()
+    params: dict[str, dict[str, Any]] = {
+        '/**': {'use_sim_time': True},
+        'vessel_plant': {'use_sim_time': False, 'publish_clock': True,
+                         'real_time_factor': float(args.rtf), 'duration': float(args.duration),
+                         'wait_for_nodes': 'autopilot,mpc_planner', 'wait_timeout': 60.0}}
+    if args.trusted:
+        params['/**'].update({'trusted.planner': 'mpc_planner', 'trusted.autopilot': 'autopilot',
+                              'trusted.plant': 'vessel_plant'})
+    args.workdir.mkdir(parents=True, exist_ok=True)
+    stack = Stack(dom.domain_id, args.workdir, config, env=dom.env, params=params)
+    rng = random.Random(args.seed)
+    rep = Report()
+    state = {'t': 0.0, 'phase': '', 'done': False}
+    lock = threading.Lock()
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=dom.domain_id)
+    node = Node('los_mpc_fuzz', context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+
+    def fuzzed(topic: str) -> bool:  # only guidance/mu's fuzz reaches the checks
+        return topic == c.MU and state['phase'] == 'mu'
+
+    def check(topic: str, ok: bool, what: Callable[[], str]) -> None:
+        if fuzzed(topic):
+            return
+        with lock:
+            rep.checked[topic] = rep.checked.get(topic, 0) + 1
+            if not ok and len(rep.bad) < 1000:
+                rep.bad.append(f't = {state["t"]:.2f} s, phase {state["phase"] or "-"}: '
+                               f'{topic}: {what()}')
+
+    def on_cmd(topic: str, limit: float) -> Callable[[Float64], None]:
+        return lambda m: check(topic, math.isfinite(m.data) and abs(m.data) <= limit + 1e-9,
+                               lambda: f'{m.data!r} (limit {limit})')
+
+    def on_delta(m: Float64) -> None:
+        if not fuzzed(c.DELTA):
+            rep.delta_range[0] = min(rep.delta_range[0], m.data)
+            rep.delta_range[1] = max(rep.delta_range[1], m.data)
+        check(c.DELTA, math.isfinite(m.data) and d1 - 1e-9 <= m.data <= d2 + 1e-9,
+              lambda: f'Delta = {m.data!r} outside [{d1}, {d2}]')
+
+    def on_mu(m: Float64) -> None:
+        check(c.MU, math.isfinite(m.data) and abs(m.data) <= dbar + 1e-9, lambda: f'mu = {m.data!r}')
+
+    def on_array(topic: str) -> Callable[[Float64MultiArray], None]:
+        return lambda m: check(topic, all(math.isfinite(v) for v in m.data),
+                               lambda: f'non-finite {list(m.data)[:6]}')
+
+    def on_odom(m: Odometry) -> None:
+        p, q, tw = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
+        vals = (p.x, p.y, q.x, q.y, q.z, q.w, tw.linear.x, tw.linear.y, tw.angular.z)
+        check(c.ODOM, all(math.isfinite(v) for v in vals), lambda: f'non-finite odometry {vals}')
+        if not fuzzed(c.ODOM) and all(math.isfinite(v) for v in vals):
+            s = frames.enu_odometry_to_ned(*vals)
+            t = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+            with lock:
+                rep.y_tail.append((t, path.errors(s.x, s.y)[1]))
+                if len(rep.y_tail) > 5000:
+                    del rep.y_tail[:1000]
+
+    def on_diag(m: DiagnosticArray) -> None:
+        for s in m.status:
+            rep.diag[s.name] = {kv.key: kv.value for kv in s.values}
+
+    def on_clock(m: ClockMsg) -> None:
+        state['t'] = m.clock.sec + 1e-9 * m.clock.nanosec
+
+    q = 1000
+    node.create_subscription(Float64, c.CMD_SURGE, on_cmd(c.CMD_SURGE, tu), q)
+    node.create_subscription(Float64, c.CMD_RUDDER, on_cmd(c.CMD_RUDDER, tr), q)
+    node.create_subscription(Float64, c.DELTA, on_delta, q)
+    node.create_subscription(Float64, c.MU, on_mu, q)
+    for t in (c.CMD_STAMPED, c.GUIDANCE_STATE, c.MU_STAMPED):
+        node.create_subscription(Float64MultiArray, t, on_array(t), q)
+    node.create_subscription(Odometry, c.ODOM, on_odom, q)
+    node.create_subscription(DiagnosticArray, c.DIAGNOSTICS, on_diag, q)
+    node.create_subscription(ClockMsg, c.CLOCK, on_clock, q)
+    # best effort: reaches the nodes' best-effort input subscriptions but never this process's
+    # reliable checks (a reliable reader does not match a best-effort writer); guidance/mu must
+    # be reliable to reach the autopilot (reliable), so its check pauses during its phase
+    be = qos_profile_sensor_data
+    quiet = PublisherEventCallbacks(incompatible_qos=lambda _e: None)  # (expected, see above)
+    pubs = {c.ODOM: node.create_publisher(Odometry, c.ODOM, be, event_callbacks=quiet),
+            c.MU: node.create_publisher(Float64, c.MU, 10)}
+    for t in (c.CMD_SURGE, c.CMD_RUDDER):
+        pubs[t] = node.create_publisher(Float64, t, be, event_callbacks=quiet)
+    for t in (c.MU_STAMPED, c.CMD_STAMPED, c.GUIDANCE_STATE):
+        pubs[t] = node.create_publisher(Float64MultiArray, t, be, event_callbacks=quiet)
+
+    def odom_msg() -> Odometry:
+        m = Odometry()
+        now = state['t']
+        kind = rng.randrange(8)
+        stamp = {0: now - 100.0, 1: now + 100.0, 2: 0.0}.get(kind, now)
+        sec = 2**31 - 1 if kind == 3 else max(0, int(stamp))
+        m.header.stamp.sec, m.header.stamp.nanosec = sec, int((stamp % 1.0) * 1e9) % 10**9
+        m.header.frame_id = 'map' if kind == 4 else 'odom'
+        m.child_frame_id = 'imu' if kind == 5 else 'base_link'
+        p, o, tw = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
+        if kind == 6:  # a 1 km jump, otherwise plausible
+            p.x, p.y, o.w, tw.linear.x = 1000.0 + rng.uniform(-1, 1), rng.uniform(-5, 5), 1.0, 0.2
+        else:
+            p.x, p.y, p.z = wild(rng), wild(rng), wild(rng)
+            o.x, o.y, o.z, o.w = rng.choice([(0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 2.0),
+                                             (wild(rng), wild(rng), wild(rng), wild(rng)),
+                                             (0.0, 0.0, 0.0, 1.0)])
+            tw.linear.x, tw.linear.y, tw.angular.z = wild(rng), wild(rng), wild(rng)
+        return m
+
+    def array_msg(topic: str) -> Float64MultiArray:
+        m = Float64MultiArray()
+        n = len(c.LAYOUTS[topic])
+        kind = rng.randrange(5)
+        if kind == 0:
+            data: list[float] = []
+        elif kind == 1:
+            data = [wild(rng)]
+        elif kind == 2:
+            data = [wild(rng)] * 10000
+        elif kind == 3:  # stamped now: passes the stamp matching, wild values
+            data = [state['t']] + [wild(rng) for _ in range(n - 1)]
+        else:
+            data = [wild(rng) for _ in range(n)]
+        m.layout.dim = [MultiArrayDimension(label=rng.choice(['', 'x', c.layout_label(topic)]),
+                                            size=len(data), stride=len(data))]
+        m.data = data
+        return m
+
+    def message(topic: str) -> Any:
+        if topic == c.ODOM:
+            return odom_msg()
+        if topic in (c.MU_STAMPED, c.CMD_STAMPED, c.GUIDANCE_STATE):
+            return array_msg(topic)
+        return Float64(data=wild(rng))
+
+    spin = threading.Thread(target=lambda: _spin(ex, ctx, state), daemon=True)
+    spin.start()
+    code = 1
+    t_wall0 = time.monotonic()
+    try:
+        for n in ('vessel_plant', 'autopilot', 'mpc_planner'):
+            stack.start(n)
+        plant = stack['vessel_plant']
+        _wait(lambda: state['t'] >= args.quiet or not plant.alive(), 120.0)
+        for phase, topics in PHASES.items():
+            state['phase'] = phase
+            for i in range(args.messages):
+                for t in topics:
+                    pubs[t].publish(message(t))
+                    rep.sent[t] = rep.sent.get(t, 0) + 1
+                if i % 200 == 199:
+                    time.sleep(0.05)  # let the stack breathe: a flood, not a stall
+                if not plant.alive():
+                    break
+            if phase == 'mu':  # what is in flight arrives while guidance/mu is not checked
+                pubs[c.MU].wait_for_all_acked(Duration(seconds=5.0))
+                time.sleep(1.0)
+        state['phase'] = ''
+        _wait(lambda: not plant.alive(), 3.0 * args.duration / args.rtf + 120.0)
+        time.sleep(1.0)
+        crashes = [n for n in ('autopilot', 'mpc_planner') if not stack[n].alive()]
+        if plant.alive() or plant.returncode() != 0:
+            crashes.append(f'vessel_plant (exit {plant.returncode()})')
+        logs = stack.logs()
+        if 'Traceback' in logs:
+            crashes.append('a Traceback in the logs')
+        tail = [abs(y) for t, y in rep.y_tail if t >= args.duration - 10.0]
+        settled = bool(tail) and max(tail) < args.settle_m
+        code = _print(args, rep, crashes, settled, tail, (d1, d2), time.monotonic() - t_wall0)
+    finally:
+        stack.stop_all()
+        state['done'] = True
+        spin.join(5.0)
+        ex.shutdown(timeout_sec=2.0)
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    return code
+
+
+def _spin(ex: Any, ctx: Any, state: dict[str, Any]) -> None:
+    while not state['done'] and ctx.ok():
+        ex.spin_once(timeout_sec=0.05)
+
+
+def _wait(cond: Callable[[], bool], timeout: float) -> None:
+    end = time.monotonic() + timeout
+    while not cond() and time.monotonic() < end:
+        time.sleep(0.05)
+
+
+DROP_KEYS = ('odom_dropped', 'odom_implausible', 'mu_dropped', 'cmd_dropped', 'cmd_saturated',
+             'foreign_dropped', 'unusable_states', 'rejected_mu', 'fallbacks')
+
+
+def _print(args: argparse.Namespace, rep: Report, crashes: list[str], settled: bool,
+           tail: list[float], bounds: tuple[float, float], wall: float) -> int:
+    print(f'los_mpc_fuzz: {args.messages} messages per input topic, seed {args.seed}, '
+          f'x{args.rtf}, {args.duration} s simulated, {wall:.0f} s wall'
+          + (', trusted.* set' if args.trusted else ', trusted.* empty'))
+    print('sent: ' + ', '.join(f'{t} {n}' for t, n in rep.sent.items()))
+    print('outputs checked (outside their own fuzz phase): '
+          + ', '.join(f'{t} {n}' for t, n in sorted(rep.checked.items())))
+    print(f'crashes: {len(crashes)}' + (f' ({"; ".join(crashes)})' if crashes else ''))
+    print(f'non-finite or out-of-limit outputs: {len(rep.bad)}')
+    for line in rep.bad[:10]:
+        print(f'  {line}')
+    lo, hi = rep.delta_range
+    in_range = bounds[0] - 1e-9 <= lo and hi <= bounds[1] + 1e-9
+    print(f'Delta in [{lo:.4f}, {hi:.4f}] m: '
+          + ('always in' if in_range else 'OUTSIDE') + f' [Delta1, Delta2] = {list(bounds)}')
+    for name, values in sorted(rep.diag.items()):
+        drops = ', '.join(f'{k} {values[k]}' for k in DROP_KEYS if k in values)
+        print(f'drops {name}: {drops}')
+    ymax = max(tail) if tail else math.nan
+    print(f'settled: {"yes" if settled else "NO"} (max abs(y) over the last 10 s = {ymax:.4f} m, '
+          f'bound {args.settle_m} m)')
+    print(f'logs: {args.workdir}')
+    ok = not crashes and not rep.bad and in_range and settled
+    return 0 if ok else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
