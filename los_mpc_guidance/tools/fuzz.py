@@ -22,8 +22,9 @@ simulated time with wild values.
 
 Every output is checked all the time (the fuzzer's writers are best effort, its checking
 readers reliable, so they never match; only ``guidance/mu`` is fuzzed reliably, to reach the
-autopilot's reliable subscription, and is not checked during its phase): commands finite and within the
-vessel's actuator limits, Delta in [Delta1, Delta2], abs(mu) <= Delta_bar, odometry finite.
+autopilot's reliable subscription, and is not checked during its phase): commands finite and
+within the vessel's actuator limits, Delta in [Delta1, Delta2], abs(mu) <= Delta_bar, odometry
+finite.
 At the end it prints crashes (a node that exited early, exit code != 0, or a ``Traceback``),
 the bad outputs, the drops each node counted (its last ``/diagnostics``) and whether the vessel
 still settled (abs(y) over the last 10 simulated seconds below ``--settle-m``). Exit code 0 if
@@ -87,8 +88,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.workdir is None:
         args.workdir = Path(tempfile.mkdtemp(prefix='lmg-fuzz-'))
     from ..testing.stack import private_domain
-    with private_domain() as dom:
-        return _run(args, dom)
+    try:
+        with private_domain() as dom:
+            return _run(args, dom)
+    except KeyboardInterrupt:  # the stack is stopped in _run's finally
+        print('los_mpc_fuzz: interrupted', file=sys.stderr)
+        return 130
 
 
 def _run(args: argparse.Namespace, dom: Any) -> int:
@@ -98,7 +103,7 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
     from nav_msgs.msg import Odometry
     from rclpy.context import Context
     from rclpy.duration import Duration
-    from rclpy.event_handler import PublisherEventCallbacks
+    from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.qos import qos_profile_sensor_data
@@ -159,7 +164,8 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
               lambda: f'Delta = {m.data!r} outside [{d1}, {d2}]')
 
     def on_mu(m: Float64) -> None:
-        check(c.MU, math.isfinite(m.data) and abs(m.data) <= dbar + 1e-9, lambda: f'mu = {m.data!r}')
+        check(c.MU, math.isfinite(m.data) and abs(m.data) <= dbar + 1e-9,
+              lambda: f'mu = {m.data!r}')
 
     def on_array(topic: str) -> Callable[[Float64MultiArray], None]:
         return lambda m: check(topic, all(math.isfinite(v) for v in m.data),
@@ -185,26 +191,31 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
         state['t'] = m.clock.sec + 1e-9 * m.clock.nanosec
 
     q = 1000
-    node.create_subscription(Float64, c.CMD_SURGE, on_cmd(c.CMD_SURGE, tu), q)
-    node.create_subscription(Float64, c.CMD_RUDDER, on_cmd(c.CMD_RUDDER, tr), q)
-    node.create_subscription(Float64, c.DELTA, on_delta, q)
-    node.create_subscription(Float64, c.MU, on_mu, q)
+    sq = SubscriptionEventCallbacks(incompatible_qos=lambda _e: None)
+    for t, limit in ((c.CMD_SURGE, tu), (c.CMD_RUDDER, tr)):
+        node.create_subscription(Float64, t, on_cmd(t, limit), q, event_callbacks=sq)
+    node.create_subscription(Float64, c.DELTA, on_delta, q, event_callbacks=sq)
+    node.create_subscription(Float64, c.MU, on_mu, q, event_callbacks=sq)
     for t in (c.CMD_STAMPED, c.GUIDANCE_STATE, c.MU_STAMPED):
-        node.create_subscription(Float64MultiArray, t, on_array(t), q)
-    node.create_subscription(Odometry, c.ODOM, on_odom, q)
-    node.create_subscription(DiagnosticArray, c.DIAGNOSTICS, on_diag, q)
-    node.create_subscription(ClockMsg, c.CLOCK, on_clock, q)
+        node.create_subscription(Float64MultiArray, t, on_array(t), q, event_callbacks=sq)
+    node.create_subscription(Odometry, c.ODOM, on_odom, q, event_callbacks=sq)
+    node.create_subscription(DiagnosticArray, c.DIAGNOSTICS, on_diag, q, event_callbacks=sq)
+    node.create_subscription(ClockMsg, c.CLOCK, on_clock, q, event_callbacks=sq)
     # best effort: reaches the nodes' best-effort input subscriptions but never this process's
     # reliable checks (a reliable reader does not match a best-effort writer); guidance/mu must
     # be reliable to reach the autopilot (reliable), so its check pauses during its phase
+    # (created for their phase and destroyed after it: with trusted.* set, the stack takes its
+    # inputs again once the fuzzer has left the graph)
     be = qos_profile_sensor_data
     quiet = PublisherEventCallbacks(incompatible_qos=lambda _e: None)  # (expected, see above)
-    pubs = {c.ODOM: node.create_publisher(Odometry, c.ODOM, be, event_callbacks=quiet),
-            c.MU: node.create_publisher(Float64, c.MU, 10)}
-    for t in (c.CMD_SURGE, c.CMD_RUDDER):
-        pubs[t] = node.create_publisher(Float64, t, be, event_callbacks=quiet)
-    for t in (c.MU_STAMPED, c.CMD_STAMPED, c.GUIDANCE_STATE):
-        pubs[t] = node.create_publisher(Float64MultiArray, t, be, event_callbacks=quiet)
+    types = {c.ODOM: Odometry, c.MU: Float64, c.CMD_SURGE: Float64, c.CMD_RUDDER: Float64,
+             c.MU_STAMPED: Float64MultiArray, c.CMD_STAMPED: Float64MultiArray,
+             c.GUIDANCE_STATE: Float64MultiArray}
+
+    def publisher(topic: str) -> Any:
+        if topic == c.MU:
+            return node.create_publisher(Float64, c.MU, 10)
+        return node.create_publisher(types[topic], topic, be, event_callbacks=quiet)
 
     def odom_msg() -> Odometry:
         m = Odometry()
@@ -263,6 +274,9 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
         _wait(lambda: state['t'] >= args.quiet or not plant.alive(), 120.0)
         for phase, topics in PHASES.items():
             state['phase'] = phase
+            pubs = {t: publisher(t) for t in topics}
+            _wait(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 10.0)
+            time.sleep(1.0)  # (the other side of each match)
             for i in range(args.messages):
                 for t in topics:
                     pubs[t].publish(message(t))
@@ -274,6 +288,8 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
             if phase == 'mu':  # what is in flight arrives while guidance/mu is not checked
                 pubs[c.MU].wait_for_all_acked(Duration(seconds=5.0))
                 time.sleep(1.0)
+            for p in pubs.values():
+                node.destroy_publisher(p)
         state['phase'] = ''
         _wait(lambda: not plant.alive(), 3.0 * args.duration / args.rtf + 120.0)
         time.sleep(1.0)
@@ -329,7 +345,8 @@ def _print(args: argparse.Namespace, rep: Report, crashes: list[str], settled: b
           + ('always in' if in_range else 'OUTSIDE') + f' [Delta1, Delta2] = {list(bounds)}')
     for name, values in sorted(rep.diag.items()):
         drops = ', '.join(f'{k} {values[k]}' for k in DROP_KEYS if k in values)
-        print(f'drops {name}: {drops}')
+        by = values.get('foreign_dropped_by', '-')
+        print(f'drops {name}: {drops}' + (f' (by {by})' if by != '-' else ''))
     ymax = max(tail) if tail else math.nan
     print(f'settled: {"yes" if settled else "NO"} (max abs(y) over the last 10 s = {ymax:.4f} m, '
           f'bound {args.settle_m} m)')

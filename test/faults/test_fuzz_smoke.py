@@ -1,0 +1,37 @@
+"""``los_mpc_fuzz`` (a short run): no crash, no bad output, Delta in [Delta1, Delta2], drops
+counted; with ``--trusted`` the fuzzer is named as a foreign publisher over DDS and its
+messages dropped (``foreign_dropped``), from separate processes."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.dds
+
+
+@pytest.mark.parametrize('trusted', [False, True])
+def test_fuzz_short_run(tmp_path: Path, trusted: bool) -> None:
+    argv = [sys.executable, '-m', 'los_mpc_guidance.tools.fuzz', '--messages', '300',
+            '--duration', '30', '--quiet', '5', '--rtf', '2', '--workdir', str(tmp_path)]
+    p = subprocess.run(argv + (['--trusted'] if trusted else []), capture_output=True, text=True,
+                       timeout=300)
+    out = p.stdout
+    print(out)
+    assert 'crashes: 0' in out, out + p.stderr
+    assert 'non-finite or out-of-limit outputs: 0' in out, out
+    assert 'always in [Delta1, Delta2]' in out, out
+    drops = {m.group(1): m.group(2) for m in re.finditer(r'^drops (\S+): (.*)$', out, re.M)}
+    assert set(drops) == {'/autopilot', '/mpc_planner', '/vessel_plant'}, out
+    if trusted:
+        for node in drops:
+            n = int(re.search(r'foreign_dropped (\d+)', drops[node]).group(1))
+            assert n > 0, (node, out)
+            assert 'los_mpc_fuzz@' in drops[node], (node, out)
+    else:
+        assert int(re.search(r'odom_dropped (\d+)', drops['/autopilot']).group(1)) > 0, out
+        assert int(re.search(r'cmd_dropped (\d+)', drops['/vessel_plant']).group(1)) > 0, out
