@@ -333,7 +333,7 @@ def _print(args: argparse.Namespace, rep: Report, crashes: list[str], settled: b
           f'x{args.rtf}, {args.duration} s simulated, {wall:.0f} s wall'
           + (', trusted.* set' if args.trusted else ', trusted.* empty'))
     print('sent: ' + ', '.join(f'{t} {n}' for t, n in rep.sent.items()))
-    print('outputs checked (outside their own fuzz phase): '
+    print('outputs checked: '
           + ', '.join(f'{t} {n}' for t, n in sorted(rep.checked.items())))
     print(f'crashes: {len(crashes)}' + (f' ({"; ".join(crashes)})' if crashes else ''))
     print(f'non-finite or out-of-limit outputs: {len(rep.bad)}')
