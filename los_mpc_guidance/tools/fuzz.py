@@ -299,6 +299,10 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
         logs = stack.logs()
         if 'Traceback' in logs:
             crashes.append('a Traceback in the logs')
+        short = [t for t, n in rep.sent.items() if n < args.messages]
+        if short:  # the plant ended the run (its duration) before the fuzz was through
+            crashes.append(f'incomplete fuzz: the run ended while sending {", ".join(short)} '
+                           '(a longer --duration)')
         tail = [abs(y) for t, y in rep.y_tail if t >= args.duration - 10.0]
         settled = bool(tail) and max(tail) < args.settle_m
         code = _print(args, rep, crashes, settled, tail, (d1, d2), time.monotonic() - t_wall0)

@@ -17,7 +17,7 @@ pytestmark = pytest.mark.dds
 @pytest.mark.parametrize('trusted', [False, True])
 def test_fuzz_short_run(tmp_path: Path, trusted: bool) -> None:
     argv = [sys.executable, '-m', 'los_mpc_guidance.tools.fuzz', '--messages', '300',
-            '--duration', '30', '--quiet', '5', '--rtf', '2', '--workdir', str(tmp_path)]
+            '--duration', '90', '--quiet', '5', '--rtf', '3', '--workdir', str(tmp_path)]
     p = subprocess.run(argv + (['--trusted'] if trusted else []), capture_output=True, text=True,
                        timeout=300)
     out = p.stdout

@@ -66,12 +66,10 @@ def test_autopilot_uses_mu_only_from_the_trusted_planner(spinner: Spinner) -> No
     wait_for(lambda: odom.get_subscription_count() > 0 and mu_pub.get_subscription_count() > 0,
              10.0, 'discovery')
     # the trusted planner alone: its mu is used
-    for _ in range(20):
+    end = time.monotonic() + 10.0
+    while time.monotonic() < end and ap._ctl.status.mu_commanded == 0.0:
         odom.publish(_odom(plant))
         mu_pub.publish(Float64(data=-0.01))
-        if ap._ctl.status.mu_commanded != 0.0:
-            break
-
         time.sleep(0.05)
     assert ap._ctl.status.mu_commanded == pytest.approx(-0.01)
     # a second publisher on guidance/mu: named, and no mu is used any more
