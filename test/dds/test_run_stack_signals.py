@@ -12,6 +12,7 @@ import subprocess
 import time
 import uuid
 from pathlib import Path
+from typing import Any
 
 import psutil
 import pytest
@@ -82,3 +83,22 @@ def test_sigint_at_any_moment_stops_run_stack(ros_env: dict[str, str], tmp_path:
     if when == 'running':
         bag = open_bag(out_dir / 'bag')  # readable: summary and metadata written
         assert '/odom' in bag.topics
+
+
+def test_planner_stops_cleanly_on_the_first_sigint_mid_solve(procs: Any, tmp_path: Path) -> None:
+    """A solve under way (2 wall s before every SQP iteration: every solve outlasts its tick):
+    one SIGINT stops the planner - the solve cut, the worker joined - exit 0, no Traceback."""
+    from dds_helpers import start_stack
+    start_stack(procs, tmp_path, rtf=1.0, duration=1000.0, wait_nodes=('autopilot', 'mpc_planner'),
+                extra={'mpc_planner': {'test.solve_delay_s': 2.0}})
+    log = lambda: procs.log('mpc_planner')  # noqa: E731
+    wait_for(lambda: 'is still running' in log(), 90.0, 'a tick while the solve runs')
+    planner = procs.procs['mpc_planner']
+    t0 = time.monotonic()
+    planner.send_signal(signal.SIGINT)
+    rc = planner.wait(timeout=30.0)
+    took = time.monotonic() - t0
+    print(f'planner: exit {rc} {took:.1f} s after SIGINT mid-solve')
+    assert rc == 0, log()
+    assert took < 2.0 + 2.0 * 2.0 + 5.0  # the bounded join (2 s + 2 solve delays) and margin
+    assert 'Traceback' not in log(), log()
