@@ -40,9 +40,9 @@ from ..core.model import VesselModel, VesselParams
 from ..core.plausibility import PlausibilityParams
 from ..core.stability import StabilityParams, StabilitySet
 from ..errors import InputError, ParameterError
-from .common import (ERROR, LATEST_QOS, LOCKSTEP_QOS, OK, RELIABLE_QOS, WARN, OdomCheck, Outputs,
-                     DiagnosticsWatch, Readiness, Trust, diagnostic_array, now_seconds, odometry_state, run_node,
-                     stamped_record)
+from .common import (ERROR, LATEST_QOS, LOCKSTEP_QOS, OK, RELIABLE_QOS, WARN, DiagnosticsWatch,
+                     OdomCheck, Outputs, Readiness, Trust, diagnostic_array, now_seconds,
+                     odometry_state, run_node, stamped_record)
 from .params import (GUIDANCE, LOCKSTEP, PATH, PLAUSIBILITY, STABILITY, TRUSTED, VESSEL, Group,
                      LockstepParams, Meta, NodeParameters, TrustedParams, check_plausibility,
                      check_theorem1, finite_positive)
@@ -178,10 +178,11 @@ class AutopilotNode(Node):
                                                        else []),
                                    [self.out.publisher(c.CMD_STAMPED)]
                                    + ([self.out.publisher(c.GUIDANCE_STATE)]
-                                      if cfg.lockstep.with_planner else []))
+                                      if cfg.lockstep.with_planner else []), self.trust)
         else:
             self.trust.subscribe(Float64, c.MU, self._on_mu, RELIABLE_QOS, tr.planner)
-            self.ready = Readiness(self, [odom_sub], [self.out.publisher(c.CMD_SURGE)])
+            self.ready = Readiness(self, [odom_sub], [self.out.publisher(c.CMD_SURGE)],
+                                   self.trust)
         self._period = 1.0 / cfg.settings.control_rate
         self._timer = self.create_timer(self._period, self._on_timer)
         #: a status also without steps (no odometry, a lockstep wait, the clock held at 0)

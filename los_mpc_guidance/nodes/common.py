@@ -231,11 +231,14 @@ class Readiness:
     """Announces on ``stack/ready`` whether the node's handshake inputs and outputs are matched:
     every listed subscription sees a publisher, every listed publisher a subscriber."""
 
-    def __init__(self, node: Node, subscriptions: Sequence[Any], publishers: Sequence[Any]
-                 ) -> None:
+    def __init__(self, node: Node, subscriptions: Sequence[Any], publishers: Sequence[Any],
+                 trust: 'Trust | None' = None) -> None:
         self._node = node
         self._subs = list(subscriptions)
         self._pubs = list(publishers)
+        #: with trusted publishers: not ready while a matched writer is not named in the graph
+        #: yet (its messages would be dropped: a lockstep step would wait for nothing)
+        self._trust = trust
         self._pub = node.create_publisher(String, contract.READY, READY_QOS)
         self.ready: bool | None = None
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -243,7 +246,8 @@ class Readiness:
 
     def check(self) -> bool:
         ready = (all(s.get_publisher_count() > 0 for s in self._subs)
-                 and all(p.get_subscription_count() > 0 for p in self._pubs))
+                 and all(p.get_subscription_count() > 0 for p in self._pubs)
+                 and (self._trust is None or not self._trust.unnamed_topics()))
         if ready != self.ready:
             self.ready = ready
             self._pub.publish(String(data=contract.format_ready(self._node.get_name(), ready)))
@@ -334,6 +338,18 @@ class Trust:
         for src, sub in self._entries:
             if src.trusted:
                 self._refresh(src, sub)
+
+    def unnamed_topics(self) -> list[str]:
+        """Topics with a trusted publisher whose matched writers the graph has not all named
+        yet (refreshed here while there are any)."""
+        out = []
+        for src, sub in self._entries:
+            if src.trusted and sub is not None and (src.unnamed_since is not None
+                                                    or sub.get_publisher_count() != src.matched):
+                self._refresh(src, sub)
+                if src.unnamed_since is not None:
+                    out.append(src.topic)
+        return out
 
     @property
     def foreign_dropped(self) -> int:

@@ -197,7 +197,8 @@ class MpcPlanner(Node):
                                          qos, cfg.trusted.autopilot)
         self.trust.watch(c.CLOCK, cfg.trusted.plant)
         self.ready = Readiness(self, [odom_sub, state_sub],
-                               [self.out.publisher(c.MU_STAMPED if self._lockstep else c.MU)])
+                               [self.out.publisher(c.MU_STAMPED if self._lockstep else c.MU)],
+                               self.trust)
         self._solver = threading.Thread(target=self._solver_loop, name='mpc_solver', daemon=True)
         self._solver.start()
         self._timer = None if self._lockstep else self.create_timer(cfg.mpc.sample_time,

@@ -49,8 +49,9 @@ from ..core.lockstep import StepGate, barrier_missing
 from ..core.model import VesselModel, VesselParams
 from ..core.plant import CommandHold, Plant
 from ..errors import InputError, ParameterError
-from .common import (ERROR, LATEST_QOS, LOCKSTEP_QOS, OK, READY_QOS, WARN, NodeFinished, Outputs,
-                     RunFailed, DiagnosticsWatch, Trust, diagnostic_array, now_seconds, run_node, time_msg)
+from .common import (ERROR, LATEST_QOS, LOCKSTEP_QOS, OK, READY_QOS, WARN, DiagnosticsWatch,
+                     NodeFinished, Outputs, RunFailed, Trust, diagnostic_array, now_seconds,
+                     run_node, time_msg)
 from .params import (LOCKSTEP, TRUSTED, VESSEL, Group, LockstepParams, Meta, NodeParameters,
                      TrustedParams, finite_nonneg, finite_positive)
 
@@ -326,6 +327,8 @@ class VesselPlant(Node):
                 out.append('cmd/stamped publisher')
             if self._ls.with_planner and self._mu_sub.get_publisher_count() == 0:
                 out.append('guidance/mu_stamped publisher')
+            # trusted.*: a writer the graph has not named yet would have its answers dropped
+            out += [f'the name of a publisher of {t}' for t in self.trust.unnamed_topics()]
         return out
 
     def _tick_clock(self) -> None:
