@@ -421,7 +421,9 @@ class MpcPlanner(Node):
             self.diag_watch.sent()
 
     def _idle_diagnostics(self) -> None:
-        """The steady fallback: no tick for 1.5 periods of wall time - say what is missing."""
+        """The steady fallback: no tick for 1.25 periods of wall time - say what is missing.
+        Not a tick's status: no ``status``, ``tick_time`` or ``message`` keys (readers of the
+        planner's ticks go by them), ``idle`` says why instead."""
         missing = [n for n, v in (('odometry', self._odom), ('guidance/state', self._snap))
                    if v is None]
         text = ('no tick: waiting for ' + ', '.join(missing) if missing else
@@ -430,10 +432,9 @@ class MpcPlanner(Node):
         level = ERROR if foreign else WARN
         with self._lock:
             values: list[tuple[str, object]] = [
-                ('status', 'idle'), ('ticks', self.ticks), ('fallbacks', self.fallbacks),
+                ('idle', text), ('ticks', self.ticks), ('fallbacks', self.fallbacks),
                 ('deadline_misses', self.deadline_misses), ('odom_dropped', self.odom_dropped),
-                ('odom_implausible', self.gate.dropped), ('tick_time', now_seconds(self)),
-                ('message', text)]
+                ('odom_implausible', self.gate.dropped)]
             values += self.trust.values()
             values += self.out.counters()
             self.out.publish(c.DIAGNOSTICS, diagnostic_array(
