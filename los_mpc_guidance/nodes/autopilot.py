@@ -40,13 +40,12 @@ from ..core.model import VesselModel, VesselParams
 from ..core.plausibility import PlausibilityParams
 from ..core.stability import StabilityParams, StabilitySet
 from ..errors import InputError, ParameterError
-from .common import (LATEST_QOS, LOCKSTEP_QOS, OK, PUB_QOS, RELIABLE_QOS, WARN,
-                     OdomCheck, Outputs,
-                     Readiness, diagnostic_array, now_seconds, odometry_state, run_node,
-                     stamped_record)
-from .params import (GUIDANCE, LOCKSTEP, PATH, PLAUSIBILITY, STABILITY, VESSEL, Group,
-                     LockstepParams, Meta, NodeParameters, check_plausibility, check_theorem1,
-                     finite_positive)
+from .common import (ERROR, LATEST_QOS, LOCKSTEP_QOS, OK, PUB_QOS, RELIABLE_QOS, WARN, DiagnosticsWatch,
+                     OdomCheck, Outputs, Readiness, Trust, diagnostic_array, now_seconds,
+                     odometry_state, run_node, stamped_record)
+from .params import (GUIDANCE, LOCKSTEP, PATH, PLAUSIBILITY, STABILITY, TRUSTED, VESSEL, Group,
+                     LockstepParams, Meta, NodeParameters, TrustedParams, check_plausibility,
+                     check_theorem1, finite_positive)
 
 NODE_NAME = 'autopilot'
 
@@ -112,6 +111,7 @@ class AutopilotConfig:
     lockstep: LockstepParams
     plausibility: PlausibilityParams
     stability_set: StabilitySet
+    trusted: TrustedParams = TrustedParams()
 
     @property
     def path_ned(self) -> StraightPath:
@@ -131,7 +131,7 @@ def _build(get: Any) -> AutopilotConfig:
     plausibility = get(PLAUSIBILITY)
     check_plausibility(vessel, plausibility)
     return AutopilotConfig(vessel, guidance, stability, get(PATH), settings, get(LOCKSTEP),
-                           plausibility, sset)
+                           plausibility, sset, get(TRUSTED))
 
 
 class AutopilotNode(Node):
@@ -140,7 +140,7 @@ class AutopilotNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._params = NodeParameters(self, [VESSEL, GUIDANCE, STABILITY, PATH, AUTOPILOT,
-                                             LOCKSTEP, PLAUSIBILITY], _build,
+                                             LOCKSTEP, PLAUSIBILITY, TRUSTED], _build,
                                       live_check=self._live_check)
         cfg = self._cfg = self._params.config
         st = cfg.stability
@@ -166,21 +166,28 @@ class AutopilotNode(Node):
                            (c.CROSS_TRACK, Float64), (c.GUIDANCE_STATE, Float64MultiArray),
                            (c.DIAGNOSTICS, DiagnosticArray)):
             self.out.add(topic, typ)
-        odom_sub = self.create_subscription(Odometry, c.ODOM, self._on_odom,
-                                            LOCKSTEP_QOS if self._lockstep else LATEST_QOS)
+        tr = cfg.trusted
+        self.trust = Trust(self)
+        odom_sub = self.trust.subscribe(Odometry, c.ODOM, self._on_odom,
+                                        LOCKSTEP_QOS if self._lockstep else LATEST_QOS, tr.plant)
+        self.trust.watch(c.CLOCK, tr.plant)
         if self._lockstep:
-            mu_sub = self.create_subscription(Float64MultiArray, c.MU_STAMPED,
-                                              self._on_mu_stamped, LOCKSTEP_QOS)
+            mu_sub = self.trust.subscribe(Float64MultiArray, c.MU_STAMPED,
+                                          self._on_mu_stamped, LOCKSTEP_QOS, tr.planner)
             self.ready = Readiness(self, [odom_sub] + ([mu_sub] if cfg.lockstep.with_planner
                                                        else []),
                                    [self.out.publisher(c.CMD_STAMPED)]
                                    + ([self.out.publisher(c.GUIDANCE_STATE)]
-                                      if cfg.lockstep.with_planner else []))
+                                      if cfg.lockstep.with_planner else []), self.trust)
         else:
-            self.create_subscription(Float64, c.MU, self._on_mu, RELIABLE_QOS)
-            self.ready = Readiness(self, [odom_sub], [self.out.publisher(c.CMD_SURGE)])
+            self.trust.subscribe(Float64, c.MU, self._on_mu, RELIABLE_QOS, tr.planner)
+            self.ready = Readiness(self, [odom_sub], [self.out.publisher(c.CMD_SURGE)],
+                                   self.trust)
         self._period = 1.0 / cfg.settings.control_rate
         self._timer = self.create_timer(self._period, self._on_timer)
+        #: a status also without steps (no odometry, a lockstep wait, the clock held at 0)
+        self.diag_watch = DiagnosticsWatch(self, cfg.settings.diagnostics_period,
+                                           lambda: self._diagnostics(now_seconds(self)))
 
     @staticmethod
     def _odom_check(cfg: AutopilotConfig) -> OdomCheck:
@@ -305,17 +312,22 @@ class AutopilotNode(Node):
                 log.warning(text, throttle_duration_sec=2.0)
 
     def _maybe_diagnostics(self, now: float) -> None:
-        if now - self._last_diag < self._cfg.settings.diagnostics_period:
-            return
+        if 0.0 <= now - self._last_diag < self._cfg.settings.diagnostics_period:
+            return  # (a clock jump back: a status at once)
+        self._diagnostics(now)
+
+    def _diagnostics(self, now: float) -> None:
         self._last_diag = now
+        self.diag_watch.sent()
         st = self._ctl.status
         problems = []
         if st.odom_stale:
             problems.append('no good odometry: zero commands')
         if st.mu_stale:
             problems.append('mu timed out: mu = 0')
-        level = WARN if problems else OK
-        message = '; '.join(problems) or 'running'
+        foreign = self.trust.problems()
+        level = ERROR if foreign else WARN if problems else OK
+        message = '; '.join(foreign + problems) or 'running'
         values: list[tuple[str, object]] = [
             ('delta', self._ctl.delta), ('mu_applied', st.mu_applied),
             ('mu_commanded', st.mu_commanded), ('clamped_steps', st.clamped_steps),
@@ -326,6 +338,7 @@ class AutopilotNode(Node):
             ('thrust_saturated', st.thrust_saturated),
             ('clock_jumps', st.clock_jumps), ('delta_clamped', st.delta_clamped),
             ('last_odom_drop', self._last_drop_reason or '-'), ('ticks', st.ticks)]
+        values += self.trust.values()
         values += self.out.counters()
         self.out.publish(c.DIAGNOSTICS, diagnostic_array(self, now, level, message, values))
 

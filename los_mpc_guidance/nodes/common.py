@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
@@ -33,6 +34,7 @@ from .. import contract
 from ..core.frames import NedState, enu_odometry_to_ned
 from ..core.plausibility import OdometryGate
 from ..errors import InputError, ParameterError
+from ..trust import TrustedSource
 
 #: every publisher: reliable; a deep history so that a reader that stalls for a while (the
 #: recorder writing a chunk on a loaded machine) is served from it instead of losing samples
@@ -230,11 +232,14 @@ class Readiness:
     """Announces on ``stack/ready`` whether the node's handshake inputs and outputs are matched:
     every listed subscription sees a publisher, every listed publisher a subscriber."""
 
-    def __init__(self, node: Node, subscriptions: Sequence[Any], publishers: Sequence[Any]
-                 ) -> None:
+    def __init__(self, node: Node, subscriptions: Sequence[Any], publishers: Sequence[Any],
+                 trust: 'Trust | None' = None) -> None:
         self._node = node
         self._subs = list(subscriptions)
         self._pubs = list(publishers)
+        #: with trusted publishers: not ready while a matched writer is not named in the graph
+        #: yet (its messages would be dropped: a lockstep step would wait for nothing)
+        self._trust = trust
         self._pub = node.create_publisher(String, contract.READY, READY_QOS)
         self.ready: bool | None = None
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -242,10 +247,160 @@ class Readiness:
 
     def check(self) -> bool:
         ready = (all(s.get_publisher_count() > 0 for s in self._subs)
-                 and all(p.get_subscription_count() > 0 for p in self._pubs))
+                 and all(p.get_subscription_count() > 0 for p in self._pubs)
+                 and (self._trust is None or not self._trust.unnamed_topics()))
         if ready != self.ready:
             self.ready = ready
             self._pub.publish(String(data=contract.format_ready(self._node.get_name(), ready)))
             if ready:
                 self._node.get_logger().info('ready: handshake inputs and outputs matched')
         return ready
+
+
+class Trust:
+    """Trusted publishers of a node's inputs (the rule: los_mpc_guidance/trust.py).
+
+    :meth:`subscribe` is ``create_subscription`` whose callback gets only the messages the rule
+    accepts; :meth:`watch` reports foreign publishers of a topic the node does not take itself
+    (``/clock``: rclpy's time source takes it, so its messages cannot be dropped here). The graph
+    is read again every second (steady clock), and at once when a subscription's count of matched
+    writers changes or a message comes from a writer it does not know. A foreign publisher is
+    logged once as an error naming its node; :meth:`problems` and :meth:`values` put it and the
+    drops (``foreign_dropped``) into the node's diagnostics.
+    """
+
+    def __init__(self, node: Node) -> None:
+        self._node = node
+        self._entries: list[tuple[TrustedSource, Any]] = []
+        self._timer = node.create_timer(1.0, self.refresh,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def subscribe(self, msg_type: type, topic: str, callback: Callable[[Any], None],
+                  qos: QoSProfile, trusted: str) -> Any:
+        if not trusted:
+            sub = self._node.create_subscription(msg_type, topic, callback, qos)
+            self._entries.append((TrustedSource(sub.topic_name, ''), sub))
+            return sub
+        src = TrustedSource(self._node.resolve_topic_name(topic), trusted)
+        holder: list[Any] = []
+
+        def guarded(msg: Any, info: Any) -> None:
+            if self._allowed(src, holder[0], info):
+                callback(msg)
+        sub = self._node.create_subscription(msg_type, topic, guarded, qos)
+        holder.append(sub)
+        self._entries.append((src, sub))
+        self._refresh(src, sub)
+        return sub
+
+    def watch(self, topic: str, trusted: str) -> None:
+        if trusted:
+            src = TrustedSource(self._node.resolve_topic_name(topic), trusted)
+            self._entries.append((src, None))
+            self._refresh(src, None)
+
+    def _allowed(self, src: TrustedSource, sub: Any, info: Any) -> bool:
+        gid = info.get('publisher_gid') if isinstance(info, dict) else None
+        if isinstance(gid, dict):
+            gid = gid.get('data')
+        gid = bytes(gid) if gid is not None else None
+        if (sub.get_publisher_count() != src.matched or src.unnamed_since is not None
+                or (gid is not None and not src.knows(gid))):
+            self._refresh(src, sub)
+        if src.accept(gid):
+            return True
+        if not src.reportable(time.monotonic()):  # a writer the graph has not named yet
+            self._node.get_logger().info(
+                f'dropped a message on {src.topic}: a publisher is not named in the graph yet '
+                f'({src.foreign_dropped} dropped)', throttle_duration_sec=2.0)
+            return False
+        self._node.get_logger().error(
+            f'dropped a message on {src.topic}: published by {", ".join(src.foreign())}, not '
+            f'only by the trusted {src.trusted} ({src.foreign_dropped} dropped)',
+            throttle_duration_sec=2.0)
+        return False
+
+    def _refresh(self, src: TrustedSource, sub: Any) -> None:
+        me = (self._node.get_name(), self._node.get_namespace())
+        try:
+            infos = self._node.get_publishers_info_by_topic(src.topic)
+            matched = sub.get_publisher_count() if sub is not None else None
+        except (RCLError, RuntimeError):  # shutting down
+            return
+        endpoints = [(i.node_name, bytes(i.endpoint_gid)) for i in infos
+                     if (i.node_name, i.node_namespace) != me]
+        for name in src.update(endpoints, matched, time.monotonic()):
+            self._node.get_logger().error(
+                f'foreign publisher {name} on {src.topic}: only {src.trusted} may publish there'
+                + (': its messages are not used' if sub is not None else
+                   ' (reported only: rclpy takes this topic itself)'))
+
+    def refresh(self) -> None:
+        for src, sub in self._entries:
+            if src.trusted:
+                self._refresh(src, sub)
+
+    def unnamed_topics(self) -> list[str]:
+        """Topics with a trusted publisher whose matched writers the graph has not all named
+        yet (refreshed here while there are any)."""
+        out = []
+        for src, sub in self._entries:
+            if src.trusted and sub is not None and (src.unnamed_since is not None
+                                                    or sub.get_publisher_count() != src.matched):
+                self._refresh(src, sub)
+                if src.unnamed_since is not None:
+                    out.append(src.topic)
+        return out
+
+    @property
+    def foreign_dropped(self) -> int:
+        return sum(src.foreign_dropped for src, _ in self._entries)
+
+    def problems(self) -> list[str]:
+        """One line per topic with a foreign publisher."""
+        out = []
+        now = time.monotonic()
+        for src, sub in self._entries:
+            foreign = src.reportable(now)
+            if foreign:
+                out.append(f'foreign publisher {", ".join(foreign)} on {src.topic} (trusted: '
+                           f'{src.trusted})' + (': not used' if sub is not None else ''))
+        return out
+
+    def values(self) -> list[tuple[str, object]]:
+        by: list[str] = []
+        for src, _ in self._entries:
+            by += [f'{n}@{src.topic}:{k}' for n, k in sorted(src.dropped_by.items())]
+        now = time.monotonic()
+        foreign = [f'{n}@{src.topic}' for src, _ in self._entries for n in src.reportable(now)]
+        return [('foreign_dropped', self.foreign_dropped),
+                ('foreign_publishers', ' '.join(foreign) or '-'),
+                ('foreign_dropped_by', ' '.join(by) or '-')]
+
+
+class DiagnosticsWatch:
+    """The steady-clock fallback of a node's ``/diagnostics``.
+
+    A node publishes its status every ``period`` of its node clock (from its own steps or
+    timer); this watch (a steady timer every quarter period) calls ``publish()`` once no status
+    has gone out for 1.25 ``period`` of wall time - the node clock held at 0 (no ``/clock``
+    yet, the plant's start barrier), paused, jumped back or stalled, a lockstep wait, no input to
+    step on - so statuses are at most 1.5 ``period`` s of wall time apart whatever the node clock
+    does. ``publish`` must call
+    :meth:`sent` (every status the node publishes should).
+    """
+
+    def __init__(self, node: Node, period: float, publish: Callable[[], None]) -> None:
+        self.period = period
+        self._publish = publish
+        self._last = time.monotonic()
+        self._timer = node.create_timer(period / 4.0, self._check,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def sent(self) -> None:
+        self._last = time.monotonic()
+
+    def _check(self) -> None:
+        if time.monotonic() - self._last >= 1.25 * self.period:
+            self._publish()
+            self._last = time.monotonic()

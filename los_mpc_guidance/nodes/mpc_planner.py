@@ -46,12 +46,12 @@ from ..core.plausibility import OdometryGate, PlausibilityParams
 from ..core.planner import AnytimeMpc, Planner, PlannerTimeouts, PlanRequest, zero_result
 from ..core.stability import StabilityParams, StabilitySet
 from ..errors import InputError, ParameterError, SolverError
-from .common import (ERROR, LATEST_QOS, LOCKSTEP_QOS, OK, PUB_QOS, WARN, OdomCheck,
-                     Outputs, Readiness,
+from .common import (ERROR, LATEST_QOS, LOCKSTEP_QOS, OK, PUB_QOS, WARN, OdomCheck, Outputs, Readiness,
+                     DiagnosticsWatch, Trust,
                      diagnostic_array, now_seconds, odometry_state, run_node, stamped_record)
-from .params import (GUIDANCE, LOCKSTEP, MPC, PATH, PLAUSIBILITY, STABILITY, VESSEL, Group,
-                     LockstepParams, Meta, NodeParameters, check_plausibility, check_theorem1,
-                     finite_nonneg, finite_positive)
+from .params import (GUIDANCE, LOCKSTEP, MPC, PATH, PLAUSIBILITY, STABILITY, TRUSTED, VESSEL,
+                     Group, LockstepParams, Meta, NodeParameters, TrustedParams,
+                     check_plausibility, check_theorem1, finite_nonneg, finite_positive)
 
 NODE_NAME = 'mpc_planner'
 
@@ -121,6 +121,7 @@ class PlannerConfig:
     lockstep: LockstepParams
     plausibility: PlausibilityParams
     stability_set: StabilitySet
+    trusted: TrustedParams = TrustedParams()
 
     @property
     def path_ned(self) -> StraightPath:
@@ -142,7 +143,8 @@ def _build(get: Any) -> PlannerConfig:
     plausibility = get(PLAUSIBILITY)
     check_plausibility(vessel, plausibility)
     return PlannerConfig(vessel, guidance, stability, mpc, get(PATH), settings, get(TEST),
-                         lockstep, plausibility, check_theorem1(vessel, guidance, stability))
+                         lockstep, plausibility, check_theorem1(vessel, guidance, stability),
+                         get(TRUSTED))
 
 
 @dataclass
@@ -162,7 +164,7 @@ class MpcPlanner(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._params = NodeParameters(self, [VESSEL, GUIDANCE, STABILITY, MPC, PATH, PLANNER,
-                                             TEST, LOCKSTEP, PLAUSIBILITY], _build)
+                                             TEST, LOCKSTEP, PLAUSIBILITY, TRUSTED], _build)
         cfg = self._cfg = self._params.config
         self._generation = 0
         self._anytime = self._build_mpc(cfg)
@@ -189,16 +191,21 @@ class MpcPlanner(Node):
                            (c.MU_BOUNDS, Float64MultiArray), (c.DIAGNOSTICS, DiagnosticArray)):
             self.out.add(topic, typ)
         qos = LOCKSTEP_QOS if self._lockstep else LATEST_QOS
-        odom_sub = self.create_subscription(Odometry, c.ODOM, self._on_odom, qos)
-        state_sub = self.create_subscription(Float64MultiArray, c.GUIDANCE_STATE, self._on_state,
-                                             qos)
+        self.trust = Trust(self)
+        odom_sub = self.trust.subscribe(Odometry, c.ODOM, self._on_odom, qos, cfg.trusted.plant)
+        state_sub = self.trust.subscribe(Float64MultiArray, c.GUIDANCE_STATE, self._on_state,
+                                         qos, cfg.trusted.autopilot)
+        self.trust.watch(c.CLOCK, cfg.trusted.plant)
         self.ready = Readiness(self, [odom_sub, state_sub],
-                               [self.out.publisher(c.MU_STAMPED if self._lockstep else c.MU)])
+                               [self.out.publisher(c.MU_STAMPED if self._lockstep else c.MU)],
+                               self.trust)
         self._solver = threading.Thread(target=self._solver_loop, name='mpc_solver', daemon=True)
         self._solver.start()
         self._timer = None if self._lockstep else self.create_timer(cfg.mpc.sample_time,
                                                                     self._tick)
         self._deadline_timer: Any = None
+        #: a status also without ticks (no inputs, a lockstep wait, the clock held at 0)
+        self.diag_watch = DiagnosticsWatch(self, cfg.mpc.sample_time, self._idle_diagnostics)
         self.get_logger().info(
             f'MPC: T_s = {cfg.mpc.sample_time} s, H_p = {cfg.mpc.horizon}, '
             + ('lockstep (solved to the end at every sample)' if self._lockstep else
@@ -354,7 +361,12 @@ class MpcPlanner(Node):
             if res is not None:
                 if res.deadline_hit:
                     self.deadline_misses += 1
-                self._publish(job.req, res, job.req.stamp, job.t_wall, job.req.state.delta)
+                try:
+                    self._publish(job.req, res, job.req.stamp, job.t_wall, job.req.state.delta)
+                except Exception:  # noqa: BLE001 - Ctrl-C mid-solve: the context is gone
+                    if self.context.ok():
+                        raise
+                    return
 
     # --- output ----------------------------------------------------------------------------
     def _publish_bounds(self, req: PlanRequest) -> None:
@@ -378,9 +390,11 @@ class MpcPlanner(Node):
             if res.status is MpcStatus.FALLBACK_ZERO and count and req is not None:
                 self.fallbacks += 1
             self.last_status = res.status.value
-            if res.rejected or res.error:
+            foreign = self.trust.problems()
+            if res.rejected or res.error or foreign:
                 level = ERROR
-                self.get_logger().error(res.message)
+                if res.rejected or res.error:
+                    self.get_logger().error(res.message)
             elif res.status is MpcStatus.OPTIMAL or (res.status is MpcStatus.BEST_FEASIBLE
                                                      and not res.deadline_hit):
                 level = OK
@@ -400,9 +414,32 @@ class MpcPlanner(Node):
                 ('rejected_mu', self._anytime.rejected),
                 ('solver_errors', self._anytime.solver_errors),
                 ('tick_time', t_node), ('message', res.message)]
+            values += self.trust.values()
             values += self.out.counters()
-            self.out.publish(c.DIAGNOSTICS, diagnostic_array(self, t_node, level, res.message,
-                                                            values))
+            self.out.publish(c.DIAGNOSTICS, diagnostic_array(
+                self, t_node, level, '; '.join(foreign + [res.message]), values))
+            self.diag_watch.sent()
+
+    def _idle_diagnostics(self) -> None:
+        """The steady fallback: no tick for 1.25 periods of wall time - say what is missing.
+        Not a tick's status: no ``status``, ``tick_time`` or ``message`` keys (readers of the
+        planner's ticks go by them), ``idle`` says why instead."""
+        missing = [n for n, v in (('odometry', self._odom), ('guidance/state', self._snap))
+                   if v is None]
+        text = ('no tick: waiting for ' + ', '.join(missing) if missing else
+                'no tick: waiting for the next sample' + (' (lockstep)' if self._lockstep else ''))
+        foreign = self.trust.problems()
+        level = ERROR if foreign else WARN
+        with self._lock:
+            values: list[tuple[str, object]] = [
+                ('idle', text), ('ticks', self.ticks), ('fallbacks', self.fallbacks),
+                ('deadline_misses', self.deadline_misses), ('odom_dropped', self.odom_dropped),
+                ('odom_implausible', self.gate.dropped)]
+            values += self.trust.values()
+            values += self.out.counters()
+            self.out.publish(c.DIAGNOSTICS, diagnostic_array(
+                self, now_seconds(self), level, '; '.join(foreign + [text]), values))
+            self.diag_watch.sent()
 
     def destroy_node(self) -> None:
         """Stop the worker thread (bounded join), then destroy the node."""

@@ -52,11 +52,11 @@ from ..core.lockstep import StepGate, barrier_missing, on_grid
 from ..core.model import VesselModel, VesselParams
 from ..core.plant import CommandHold, Plant
 from ..errors import InputError, ParameterError
-from .common import (ERROR, LATEST_QOS, LOCKSTEP_QOS, OK, PUB_QOS, READY_QOS, WARN,
-                     NodeFinished, Outputs,
-                     RunFailed, diagnostic_array, now_seconds, run_node, time_msg)
-from .params import (LOCKSTEP, VESSEL, Group, LockstepParams, Meta, NodeParameters, finite_nonneg,
-                     finite_positive)
+from .common import (ERROR, LATEST_QOS, LOCKSTEP_QOS, OK, PUB_QOS, READY_QOS, WARN, DiagnosticsWatch,
+                     NodeFinished, Outputs, RunFailed, Trust, diagnostic_array, now_seconds,
+                     run_node, time_msg)
+from .params import (LOCKSTEP, TRUSTED, VESSEL, Group, LockstepParams, Meta, NodeParameters,
+                     TrustedParams, finite_nonneg, finite_positive)
 
 NODE_NAME = 'vessel_plant'
 
@@ -187,6 +187,7 @@ class PlantConfig:
     initial: InitialState
     current: Current
     lockstep: LockstepParams
+    trusted: TrustedParams = TrustedParams()
 
 
 #: the recorder's node name (its ``stack/recorded`` back-pressures a lockstep run)
@@ -201,9 +202,9 @@ class VesselPlant(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._params = NodeParameters(
-            self, [VESSEL, PLANT, INITIAL, CURRENT, LOCKSTEP],
+            self, [VESSEL, PLANT, INITIAL, CURRENT, LOCKSTEP, TRUSTED],
             lambda get: PlantConfig(get(VESSEL), get(PLANT), get(INITIAL), get(CURRENT),
-                                    get(LOCKSTEP)))
+                                    get(LOCKSTEP), get(TRUSTED)))
         cfg = self._params.config
         s = self._settings = cfg.settings
         self._ls = cfg.lockstep
@@ -230,15 +231,18 @@ class VesselPlant(Node):
         self.out = Outputs(self, PUB_QOS)
         self.out.add(c.ODOM, Odometry)
         self.out.add(c.DIAGNOSTICS, DiagnosticArray)
-        self.create_subscription(Float64, c.CMD_SURGE, lambda m: self._on_cmd('surge', m),
-                                 LATEST_QOS)
-        self.create_subscription(Float64, c.CMD_RUDDER, lambda m: self._on_cmd('rudder', m),
-                                 LATEST_QOS)
+        tr = cfg.trusted
+        self.trust = Trust(self)
+        self.trust.subscribe(Float64, c.CMD_SURGE, lambda m: self._on_cmd('surge', m),
+                             LATEST_QOS, tr.autopilot)
+        self.trust.subscribe(Float64, c.CMD_RUDDER, lambda m: self._on_cmd('rudder', m),
+                             LATEST_QOS, tr.autopilot)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         period = 1.0 / s.odom_rate
         self._last_diag = -math.inf
         if s.publish_clock:
             self.out.add(c.CLOCK, ClockMsg)
+            self.trust.watch(c.CLOCK, tr.plant)
             self._wait_nodes = _names(s.wait_for_nodes)
             self._wait_ready = _names(s.wait_for_ready)
             self._ready: dict[str, c.Ready] = {}
@@ -257,10 +261,12 @@ class VesselPlant(Node):
             self._blamed = ''
             self._known_pubs: dict[str, list[str]] = {}
             if self._ls.enabled:
-                self._cmd_sub = self.create_subscription(
-                    Float64MultiArray, c.CMD_STAMPED, self._on_cmd_stamped, LOCKSTEP_QOS)
-                self._mu_sub = self.create_subscription(
-                    Float64MultiArray, c.MU_STAMPED, self._on_mu_stamped, LOCKSTEP_QOS)
+                self._cmd_sub = self.trust.subscribe(
+                    Float64MultiArray, c.CMD_STAMPED, self._on_cmd_stamped, LOCKSTEP_QOS,
+                    tr.autopilot)
+                self._mu_sub = self.trust.subscribe(
+                    Float64MultiArray, c.MU_STAMPED, self._on_mu_stamped, LOCKSTEP_QOS,
+                    tr.planner)
                 if RECORDER in self._wait_ready:
                     self.create_subscription(Float64, c.RECORDED_UP_TO, self._on_recorded,
                                              LOCKSTEP_QOS)
@@ -272,6 +278,9 @@ class VesselPlant(Node):
             self._last_t = self._t0 = now_seconds(self)
             self._carry = 0.0
             self._timer = self.create_timer(period, self._tick_follow)
+        #: a status also while nothing steps (the start barrier, a lockstep wait, a stalled
+        #: node clock)
+        self.diag_watch = DiagnosticsWatch(self, s.diagnostics_period, self._idle_diagnostics)
         self.get_logger().info(
             f'plant: dt={s.dt} s ({s.integrator}), odom {s.odom_rate} Hz, '
             + ('lockstep, publishing /clock' if self._ls.enabled else
@@ -331,6 +340,8 @@ class VesselPlant(Node):
                 out.append('cmd/stamped publisher')
             if self._ls.with_planner and self._mu_sub.get_publisher_count() == 0:
                 out.append('guidance/mu_stamped publisher')
+            # trusted.*: a writer the graph has not named yet would have its answers dropped
+            out += [f'the name of a publisher of {t}' for t in self.trust.unnamed_topics()]
         return out
 
     def _tick_clock(self) -> None:
@@ -565,29 +576,47 @@ class VesselPlant(Node):
         self.out.publish(c.ODOM, msg)
 
     def _maybe_diagnostics(self, t: float) -> None:
-        if t - self._last_diag >= self._settings.diagnostics_period:
-            self._diagnostics(t)
+        if not 0.0 <= t - self._last_diag < self._settings.diagnostics_period:
+            self._diagnostics(t)  # (a clock jump back: a status at once)
+
+    def _idle_diagnostics(self) -> None:
+        """The steady fallback: a status with what holds the plant, if anything."""
+        if self._finished:
+            return
+        waiting = ''
+        if self._settings.publish_clock and self._waiting:
+            waiting = 'the start barrier (simulated time held at 0)'
+        elif self._settings.publish_clock and self._lockstep_on and self.gate.active:
+            waiting = self.gate.missing() or ''
+        self._diagnostics(self.sim_time(), waiting=waiting)
 
     def _diagnostics(self, t: float, waiting: str = '',
                      level: int | None = None) -> None:
         self._last_diag = t
+        self.diag_watch.sent()
         stale = self.hold.stale() if not (self._settings.publish_clock and self._lockstep_on) \
             else []
         lvl = WARN if (stale and self.ticks > 0) or waiting else OK
         if level is not None:
             lvl = level
+        foreign = self.trust.problems()
+        if foreign:
+            lvl = ERROR
         if waiting:
             msg = f'lockstep: waiting for {waiting}'
         elif stale:
             msg = 'no fresh command on ' + ', '.join(f'cmd/{k}' for k in stale) + ' (using 0)'
         else:
             msg = 'running'
+        if foreign:
+            msg = '; '.join(foreign + [msg])
         values: list[tuple[str, object]] = [
             ('sim_time', t), ('ticks', self.ticks), ('cmd_timeouts', self.hold.timeouts),
             ('cmd_dropped', self.hold.dropped + self.gate.dropped),
             ('cmd_saturated', self.hold.saturated), ('thrust_saturated', self.plant.saturated),
             ('thrust_surge', self.hold.value('surge')),
             ('thrust_rudder', self.hold.value('rudder')), ('waiting_for', waiting or '-')]
+        values += self.trust.values()
         values += self.out.counters()
         self.out.publish(c.DIAGNOSTICS, diagnostic_array(self, t, lvl, msg, values))
 
