@@ -251,6 +251,7 @@ class VesselPlant(Node):
             self._waiting = (s.wait_for_subscribers > 0 or bool(self._wait_nodes)
                              or bool(self._wait_ready))
             self._wait_start = time.monotonic()
+            self._next_hold_note = 5.0  # the hold says what it waits for every 5 s
             self._lockstep_on = self._ls.enabled
             self._settle_until: float | None = None
             #: lockstep back-pressure: what the recorder has written (s), whether a step is held
@@ -317,6 +318,12 @@ class VesselPlant(Node):
         not_ready = sorted(self._not_ready())
         waited = time.monotonic() - self._wait_start
         ready = n >= s.wait_for_subscribers and not missing and not not_ready
+        if not ready and waited >= self._next_hold_note:
+            self._next_hold_note += 5.0
+            self.get_logger().info(
+                f'start barrier: {waited:.0f} s; odom subscribers {n} of '
+                f'{s.wait_for_subscribers}; missing nodes: {missing or "-"}; not ready: '
+                f'{not_ready or "-"}')
         if ready or waited > s.wait_timeout:
             self._waiting = False
             if not ready:

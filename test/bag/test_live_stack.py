@@ -8,6 +8,7 @@ from __future__ import annotations
 import signal
 import subprocess
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 import pytest
@@ -16,6 +17,7 @@ from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import Stores, get_typestore
 
 from los_mpc_guidance.bag.reader import Bag, open_bag
+from los_mpc_guidance.testing.domains import leased_domain
 from los_mpc_guidance.tools.bag_report import load_run
 
 pytestmark = pytest.mark.dds
@@ -60,15 +62,19 @@ def _ticks_vs_recorded(bag: Bag, node: str, topic: str) -> tuple[int, int]:
 
 
 @pytest.fixture(scope='module')
-def live_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def live_bag(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
     """Record one 100-s (simulated, x10) run of the stack; returns the bag directory."""
     if not (LIB / 'mpc_planner').exists():
         pytest.fail('the nodes are not installed: run scripts/setup.sh')
+    with leased_domain() as domain:  # module-scoped: leased for the module's tests
+        yield _record_live(tmp_path_factory, domain)
+
+
+def _record_live(tmp_path_factory: pytest.TempPathFactory, domain: int) -> Path:
     import os
-    import random
     tmp = tmp_path_factory.mktemp('live')
-    env = dict(os.environ)   # module-scoped: a domain of its own, outside conftest's 1..100
-    env.update({'ROS_DOMAIN_ID': str(101 + random.SystemRandom().randrange(100)),
+    env = dict(os.environ)
+    env.update({'ROS_DOMAIN_ID': str(domain),
                 'ROS_HOME': str(tmp / 'ros_home'), 'ROS_LOG_DIR': str(tmp / 'ros_log'),
                 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'OPENBLAS_NUM_THREADS': '1',
                 'PYTHONUNBUFFERED': '1'})
