@@ -17,9 +17,14 @@ if [ ! -x .venv/bin/python ] || [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; th
   echo "$want" > "$stamp"
 fi
 # colcon build (the real ROS 2 layout: install/los_mpc_guidance/lib/los_mpc_guidance/<exe>)
+# a stamp file of its own (a regular file: install/.../package.xml is a symlink to the tracked
+# package.xml under --symlink-install, so touching it made every start look out of date)
+stamp_build=install/.lmg_build_stamp
 newest_src=$(find setup.py setup.cfg package.xml resource config los_mpc_guidance examples -type f \
-  -newer install/los_mpc_guidance/share/los_mpc_guidance/package.xml 2>/dev/null | head -n 1 || true)
-if [ ! -f install/los_mpc_guidance/share/los_mpc_guidance/package.xml ] || [ -n "$newest_src" ]; then
+  -not -path "*/__pycache__/*" -not -name "*.pyc" \
+  -newer "$stamp_build" 2>/dev/null | head -n 1 || true)
+if [ ! -f install/los_mpc_guidance/share/los_mpc_guidance/package.xml ] || [ ! -f "$stamp_build" ] \
+    || [ -n "$newest_src" ]; then
   echo "[setup] colcon build"
   mkdir -p log
   (
@@ -28,5 +33,5 @@ if [ ! -f install/los_mpc_guidance/share/los_mpc_guidance/package.xml ] || [ -n 
     colcon --log-base log build --symlink-install --base-paths "$here" "$here/examples" --build-base build --install-base install >"$here/log/colcon_build.txt" 2>&1 \
       || { echo "[setup] colcon build failed; see log/colcon_build.txt" >&2; cat "$here/log/colcon_build.txt" >&2; exit 1; }
   )
-  touch install/los_mpc_guidance/share/los_mpc_guidance/package.xml
+  touch "$stamp_build"
 fi
