@@ -49,3 +49,14 @@ def test_an_installed_executable_runs_like_ros2_run(tmp_path: Path) -> None:
                          cwd=tmp_path, timeout=120)
     assert out.returncode == 0, out.stderr
     assert '--out' in out.stdout
+
+
+def test_setup_does_not_rebuild_when_nothing_changed() -> None:
+    """scripts/setup.sh (every start of run_stack.sh and test.sh) runs colcon only when a source
+    changed: run twice, the second does nothing (the first may build, if this tree changed)."""
+    repo = Path(__file__).resolve().parents[2]
+    for _ in range(2):
+        out = subprocess.run([str(repo / 'scripts' / 'setup.sh')], capture_output=True, text=True,
+                             timeout=300, cwd=repo)
+        assert out.returncode == 0, out.stdout + out.stderr
+    assert '[setup]' not in out.stdout, out.stdout
