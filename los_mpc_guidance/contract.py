@@ -93,14 +93,6 @@ LAYOUTS: dict[str, tuple[str, ...]] = {
     MU_STAMPED: ('stamp_s', 'mu_mps', 'low_mps', 'high_mps'),
 }
 
-#: which node publishes which topics (names of the executables)
-PUBLISHERS: dict[str, tuple[str, ...]] = {
-    'vessel_plant': (ODOM, CLOCK, DIAGNOSTICS, READY),
-    'autopilot': (CMD_SURGE, CMD_RUDDER, CMD_STAMPED, DELTA, CROSS_TRACK, GUIDANCE_STATE,
-                  DIAGNOSTICS, READY),
-    'mpc_planner': (MU, MU_STAMPED, MU_BOUNDS, PREDICTED_DELTA, DIAGNOSTICS, READY),
-}
-
 #: prefix of the per-topic publish counters in every node's diagnostics
 PUBLISHED_PREFIX = 'published.'
 
