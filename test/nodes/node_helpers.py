@@ -6,9 +6,12 @@ import threading
 import time
 from typing import Callable, TypeVar
 
+from nav_msgs.msg import Odometry
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+
+from los_mpc_guidance.core import frames
 
 N = TypeVar('N', bound=Node)
 
@@ -52,3 +55,16 @@ def wait_for(cond: Callable[[], bool], timeout: float, what: str) -> None:
             return
         time.sleep(0.01)
     raise AssertionError(f'timed out after {timeout} s waiting for {what}')
+
+
+def odometry(node: Node, y_enu: float = -4.0, yaw: float = 0.0, u: float = 0.2) -> Odometry:
+    """An odometry message stamped now by ``node``: in ``odom`` at (0, ``y_enu``) (4 m to
+    starboard of the path along +x by default), heading ``yaw``, surge ``u``."""
+    m = Odometry()
+    m.header.stamp = node.get_clock().now().to_msg()
+    m.header.frame_id, m.child_frame_id = 'odom', 'base_link'
+    m.pose.pose.position.y = y_enu
+    o = m.pose.pose.orientation
+    o.x, o.y, o.z, o.w = frames.yaw_to_quaternion(yaw)
+    m.twist.twist.linear.x = u
+    return m

@@ -10,12 +10,11 @@ from pathlib import Path
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
-from node_helpers import Spinner, wait_for
+from node_helpers import Spinner, odometry, wait_for
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64, Float64MultiArray
 
-from los_mpc_guidance.core import frames
 from los_mpc_guidance.nodes.autopilot import AutopilotNode
 from los_mpc_guidance.nodes.vessel_plant import VesselPlant
 
@@ -47,14 +46,7 @@ class Peer(Node):
                 self.diag.append({kv.key: kv.value for kv in s.values})
 
     def _tick(self) -> None:
-        m = Odometry()
-        m.header.stamp = self.get_clock().now().to_msg()
-        m.header.frame_id, m.child_frame_id = 'odom', 'base_link'
-        m.pose.pose.position.y = -4.0
-        o = m.pose.pose.orientation
-        o.x, o.y, o.z, o.w = frames.yaw_to_quaternion(0.0)
-        m.twist.twist.linear.x = 0.2
-        self.odom.publish(m)
+        self.odom.publish(odometry(self))
         if self.mu_value is not None:
             self.mu.publish(Float64(data=self.mu_value))
 

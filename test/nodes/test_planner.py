@@ -10,12 +10,11 @@ from pathlib import Path
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
-from node_helpers import Spinner, wait_for
+from node_helpers import Spinner, odometry, wait_for
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64, Float64MultiArray
 
-from los_mpc_guidance.core import frames
 from los_mpc_guidance.nodes.mpc_planner import MpcPlanner
 
 pytestmark = pytest.mark.ros
@@ -54,15 +53,9 @@ class Feed(Node):
                 self.status.append({kv.key: kv.value for kv in s.values})
 
     def _tick(self) -> None:
-        m = Odometry()
-        m.header.stamp = self.get_clock().now().to_msg()
-        m.header.frame_id, m.child_frame_id = 'odom', 'base_link'
-        m.pose.pose.position.y = -4.0
-        o = m.pose.pose.orientation
-        o.x, o.y, o.z, o.w = frames.yaw_to_quaternion(0.0)
+        m = odometry(self)
         if self.bad:
-            o.w = 0.0
-        m.twist.twist.linear.x = 0.2
+            m.pose.pose.orientation.w = 0.0
         self._n += 1
         if self.extra is not None and self._n % 2:
             m.pose.pose.position.x, m.pose.pose.position.y = self.extra
