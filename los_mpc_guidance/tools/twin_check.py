@@ -77,25 +77,26 @@ def compare(bag: Bag, twin: SimResult) -> TwinComparison:
             y_rec.setdefault(ns, path.errors(st.x, st.y)[1])
         elif len(m.data) >= 2:
             mu_rec.setdefault(int(round(float(m.data[0]) * 1e9)), float(m.data[1]))
-    dy, dmu = [], []
-    miss_y = miss_mu = 0
-    identical = True
-    for t, y in zip(twin.t, twin.cross_track):
-        got = y_rec.get(int(round(t * 1e9)))
-        if got is None:
-            miss_y += 1
-            continue
-        dy.append(abs(got - y))
-        identical = identical and got == y
-    for t, mu in zip(twin.sample_t, twin.sample_mu):
-        got = mu_rec.get(int(round(t * 1e9)))
-        if got is None:
-            miss_mu += 1
-            continue
-        dmu.append(abs(got - mu))
-        identical = identical and got == mu
+    dy, miss_y, same_y = _against(y_rec, twin.t, twin.cross_track)
+    dmu, miss_mu, same_mu = _against(mu_rec, twin.sample_t, twin.sample_mu)
     return TwinComparison(len(dy), miss_y, max(dy, default=math.nan), len(dmu), miss_mu,
-                          max(dmu, default=math.nan), identical and bool(dy))
+                          max(dmu, default=math.nan), same_y and same_mu and bool(dy))
+
+
+def _against(recorded: dict[int, float], t: Iterable[float], values: Iterable[float]
+             ) -> tuple[list[float], int, bool]:
+    """(|recorded - twin| per twin instant found in the bag, instants missing, all equal)."""
+    diffs: list[float] = []
+    missing = 0
+    same = True
+    for ti, v in zip(t, values):
+        got = recorded.get(int(round(ti * 1e9)))
+        if got is None:
+            missing += 1
+            continue
+        diffs.append(abs(got - v))
+        same = same and got == v
+    return diffs, missing, same
 
 
 def compare_with_files(bag: Bag, params_files: Iterable[Path], duration: float) -> TwinComparison:
