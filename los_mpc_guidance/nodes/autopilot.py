@@ -40,7 +40,8 @@ from ..core.model import VesselModel, VesselParams
 from ..core.plausibility import PlausibilityParams
 from ..core.stability import StabilityParams, StabilitySet
 from ..errors import InputError, ParameterError
-from .common import (ERROR, LATEST_QOS, LOCKSTEP_QOS, OK, PUB_QOS, RELIABLE_QOS, WARN, DiagnosticsWatch,
+from .common import (ERROR, LATEST_QOS, LOCKSTEP_PUB_QOS, LOCKSTEP_QOS, OK, PUB_QOS,
+                     RELIABLE_QOS, WARN, DiagnosticsWatch,
                      OdomCheck, Outputs, Readiness, Trust, diagnostic_array, now_seconds,
                      odometry_state, run_node, stamped_record)
 from .params import (GUIDANCE, LOCKSTEP, PATH, PLAUSIBILITY, STABILITY, TRUSTED, VESSEL, Group,
@@ -160,7 +161,7 @@ class AutopilotNode(Node):
         self._last_drop_reason = ''
         self._last_diag = -math.inf
 
-        self.out = Outputs(self, PUB_QOS)
+        self.out = Outputs(self, LOCKSTEP_PUB_QOS if self._lockstep else PUB_QOS)
         for topic, typ in ((c.CMD_SURGE, Float64), (c.CMD_RUDDER, Float64),
                            (c.CMD_STAMPED, Float64MultiArray), (c.DELTA, Float64),
                            (c.CROSS_TRACK, Float64), (c.GUIDANCE_STATE, Float64MultiArray),

@@ -4,7 +4,8 @@ QoS (documented in the README's node table):
 
 - every publisher: reliable, volatile, keep-last 1000 (:data:`PUB_QOS`) - a default subscriber
   (reliable, depth 10) and a sensor-data one (best effort) both connect, and a reader that
-  stalls for a while is served from the writer's history;
+  stalls for a while is served from the writer's history; in lockstep transient local
+  (:data:`LOCKSTEP_PUB_QOS`), so that a reader matched late is sent the steps it missed;
 - odometry and command subscribers: best effort, volatile, keep-last 1 (:data:`LATEST_QOS`) -
   any publisher connects (reliable or best effort) and only the newest sample matters;
 - the ``guidance/mu`` subscriber: reliable, keep-last 10 (:data:`RELIABLE_QOS`) - the planner's
@@ -177,10 +178,22 @@ def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = No
     return code
 
 
-#: subscription QoS of the lockstep handshake's inputs: reliable, every message (no drops)
+#: subscription QoS of the lockstep handshake's inputs: reliable, every message (no drops), and
+#: transient local: a reader that the writer matches only after the start barrier (discovery is
+#: not symmetric: the reader may see the writer before the writer sees the reader) is still
+#: served the steps it missed from the writer's history, so step 0 cannot be lost
 LOCKSTEP_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                          history=HistoryPolicy.KEEP_LAST, depth=100)
+#: every publisher in lockstep: :data:`PUB_QOS`, transient local (see :data:`LOCKSTEP_QOS`); a
+#: volatile subscriber (the default) connects as before and is sent no history
+LOCKSTEP_PUB_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                              history=HistoryPolicy.KEEP_LAST, depth=1000)
+#: the recorder's progress (``stack/recorded``): only the newest value matters
+PROGRESS_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST,
-                          depth=100)
+                          depth=10)
 #: ``stack/ready``: the latest announcement of every node reaches late joiners
 READY_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL,

@@ -15,7 +15,10 @@
   match); transient-local if every publisher offers it. A new publisher with weaker QoS makes
   the recorder re-subscribe: the new subscription is created first and the old one kept until
   the new one has matched every publisher (duplicates dropped by source timestamp and
-  sequence number). Loss is counted per topic, logged and stored in metadata.yaml
+  sequence number). A contract topic subscribed before discovery (volatile) is re-subscribed
+  transient local the same way if every publisher offers it and nothing has arrived yet (a
+  lockstep stack: the start is then sent even to a reader its writer matches late).
+  Loss is counted per topic, logged and stored in metadata.yaml
   ``custom_data`` (``lost.<topic>``): DDS ``message_lost`` events, and gaps in the sequence
   numbers of a topic's only publisher (Fast DDS does not raise ``message_lost`` when a
   keep-last reader history overflows: the sequence numbers show it).
@@ -416,9 +419,13 @@ class McapRecorder(Node):
         qos = subscription_qos(offered, self.config.qos_depth)
         reliable = qos.reliability == ReliabilityPolicy.RELIABLE
         latched = qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
-        # only weaken: a reliable subscriber misses best-effort publishers (and a
-        # transient-local one misses volatile publishers), the reverse always matches
-        if (rec.reliable and not reliable) or (rec.latched and not latched):
+        # weaken: a reliable subscriber misses best-effort publishers (and a
+        # transient-local one misses volatile publishers), the reverse always matches;
+        # strengthen to transient local only before the first message (a lockstep stack's
+        # publishers: a writer that matches this reader late then still sends the start)
+        weaker = (rec.reliable and not reliable) or (rec.latched and not latched)
+        latch = latched and not rec.latched and rec.count == 0 and rec.old_sub is None
+        if weaker or latch:
             if rec.old_sub is not None:          # a replacement is pending already: drop it
                 self.destroy_subscription(rec.sub)
             else:
@@ -426,9 +433,11 @@ class McapRecorder(Node):
             rec.seen = set()
             rec.sub = self._create_sub(rec.topic, rec.typename, qos)
             rec.reliable, rec.latched = reliable, latched
-            self.get_logger().info(f're-subscribing {rec.topic} with weaker QoS to match a '
-                                   'new publisher (the old subscription stays until the new '
-                                   'one has matched)')
+            self.get_logger().info(
+                f're-subscribing {rec.topic} '
+                + ('with weaker QoS to match a new publisher' if weaker else
+                   'transient local, as every publisher offers')
+                + ' (the old subscription stays until the new one has matched)')
 
     def _finish_resubscriptions(self, graph: dict[str, list[Any]]) -> None:
         for topic, rec in self._recorded.items():

@@ -46,7 +46,8 @@ from ..core.plausibility import OdometryGate, PlausibilityParams
 from ..core.planner import AnytimeMpc, Planner, PlannerTimeouts, PlanRequest, zero_result
 from ..core.stability import StabilityParams, StabilitySet
 from ..errors import InputError, ParameterError, SolverError
-from .common import (ERROR, LATEST_QOS, LOCKSTEP_QOS, OK, PUB_QOS, WARN, OdomCheck, Outputs, Readiness,
+from .common import (ERROR, LATEST_QOS, LOCKSTEP_PUB_QOS, LOCKSTEP_QOS, OK, PUB_QOS, WARN,
+                     OdomCheck, Outputs, Readiness,
                      DiagnosticsWatch, Trust,
                      diagnostic_array, now_seconds, odometry_state, run_node, stamped_record)
 from .params import (GUIDANCE, LOCKSTEP, MPC, PATH, PLAUSIBILITY, STABILITY, TRUSTED, VESSEL,
@@ -185,7 +186,7 @@ class MpcPlanner(Node):
         self.last_status = ''
         self._solve_q: queue.Queue[_Job | None] = queue.Queue()
 
-        self.out = Outputs(self, PUB_QOS)
+        self.out = Outputs(self, LOCKSTEP_PUB_QOS if self._lockstep else PUB_QOS)
         for topic, typ in ((c.MU, Float64), (c.MU_STAMPED, Float64MultiArray),
                            (c.PREDICTED_DELTA, Float64MultiArray),
                            (c.MU_BOUNDS, Float64MultiArray), (c.DIAGNOSTICS, DiagnosticArray)):

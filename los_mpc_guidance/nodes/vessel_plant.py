@@ -52,7 +52,8 @@ from ..core.lockstep import StepGate, barrier_missing, on_grid
 from ..core.model import VesselModel, VesselParams
 from ..core.plant import CommandHold, Plant
 from ..errors import InputError, ParameterError
-from .common import (ERROR, LATEST_QOS, LOCKSTEP_QOS, OK, PUB_QOS, READY_QOS, WARN, DiagnosticsWatch,
+from .common import (ERROR, LATEST_QOS, LOCKSTEP_PUB_QOS, LOCKSTEP_QOS, OK, PROGRESS_QOS, PUB_QOS,
+                     READY_QOS, WARN, DiagnosticsWatch,
                      NodeFinished, Outputs, RunFailed, Trust, diagnostic_array, now_seconds,
                      run_node, time_msg)
 from .params import (LOCKSTEP, TRUSTED, VESSEL, Group, LockstepParams, Meta, NodeParameters,
@@ -228,7 +229,7 @@ class VesselPlant(Node):
         self._finished = False
         self._started = False  # free-running on /clock: odometry of t = 0 published
 
-        self.out = Outputs(self, PUB_QOS)
+        self.out = Outputs(self, LOCKSTEP_PUB_QOS if self._ls.enabled else PUB_QOS)
         self.out.add(c.ODOM, Odometry)
         self.out.add(c.DIAGNOSTICS, DiagnosticArray)
         tr = cfg.trusted
@@ -270,7 +271,7 @@ class VesselPlant(Node):
                     tr.planner)
                 if RECORDER in self._wait_ready:
                     self.create_subscription(Float64, c.RECORDED_UP_TO, self._on_recorded,
-                                             LOCKSTEP_QOS)
+                                             PROGRESS_QOS)
                 self._timer = self.create_timer(0.05, self._lockstep_watch, clock=self._steady)
             else:
                 self._timer = self.create_timer(period / s.real_time_factor, self._tick_clock,

@@ -78,7 +78,12 @@ def test_slow_solver_every_tick_publishes_one_admissible_mu_at_the_deadline(
     assert plant.returncode == 0, procs.log('vessel_plant')
     assert procs.procs['mpc_planner'].poll() is None, procs.log('mpc_planner')
 
-    diag = obs.diagnostics('/mpc_planner')
+    statuses = obs.diagnostics('/mpc_planner')
+    # the tick counter never goes back, idle statuses (no tick due for 1.25 periods of wall
+    # time, e.g. at a slow start) included; the rule below is about the ticks' own statuses
+    counts = [int(d['ticks']) for d in statuses]
+    assert all(b >= a for a, b in zip(counts, counts[1:])), counts
+    diag = [d for d in statuses if 'idle' not in d]
     # enough ticks seen for the rule to mean something (the planner's timer skips a period only
     # if its clock jumps by more than T_s; the observer may match the planner a little late)
     assert len(diag) >= 0.8 * DURATION, f'{len(diag)} planner statuses in {DURATION} s'

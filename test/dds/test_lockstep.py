@@ -35,8 +35,11 @@ SIM_S = 60.0
 #: the raw payloads compared between runs
 RAW_TOPICS = (c.ODOM, c.CMD_SURGE, c.CMD_RUDDER, c.CMD_STAMPED, c.DELTA, c.CROSS_TRACK,
               c.GUIDANCE_STATE, c.MU, c.MU_STAMPED, c.MU_BOUNDS, c.PREDICTED_DELTA)
-KEEP_ALL = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
-                      history=HistoryPolicy.KEEP_ALL)
+#: transient local, as a lockstep stack's publishers offer: a writer that matches this reader
+#: only after the start barrier still sends the first steps (a volatile reader lost step 0 of
+#: cmd/stamped in a loaded CI run)
+KEEP_ALL = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL, history=HistoryPolicy.KEEP_ALL)
 
 
 class RawObserver(Node):
