@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
@@ -28,6 +29,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.time import Time
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
@@ -194,10 +196,48 @@ LOCKSTEP_PUB_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
 PROGRESS_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST,
                           depth=10)
-#: ``stack/ready``: the latest announcement of every node reaches late joiners
+#: ``stack/ready``, the writers: the latest announcement of every node reaches late joiners
 READY_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL,
                        history=HistoryPolicy.KEEP_LAST, depth=1)
+#: ``stack/ready``, the readers: a deep history. The topic has no key, so a keep-last-1 reader
+#: keeps one sample for *all* its writers: when several nodes' announcements arrive before the
+#: reader's callback runs (a late joiner is sent every writer's latest at once; a loaded machine)
+#: all but the last are overwritten, and since a node announces only changes, the plant's start
+#: barrier then waited for an announcement it had lost ('not ready: [autopilot]' for ever
+#: while the autopilot had announced 'ready'; seen in loaded test runs)
+READY_SUB_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                           history=HistoryPolicy.KEEP_LAST, depth=100)
+
+
+def wait_for_acks(publishers: Sequence[Any], timeout_s: float) -> bool:
+    """Wait, at most ``timeout_s`` of wall time in all, until every reliable reader of each
+    publisher acknowledged its samples (so that the last samples of a node that is about to exit
+    are delivered). True if all were acknowledged.
+
+    ``Publisher.wait_for_all_acked`` takes a timeout, but with a reader whose process was killed
+    (it is still matched until its lease expires) the call was seen not to return (a plant that
+    did not exit after a recorder was killed with SIGKILL); so it runs in a daemon thread and
+    this returns at the deadline whatever the call does.
+    """
+    result: list[bool] = []
+
+    def wait() -> None:
+        ok = True
+        for pub in publishers:
+            left = max(0.0, deadline - time.monotonic())
+            try:
+                ok = bool(pub.wait_for_all_acked(Duration(seconds=left))) and ok
+            except Exception:  # noqa: BLE001 - a publisher destroyed meanwhile: not acked
+                ok = False
+        result.append(ok)
+
+    deadline = time.monotonic() + timeout_s
+    t = threading.Thread(target=wait, name='wait_for_acks', daemon=True)
+    t.start()
+    t.join(timeout_s + 0.5)
+    return bool(result and result[0])
 
 
 class Outputs:

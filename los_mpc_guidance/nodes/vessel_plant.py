@@ -40,7 +40,6 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
-from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64, Float64MultiArray, String
@@ -53,9 +52,9 @@ from ..core.model import VesselModel, VesselParams
 from ..core.plant import CommandHold, Plant
 from ..errors import InputError, ParameterError
 from .common import (ERROR, LATEST_QOS, LOCKSTEP_PUB_QOS, LOCKSTEP_QOS, OK, PROGRESS_QOS, PUB_QOS,
-                     READY_QOS, WARN, DiagnosticsWatch,
+                     READY_SUB_QOS, WARN, DiagnosticsWatch,
                      NodeFinished, Outputs, RunFailed, Trust, diagnostic_array, now_seconds,
-                     run_node, time_msg)
+                     run_node, time_msg, wait_for_acks)
 from .params import (LOCKSTEP, TRUSTED, VESSEL, Group, LockstepParams, Meta, NodeParameters,
                      TrustedParams, finite_nonneg, finite_positive)
 
@@ -248,7 +247,7 @@ class VesselPlant(Node):
             self._wait_ready = _names(s.wait_for_ready)
             self._ready: dict[str, c.Ready] = {}
             if self._wait_ready:
-                self.create_subscription(String, c.READY, self._on_ready, READY_QOS)
+                self.create_subscription(String, c.READY, self._on_ready, READY_SUB_QOS)
             self._waiting = (s.wait_for_subscribers > 0 or bool(self._wait_nodes)
                              or bool(self._wait_ready))
             self._wait_start = time.monotonic()
@@ -537,9 +536,11 @@ class VesselPlant(Node):
             self._timer.cancel()
             self._diagnostics(self.sim_time())
             # reliable delivery needs the writer alive until its readers have the last samples
-            for topic in (c.ODOM, c.CLOCK, c.DIAGNOSTICS):
-                if topic in self.out.topics:
-                    self.out.publisher(topic).wait_for_all_acked(Duration(seconds=2.0))
+            # (bounded: a killed reader never acknowledges)
+            if not wait_for_acks([self.out.publisher(t) for t in (c.ODOM, c.CLOCK, c.DIAGNOSTICS)
+                                  if t in self.out.topics], 2.0):
+                self.get_logger().warning('a reader did not acknowledge the last samples within '
+                                          '2 s (a reader that was killed?): stopping anyway')
             raise NodeFinished(f'simulated {elapsed:.3f} s (duration = {d} s): stopping')
 
     # --- physics ---------------------------------------------------------------------------

@@ -71,6 +71,8 @@ class Report:
     bad: list[str] = field(default_factory=list)
     delta_range: list[float] = field(default_factory=lambda: [math.inf, -math.inf])
     diag: dict[str, dict[str, str]] = field(default_factory=dict)
+    #: when (monotonic s) each node's latest status arrived
+    diag_at: dict[str, float] = field(default_factory=dict)
     y_tail: list[tuple[float, float]] = field(default_factory=list)
 
 
@@ -186,6 +188,7 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
     def on_diag(m: DiagnosticArray) -> None:
         for s in m.status:
             rep.diag[s.name] = {kv.key: kv.value for kv in s.values}
+            rep.diag_at[s.name] = time.monotonic()
 
     def on_clock(m: ClockMsg) -> None:
         state['t'] = m.clock.sec + 1e-9 * m.clock.nanosec
@@ -292,7 +295,11 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
                 node.destroy_publisher(p)
         state['phase'] = ''
         _wait(lambda: not plant.alive(), 3.0 * args.duration / args.rtf + 120.0)
-        time.sleep(1.0)
+        # the drop counters reported are those of a status sent after the run: autopilot and
+        # planner go on publishing (idle statuses); this process may lag on a loaded machine
+        t_end = time.monotonic()
+        _wait(lambda: all(rep.diag_at.get(n, 0.0) > t_end + 0.5
+                          for n in ('/autopilot', '/mpc_planner')), 30.0)
         crashes = [n for n in ('autopilot', 'mpc_planner') if not stack[n].alive()]
         if plant.alive() or plant.returncode() != 0:
             crashes.append(f'vessel_plant (exit {plant.returncode()})')

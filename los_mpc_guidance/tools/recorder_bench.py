@@ -112,7 +112,7 @@ class Bench:
             if r is not None and r.node == 'mcap_recorder':
                 self.ready = r
         self.node.create_subscription(String, contract.READY, on_ready, QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+            history=HistoryPolicy.KEEP_LAST, depth=100,  # one sample for all writers: deep reliability=ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self.n = 0
 

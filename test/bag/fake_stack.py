@@ -52,9 +52,11 @@ BEST_EFFORT = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
 FAST = ['odom', 'cmd/surge', 'cmd/rudder', 'guidance/delta', 'guidance/cross_track_error']
 SLOW = ['guidance/mu', 'guidance/mu_bounds', 'guidance/predicted_delta', '/diagnostics']
 STAMPED = [contract.CMD_STAMPED, contract.GUIDANCE_STATE, contract.MU_STAMPED]
+#: a deep reader history: several writers' announcements arrive at once (see
+#: los_mpc_guidance.nodes.common.READY_SUB_QOS)
 READY_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                       history=HistoryPolicy.KEEP_LAST, depth=1)
+                       history=HistoryPolicy.KEEP_LAST, depth=100)
 LATE_QOS = {
     'reliable': RELIABLE,
     'latched': QoSProfile(reliability=ReliabilityPolicy.RELIABLE,

@@ -208,7 +208,8 @@ def test_kill9_recorder_does_not_affect_the_stack(procs: Procs, tmp_path: Path) 
     try:
         assert plant.wait(timeout=sim_s / RTF * 4 + 60) == 0, procs.log(plant)[-2000:]
     except subprocess.TimeoutExpired:
-        pytest.fail('the plant did not finish after the recorder was killed')
+        pytest.fail('the plant did not finish after the recorder was killed:\n'
+                    + procs.log(plant)[-3000:])
     for p in (ap, mpc):
         assert p.poll() is None, procs.log(p)[-2000:]    # still running
         procs.stop(p, signal.SIGINT, timeout=15)

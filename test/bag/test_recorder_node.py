@@ -155,7 +155,7 @@ class _Announcements:
         from los_mpc_guidance import contract
         self.items: list[contract.Ready] = []
         self.on_each = on_each
-        qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+        qos = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,  # all writers: deep
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
         node.create_subscription(String, contract.READY, self._on, qos)

@@ -64,8 +64,8 @@ class RawObserver(Node):
         # what every node announced on stack/ready (for failure messages)
         self.announced: dict[str, str] = {}
         from std_msgs.msg import String
-        from los_mpc_guidance.nodes.common import READY_QOS
-        self.create_subscription(String, c.READY, self._on_ready, READY_QOS)
+        from los_mpc_guidance.nodes.common import READY_SUB_QOS
+        self.create_subscription(String, c.READY, self._on_ready, READY_SUB_QOS)
 
         self.frozen = False
 

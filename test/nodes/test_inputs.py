@@ -71,8 +71,8 @@ class Probe(Node):
         self.rudder = self.create_publisher(Float64, 'cmd/rudder', 10)
         self.cmds: list[tuple[float, float]] = []
         self._last_surge = math.nan
-        self.create_subscription(Float64, 'cmd/surge', self._on_surge, 10)
-        self.create_subscription(Float64, 'cmd/rudder', self._on_rudder, 10)
+        self.create_subscription(Float64, 'cmd/surge', self._on_surge, 100)
+        self.create_subscription(Float64, 'cmd/rudder', self._on_rudder, 100)
 
     def _on_surge(self, m: Float64) -> None:
         self._last_surge = m.data
@@ -155,7 +155,7 @@ def test_odom_triggered_autopilot_commands_once_per_odometry(spinner: Spinner) -
     probe = spinner.add(Probe(spinner.ctx))
     ys: list[float] = []
     probe.create_subscription(Float64, 'guidance/cross_track_error',
-                              lambda m: ys.append(m.data), 10)
+                              lambda m: ys.append(m.data), 100)  # deep: a starved probe
     wait_for(lambda: probe.odom.get_subscription_count() > 0, 10.0, 'discovery')
     probe.odom.publish(_odom(probe, y_enu=-3.0))  # from now on odometry is fresh
     wait_for(lambda: 3.0 in [round(y, 6) for y in ys], 2.0, 'the first odometry-driven step')
@@ -186,7 +186,7 @@ def test_autopilot_drops_implausible_odometry_and_keeps_commanding(spinner: Spin
     probe = spinner.add(Probe(spinner.ctx))
     ys: list[float] = []
     probe.create_subscription(Float64, 'guidance/cross_track_error',
-                              lambda m: ys.append(m.data), 10)
+                              lambda m: ys.append(m.data), 100)  # deep: a starved probe
     wait_for(lambda: probe.odom.get_subscription_count() > 0, 10.0, 'discovery')
     for _ in range(100):  # the good stream first: it is the jump reference
         probe.odom.publish(_odom(probe))
