@@ -155,12 +155,29 @@ class SimResult:
                            self.violations_at_steps, self.solve_ms, self.wall_time_s)
 
 
+#: the engines :func:`simulate` runs
+ENGINES = ('reference', 'compiled')
+
+
 def simulate(config: SimConfig | None = None, progress: Progress | None = None,
-             mpc: LosMpc | None = None) -> SimResult:
+             mpc: LosMpc | None = None, engine: str = 'reference') -> SimResult:
     """Run one closed loop. ``progress(t, duration)`` is called about once per simulated second.
 
     ``mpc`` may be a solver built before (its build is then not part of the wall time).
+
+    ``engine``: ``'reference'`` (default) composes the core objects the nodes wrap, one Python
+    call per control step (a lockstep DDS run equals it to the bit). ``'compiled'`` runs the
+    same loop with the steps between two MPC samples as one compiled CasADi function and the
+    MPC through function buffers (:mod:`.fast_engine`): the same result type and fields, equal
+    to the reference up to rounding; options it does not run raise ``ValueError``. Its
+    ``mpc`` must be a :class:`~.fast_engine.BufferedLosMpc` (None: built once per process and
+    cached).
     """
+    if engine == 'compiled':
+        from .fast_engine import simulate_compiled
+        return simulate_compiled(config if config is not None else SimConfig(), progress, mpc)
+    if engine != 'reference':
+        raise ValueError(f'engine = {engine!r} must be one of {list(ENGINES)}')
     cfg = config if config is not None else SimConfig()
     wall0 = time.perf_counter()
     nominal = VesselModel(cfg.vessel)
