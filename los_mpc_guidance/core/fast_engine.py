@@ -104,23 +104,32 @@ class BufferedLosMpc(LosMpc):
         n = self.params.horizon
         self._val = _Buffered(_dense(self._f_val))
         self._jac = _Buffered(_dense(self._f_jac))
-        with _quiet_stdout():  # qpOASES prints its banner on the first call
-            self._qpb = _Buffered(self._qp._solver)
-            names = self._qp._solver.name_in()
-            a = dict(zip(names, self._qpb.args))
-            a['lbx'][:] = -np.inf
-            a['ubx'][:] = np.inf
-            self._qpb()
-        self._qp_in = dict(zip(names, self._qpb.args))
-        self._qp_out = dict(zip(self._qp._solver.name_out(), self._qpb.res))
-        m = 4 * n
-        # A = [J_g; a_lin] column-major: view (n, m) whose row j is column j of A
-        self._a_cols = self._qp_in['a'].reshape(n, m)
-        self._a_cols[:, 2 * n:] = self._a_lin.T
-        self._h_mat = self._qp_in['h'].reshape(n, n)
         self._reg = 1e-12 * np.eye(n)
         self._n_r = self._f_val.nnz_out(0)
         self._n_g = self._f_val.nnz_out(1)
+        self._new_qp()
+
+    def _new_qp(self) -> None:
+        """A fresh qpOASES memory: CasADi's qpOASES hot-starts each call from the previous
+        one, so a run that reuses a solver would depend, to rounding, on the runs before it;
+        a new memory per run makes every run equal a freshly built solver's."""
+        n = self.params.horizon
+        solver = self._qp._solver
+        self._qpb = _Buffered(solver)
+        self._qp_in = dict(zip(solver.name_in(), self._qpb.args))
+        self._qp_out = dict(zip(solver.name_out(), self._qpb.res))
+        self._qp_in['lbx'][:] = -np.inf
+        self._qp_in['ubx'][:] = np.inf
+        # A = [J_g; a_lin] column-major: view (n, m) whose row j is column j of A
+        self._a_cols = self._qp_in['a'].reshape(n, 4 * n)
+        self._a_cols[:, 2 * n:] = self._a_lin.T
+        self._h_mat = self._qp_in['h'].reshape(n, n)
+        self._qp_fresh = True
+
+    def reset(self) -> None:
+        """Forget the warm start and the QP's hot start (see :meth:`_new_qp`)."""
+        super().reset()
+        self._new_qp()
 
     def _evaluate(self, w: np.ndarray, par: np.ndarray, jacobians: bool) -> _Eval:
         b = self._jac if jacobians else self._val
@@ -134,10 +143,10 @@ class BufferedLosMpc(LosMpc):
         if jacobians:
             jr = out[4].reshape(n, self._n_r).T.copy()
             jg = out[5].reshape(n, self._n_g).T.copy()
-        viol = max(0.0, float(-g.min()),
-                   float(np.max(delta[1:] - self._delta_hi)),
-                   float(np.max(self._delta_lo - delta[1:])),
-                   float(np.max(np.abs(w)) - self._mu_max))
+        # the base class's violation, with array methods (fewer Python-level calls)
+        d1 = delta[1:]
+        viol = max(0.0, -float(g.min()), float(d1.max()) - self._delta_hi,
+                   self._delta_lo - float(d1.min()), float(abs(w).max()) - self._mu_max)
         return _Eval(w=w, r=r, g=g, delta=delta, y=y, jr=jr, jg=jg, cost=float(r @ r),
                      violation=viol)
 
@@ -159,7 +168,12 @@ class BufferedLosMpc(LosMpc):
         uba[:2 * n] = 1e20  # np.minimum(inf, 1e20), as the base backend passes it
         uba[2 * n:3 * n] = np.minimum((self._delta_hi - delta0 - cum) / ts, 1e20)
         uba[3 * n:] = np.minimum(self._mu_max - e.w, 1e20)
-        self._qpb()
+        if self._qp_fresh:  # qpOASES prints its banner when a memory is first used
+            with _quiet_stdout():
+                self._qpb()
+            self._qp_fresh = False
+        else:
+            self._qpb()
         if not self._qpb.buf.stats().get('success', False):
             return None
         return self._qp_out['x'].copy(), self._qp_out['lam_a'][:2 * n].copy()
@@ -458,30 +472,32 @@ def check_supported(cfg: 'SimConfig', mpc: LosMpc | None) -> None:
 def _plausible(gate_params: PlausibilityParams, xs: np.ndarray, t: np.ndarray,
                prev: tuple[np.ndarray, float] | None) -> None:
     """The odometry gate over one sample's states ``xs`` (n, 6) at times ``t``: a vectorised
-    test of its rules; where one may fail, the reference's :class:`OdometryGate` replays the
+    test of its rules (position, speed, yaw rate, jump from the previous fix), with a 0.1 %
+    margin on the speeds; where one may fail, the reference's :class:`OdometryGate` replays the
     fixes from the previous accepted one and raises its ``InputError``."""
     p = gate_params
-    x, y, u, v, r = xs[:, 0], xs[:, 1], xs[:, 3], xs[:, 4], xs[:, 5]
-    ok = bool(np.all(np.isfinite(xs))
-              and np.all(np.abs(x) <= p.max_position) and np.all(np.abs(y) <= p.max_position)
-              and np.all(np.hypot(u, v) <= 0.999 * p.max_speed)
-              and np.all(np.abs(r) <= p.max_yaw_rate))
-    if ok:
-        px = np.concatenate([[prev[0][0]], x]) if prev is not None else x
-        py = np.concatenate([[prev[0][1]], y]) if prev is not None else y
-        pt = np.concatenate([[prev[1]], t]) if prev is not None else t
-        ok = bool(np.all(np.hypot(np.diff(px), np.diff(py))
-                         <= 0.999 * (p.max_speed * np.diff(pt) + p.jump_tolerance)))
-    if ok:
+    with np.errstate(invalid='ignore', over='ignore'):
+        ok = (float(abs(xs[:, :2]).max()) <= p.max_position
+              and float(np.hypot(xs[:, 3], xs[:, 4]).max()) <= 0.999 * p.max_speed
+              and float(abs(xs[:, 5]).max()) <= p.max_yaw_rate)
+        if ok and prev is not None:
+            pos = np.vstack([prev[0][None, :2], xs[:, :2]])
+            step = np.hypot(*np.diff(pos, axis=0).T)
+            dt = np.diff(t, prepend=prev[1])
+            ok = bool(np.all(step <= 0.999 * (p.max_speed * dt + p.jump_tolerance)))
+        elif ok and len(t) > 1:
+            step = np.hypot(*np.diff(xs[:, :2], axis=0).T)
+            ok = bool(np.all(step <= 0.999 * (p.max_speed * np.diff(t) + p.jump_tolerance)))
+    if ok:  # NaN compares false: a non-finite state is replayed too
         return
     gate = OdometryGate(p)
     if prev is not None:
         gate.check(NedState(*(float(c) for c in prev[0])), prev[1])
     for k in range(len(t)):
-        st = NedState(*(float(c) for c in xs[k]))
-        if not all(math.isfinite(c) for c in st):
-            raise InputError(f'odometry has a non-finite field or stamp: {tuple(st)}')
-        gate.check(st, float(t[k]))
+        vals = tuple(float(c) for c in xs[k]) + (float(t[k]),)
+        if not all(math.isfinite(v) for v in vals):  # GuidanceController.on_odometry
+            raise InputError(f'odometry has a non-finite field or stamp: {vals}')
+        gate.check(NedState(*vals[:6]), vals[6])
 
 
 def simulate_compiled(cfg: 'SimConfig', progress: Any = None,

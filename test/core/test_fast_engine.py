@@ -1,0 +1,272 @@
+"""The compiled engine (``simulate(cfg, engine='compiled')``, issue 12) against the reference.
+
+Layers: one sample of the compiled steps against the core objects (GuidanceController + Plant);
+the buffered MPC against LosMpc on single solves; whole runs of both engines on the paper
+experiment and other configurations (tolerances below); the paper's figures and the golden
+trace with the compiled engine; what it does not run raises ValueError. No timing here: the
+speed is measured by ``los_mpc_benchmark --engines``.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from los_mpc_guidance.core import fast_engine
+from los_mpc_guidance.core.controller import ControllerSettings, GuidanceController
+from los_mpc_guidance.core.frames import NedState
+from los_mpc_guidance.core.guidance import StraightPath
+from los_mpc_guidance.core.model import VesselModel, VesselParams
+from los_mpc_guidance.core.mpc import LosMpc, MpcParams, MpcState
+from los_mpc_guidance.core.plant import Plant
+from los_mpc_guidance.core.plausibility import PlausibilityParams
+from los_mpc_guidance.core.simulation import SimConfig, SimResult, simulate
+from los_mpc_guidance.errors import InputError
+
+GOLDEN = Path(__file__).resolve().parents[1] / 'data' / 'golden_paper_mpc.csv'
+
+#: the engines' agreement (README, "Compiled engine"): the loop's arithmetic is the same up to
+#: rounding; an SQP iterate that converges a hair differently moves mu by ~1e-6
+TOL = {'cross_track': 1e-6, 'x': 1e-6, 'y_ned': 1e-6, 'psi': 1e-6, 'u': 1e-8, 'v': 1e-6,
+       'r': 1e-6, 'delta': 1e-4, 'mu': 1e-4, 'thrust_u': 1e-4, 'thrust_r': 1e-3}
+SAMPLE_MU_TOL = 1e-4
+
+
+def _differences(a: SimResult, b: SimResult) -> dict[str, float]:
+    assert a.t.shape == b.t.shape
+    assert np.array_equal(a.t, b.t)
+    return {k: float(np.max(np.abs(getattr(a, k) - getattr(b, k)))) for k in TOL}
+
+
+def assert_engines_agree(ref: SimResult, comp: SimResult) -> None:
+    diff = _differences(ref, comp)
+    over = {k: v for k, v in diff.items() if not v <= TOL[k]}
+    assert not over, f'the engines differ beyond the tolerances: {over}'
+    np.testing.assert_array_equal(ref.sample_t, comp.sample_t)
+    if ref.sample_mu.size:
+        assert float(np.max(np.abs(ref.sample_mu - comp.sample_mu))) <= SAMPLE_MU_TOL
+    assert ref.violations_at_samples == comp.violations_at_samples
+    assert ref.violations_at_steps == comp.violations_at_steps
+    assert len(comp.mpc_results) == len(ref.mpc_results)
+
+
+def assert_mu_admissible(r: SimResult) -> None:
+    """Every sample's mu passes check_mu at the recorded (y, Delta) of its tick, and lies in
+    [alpha lambda1, alpha lambda2] (12)."""
+    cfg = r.config
+    st = LosMpc(VesselModel(cfg.vessel), cfg.guidance, cfg.stability, cfg.mpc).stability
+    h = cfg.control_period
+    for t, mu, l1, l2 in zip(r.sample_t, r.sample_mu, r.sample_lambda1, r.sample_lambda2):
+        k = int(round(t / h))
+        assert st.check_mu(r.cross_track[k], r.delta[k], mu, cfg.mpc.sample_time), t
+        alpha = cfg.stability.alpha
+        assert alpha * l1 - 1e-9 <= mu <= alpha * l2 + 1e-9, t
+    assert r.violations_at_samples == 0
+
+
+@pytest.fixture(scope='module')
+def paper() -> dict[str, SimResult]:
+    cfg = SimConfig()
+    return {'reference': simulate(cfg), 'compiled': simulate(cfg, engine='compiled')}
+
+
+# --- layer 1: one sample of steps, the MPC alone -------------------------------------------------
+@pytest.mark.parametrize('rate, integrator, mismatch, current, clamp', [
+    (None, 'euler', False, None, True),
+    (50.0, 'rk4', True, (0.01, -0.02), True),
+    (50.0, 'euler', False, None, False),
+])
+def test_one_sample_of_steps_equals_the_core_objects(rate: float | None, integrator: str,
+                                                     mismatch: bool,
+                                                     current: tuple[float, float] | None,
+                                                     clamp: bool) -> None:
+    """SampleStepper over one 1-s sample from a mid-run state against GuidanceController.advance
+    / control and Plant.advance_steps, step by step (the same arithmetic: rounding only)."""
+    plant_vp = VesselParams(d11=0.9, d22=3.1) if mismatch else None
+    cfg = SimConfig(control_rate=rate, plant_integrator=integrator, plant_vessel=plant_vp,
+                    current_ned=current, clamp_per_step=clamp,
+                    path=StraightPath(1.0, -2.0, 0.7))
+    nominal = VesselModel(cfg.vessel)
+    plant_model = VesselModel(plant_vp) if plant_vp is not None else nominal
+    mpc = LosMpc(nominal, cfg.guidance, cfg.stability, cfg.mpc)
+    h = cfg.control_period
+    x0 = [3.0, 1.5, 0.9, 0.21, -0.01, 0.05]
+    ctl = GuidanceController(nominal, cfg.guidance, mpc.stability, cfg.path, 5.0,
+                             ControllerSettings(period=h, clamp_per_step=clamp), None)
+    plant = Plant(plant_model, x0, cfg.dt, integrator, current)
+    n = int(round(1.0 / h))
+    t = np.arange(n + 1) * h
+    mu_cmd = 0.8  # beyond the admissible interval: the per-step clamp bites (if on)
+    ctl.on_mu(mu_cmd, 0.0)
+    ref = []
+    for k in range(n + 1):
+        ctl.on_odometry(NedState(*(float(c) for c in plant.state)), t[k])
+        ctl.advance(t[k])
+        if k == n:
+            ref.append([*plant.state, ctl.delta])
+            break
+        out = ctl.control(t[k])
+        ref.append([*plant.state, out.delta, out.mu_applied, out.thrust_u, out.thrust_r])
+        plant.advance_steps(plant.steps_in(h), (out.thrust_u, out.thrust_r))
+    par = fast_engine._parameters(cfg, nominal, plant_model, mpc.stability)
+    stepper = fast_engine.SampleStepper(plant.steps_in(h), integrator, False, clamp, par)
+    carries, recs = stepper.run(np.array(x0 + [5.0, 0.0]), np.diff(t), mu_cmd)
+    states = np.vstack([np.array(x0)[None], carries[:-1, :6]])
+    got = np.column_stack([states, recs[:, 1:5]])
+    np.testing.assert_allclose(got, np.array(ref[:-1]), rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(carries[-1, :7], ref[-1], rtol=0.0, atol=1e-12)
+    if clamp:
+        assert np.all(recs[:, 2] < mu_cmd)  # it was clamped
+        assert recs[:, 5].sum() == 0
+    else:
+        assert np.all(recs[:, 2] == mu_cmd)
+
+
+@pytest.mark.parametrize('state', [
+    MpcState(4.0, 0.0, 0.2, 0.0, 0.0, 6.0, 0.0),
+    MpcState(-2.0, 0.4, 0.19, 0.01, -0.02, 3.2, 0.0),
+    MpcState(0.3, -0.1, 0.2, 0.0, 0.01, 5.5, 0.3),
+])
+def test_buffered_mpc_solves_as_the_reference_mpc(state: MpcState) -> None:
+    model = VesselModel()
+    cfg = SimConfig()
+    ref = LosMpc(model, cfg.guidance, cfg.stability, cfg.mpc)
+    fast = fast_engine.BufferedLosMpc(model, cfg.guidance, cfg.stability, cfg.mpc)
+    for _ in range(3):  # warm starts too
+        a, b = ref.solve(state), fast.solve(state)
+        assert b.status == a.status and b.iterations == a.iterations
+        assert b.mu == pytest.approx(a.mu, abs=1e-9)
+        np.testing.assert_allclose(b.mu_sequence, a.mu_sequence, rtol=0.0, atol=1e-8)
+        assert b.cost == pytest.approx(a.cost, rel=1e-9)
+        assert ref.stability.check_mu(state.cross_track, state.delta, b.mu, 1.0)
+
+
+# --- layer 2: whole runs -----------------------------------------------------------------------
+def test_paper_experiment_engines_agree(paper: dict[str, SimResult]) -> None:
+    assert_engines_agree(paper['reference'], paper['compiled'])
+    assert paper['compiled'].sample_status == paper['reference'].sample_status
+
+
+def test_paper_experiment_compiled_mu_admissible_and_no_violations(
+        paper: dict[str, SimResult]) -> None:
+    r = paper['compiled']
+    assert len(r.sample_t) == 100
+    assert_mu_admissible(r)
+    assert r.violations_at_steps == 0
+    assert r.sample_status.count('fallback_zero') == 0
+
+
+def test_paper_figures_hold_with_the_compiled_engine(paper: dict[str, SimResult]) -> None:
+    """The figures of the paper experiment (README: settled at 57.91 s, overshoot 0.039 m,
+    IAE 89.787 m s, Delta in 3.200..6.253 m) and the golden trace's tolerances."""
+    r = paper['compiled']
+    m = r.metrics()
+    ref = paper['reference'].metrics()
+    assert m['settling_time_0.05_s'] == pytest.approx(57.91, abs=0.01)
+    assert m['settling_time_0.05_s'] == ref['settling_time_0.05_s']
+    assert m['overshoot_m'] == pytest.approx(0.0385, abs=5e-4)
+    assert m['iae_m_s'] == pytest.approx(89.787, abs=1e-2)
+    assert m['delta_min_m'] == pytest.approx(3.2, abs=1e-6)
+    assert 6.2 < m['delta_max_m'] < 6.3
+    assert r.delta[int(5 / 0.005)] == pytest.approx(3.2, abs=1e-6)
+    assert r.delta[-1] == pytest.approx(3.2, abs=1e-3)
+    with GOLDEN.open() as f:
+        rows = list(csv.DictReader(f))
+    for row in rows:
+        i = int(round(float(row['t_s']) / r.config.dt))
+        assert r.cross_track[i] == pytest.approx(float(row['y_m']), abs=5e-3), row['t_s']
+        assert r.delta[i] == pytest.approx(float(row['delta_m']), abs=5e-2), row['t_s']
+
+
+CONFIGS = {
+    'start_grid': SimConfig(duration=40.0, dt=0.02, y0=-20.0, psi_rel0=math.radians(170.0),
+                            path=StraightPath(3.0, -7.0, -2.5)),
+    'mismatch_current': SimConfig(
+        duration=40.0, dt=0.01,
+        plant_vessel=VesselParams(d11=0.72 * 1.3, d22=2.8359539 * 1.3, d33=1.9 * 1.3),
+        current_ned=(0.0, 0.02)),
+    'control_50hz_rk4': SimConfig(duration=30.0, control_rate=50.0, plant_integrator='rk4',
+                                  y0=-6.0, v0=0.02, r0=-0.05),
+    'paper_faithful': SimConfig(duration=70.0, clamp_per_step=False),
+    'constant_3': SimConfig(duration=60.0, delta_mode='constant', delta0=3.0),
+    'constant_6_50hz': SimConfig(duration=30.0, delta_mode='constant', delta0=6.0,
+                                 control_rate=50.0),
+    'duration_not_a_whole_sample': SimConfig(duration=12.5, y0=1.0),
+}
+
+
+@pytest.mark.parametrize('name', sorted(CONFIGS))
+def test_engines_agree_on_other_configurations(name: str) -> None:
+    cfg = CONFIGS[name]
+    ref, comp = simulate(cfg), simulate(cfg, engine='compiled')
+    assert_engines_agree(ref, comp)
+    if cfg.delta_mode == 'mpc':
+        assert_mu_admissible(comp)
+        if cfg.clamp_per_step:
+            assert comp.violations_at_steps == 0
+        else:  # the paper-faithful mode leaves the set between samples, in both engines
+            assert comp.violations_at_steps > 0
+    else:
+        assert comp.violations_at_steps is None and comp.sample_t.size == 0
+        assert np.all(comp.delta == cfg.delta0)
+
+
+def test_the_agreement_check_can_fail(paper: dict[str, SimResult]) -> None:
+    """A run from a start 1 mm away is outside the tolerances: they are not vacuous."""
+    other = simulate(SimConfig(y0=4.001, duration=100.0), engine='compiled')
+    with pytest.raises(AssertionError, match='differ beyond the tolerances'):
+        assert_engines_agree(paper['reference'], other)
+
+
+def test_a_prebuilt_buffered_mpc_is_reused_and_reset() -> None:
+    cfg = SimConfig(duration=10.0)
+    mpc = fast_engine.BufferedLosMpc(VesselModel(cfg.vessel), cfg.guidance, cfg.stability,
+                                     cfg.mpc)
+    a = simulate(cfg, engine='compiled', mpc=mpc)
+    b = simulate(cfg, engine='compiled', mpc=mpc)  # the warm start of run a is forgotten
+    np.testing.assert_array_equal(a.cross_track, b.cross_track)
+    np.testing.assert_array_equal(a.sample_mu, b.sample_mu)
+
+
+def test_the_plausibility_gate_raises_the_reference_error() -> None:
+    """Odometry beyond plausibility.max_position (the vessel sails out of a 5-m box at about
+    25 s): both engines raise the gate's InputError, with the same message."""
+    cfg = SimConfig(duration=40.0, plausibility=PlausibilityParams(max_position=5.0))
+    with pytest.raises(InputError) as ref:
+        simulate(cfg)
+    with pytest.raises(InputError) as comp:
+        simulate(cfg, engine='compiled')
+    assert 'implausible odometry (position)' in str(ref.value)
+    assert str(comp.value) == str(ref.value)
+
+
+@pytest.mark.parametrize('changes, option', [
+    ({'wire_frames': True}, 'wire_frames'),
+    ({'mu_timeout': 0.5}, 'mu_timeout'),
+    ({'mpc': MpcParams(qp_solver='osqp')}, 'qp_solver'),
+])
+def test_unsupported_options_raise_value_error_naming_them(changes: dict[str, object],
+                                                            option: str) -> None:
+    cfg = replace(SimConfig(duration=2.0), **changes)
+    with pytest.raises(ValueError, match=option):
+        simulate(cfg, engine='compiled')
+    simulate(cfg)  # the reference runs it
+
+
+def test_a_plain_mpc_or_an_unknown_engine_is_refused() -> None:
+    cfg = SimConfig(duration=2.0)
+    plain = LosMpc(VesselModel(cfg.vessel), cfg.guidance, cfg.stability, cfg.mpc)
+    with pytest.raises(ValueError, match='BufferedLosMpc'):
+        simulate(cfg, engine='compiled', mpc=plain)
+    with pytest.raises(ValueError, match="engine = 'fast' must be one of"):
+        simulate(cfg, engine='fast')
+
+
+def test_the_stack_twin_stays_on_the_reference_engine() -> None:
+    with pytest.raises(ValueError, match='wire_frames'):
+        simulate(SimConfig.stack_twin(duration=2.0), engine='compiled')
