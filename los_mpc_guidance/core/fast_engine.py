@@ -49,7 +49,7 @@ from .frames import NedState
 from .guidance import GuidanceParams
 from .integrators import STEPPERS
 from .model import VesselModel, VesselParams
-from .mpc import LosMpc, MpcParams, MpcResult, _Eval, _quiet_stdout
+from .mpc import LosMpc, MpcParams, MpcResult, _Eval, _QpoasesBackend, _quiet_stdout
 from .plant import Plant
 from .planner import AnytimeMpc, Planner
 from .plausibility import OdometryGate, PlausibilityParams
@@ -110,12 +110,15 @@ class BufferedLosMpc(LosMpc):
         self._new_qp()
 
     def _new_qp(self) -> None:
-        """A fresh qpOASES memory: CasADi's qpOASES hot-starts each call from the previous
-        one, so a run that reuses a solver would depend, to rounding, on the runs before it;
-        a new memory per run makes every run equal a freshly built solver's."""
+        """A new qpOASES solver: CasADi's qpOASES hot-starts each call from the previous one
+        (in the same memory, and a memory handed out again keeps its state), so a run that
+        reused a solver would depend, to rounding, on the runs before it. A new solver per run
+        (about a millisecond) makes every run equal a freshly built solver's."""
         n = self.params.horizon
+        self._qp = _QpoasesBackend(n, 4 * n)  # quiet: it prints its banner when created
         solver = self._qp._solver
-        self._qpb = _Buffered(solver)
+        with _quiet_stdout():  # and the banner again for the buffer's memory
+            self._qpb = _Buffered(solver)
         self._qp_in = dict(zip(solver.name_in(), self._qpb.args))
         self._qp_out = dict(zip(solver.name_out(), self._qpb.res))
         self._qp_in['lbx'][:] = -np.inf
@@ -168,7 +171,7 @@ class BufferedLosMpc(LosMpc):
         uba[:2 * n] = 1e20  # np.minimum(inf, 1e20), as the base backend passes it
         uba[2 * n:3 * n] = np.minimum((self._delta_hi - delta0 - cum) / ts, 1e20)
         uba[3 * n:] = np.minimum(self._mu_max - e.w, 1e20)
-        if self._qp_fresh:  # qpOASES prints its banner when a memory is first used
+        if self._qp_fresh:  # and may print when a memory is first used
             with _quiet_stdout():
                 self._qpb()
             self._qp_fresh = False

@@ -228,9 +228,15 @@ def test_a_prebuilt_buffered_mpc_is_reused_and_reset() -> None:
     mpc = fast_engine.BufferedLosMpc(VesselModel(cfg.vessel), cfg.guidance, cfg.stability,
                                      cfg.mpc)
     a = simulate(cfg, engine='compiled', mpc=mpc)
-    b = simulate(cfg, engine='compiled', mpc=mpc)  # the warm start of run a is forgotten
-    np.testing.assert_array_equal(a.cross_track, b.cross_track)
-    np.testing.assert_array_equal(a.sample_mu, b.sample_mu)
+    # the warm start and the QP's hot start of the runs before are forgotten: every run equals
+    # the first, to the bit (the reference's LosMpc, reused, would differ by ~1e-16 from its
+    # third run on, qpOASES hot-starting from the previous run's last QP)
+    for _ in range(3):
+        b = simulate(cfg, engine='compiled', mpc=mpc)
+        np.testing.assert_array_equal(a.cross_track, b.cross_track)
+        np.testing.assert_array_equal(a.sample_mu, b.sample_mu)
+    c = simulate(cfg, engine='compiled')  # the engine's cached solver
+    np.testing.assert_array_equal(a.sample_mu, c.sample_mu)
 
 
 def test_the_plausibility_gate_raises_the_reference_error() -> None:
