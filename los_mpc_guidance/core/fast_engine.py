@@ -209,10 +209,15 @@ PARAM_NAMES = (
     *[f'bp{i}{j}' for i in range(3) for j in range(2)],
     *[f'mi{i}{j}' for i in range(3) for j in range(3)],
     'plim_u', 'plim_r', 'cur_n', 'cur_e', 'period', 'dt',
+    # the odometry gate (plausibility.py), speeds with a 0.1 % margin (inf: no gate)
+    'gate_position', 'gate_speed', 'gate_yaw_rate', 'gate_jump_speed', 'gate_jump_tol',
 )
 
-#: per-step outputs (rows of the record block)
-RECORD = ('cross_track', 'delta', 'mu', 'thrust_u', 'thrust_r', 'violation')
+#: per-step outputs (rows of the record block): the state at the step, what the autopilot
+#: computed there, whether mu left the admissible interval, and whether the gate's rules hold
+#: (with a margin) for this step's fix and for the move to the next one
+RECORD = ('x', 'y_ned', 'psi', 'u', 'v', 'r', 'cross_track', 'delta', 'mu', 'thrust_u',
+          'thrust_r', 'violation', 'plausible')
 
 
 def _parameters(cfg: 'SimConfig', nominal: VesselModel, plant: VesselModel,
@@ -228,6 +233,10 @@ def _parameters(cfg: 'SimConfig', nominal: VesselModel, plant: VesselModel,
     else:
         st = [1.0, 1.0, 0.5, 1.0, 1.0, 2.0]  # unused in constant mode
     cur = cfg.current_ned if cfg.current_ned is not None else (0.0, 0.0)
+    gp = cfg.plausibility
+    inf = math.inf
+    gate = ([gp.max_position, 0.999 * gp.max_speed, gp.max_yaw_rate, 0.999 * gp.max_speed,
+             0.999 * gp.jump_tolerance] if gp is not None else [inf, inf, inf, inf, inf])
     vals = [*fu, *fr, nominal.x1, nominal.x0, nominal.y1, nominal.y0,
             gi[0][0], gi[0][1], gi[1][0], gi[1][1], vp.max_thrust_u, vp.max_thrust_r,
             g.u_d, g.k_u, g.k_psi, g.k_r, *st,
@@ -235,7 +244,7 @@ def _parameters(cfg: 'SimConfig', nominal: VesselModel, plant: VesselModel,
             *[x for row in plant._mp for x in row], *[x for row in plant._dp for x in row],
             *[x for row in plant._bp for x in row], *[x for row in plant._mi for x in row],
             pp.max_thrust_u, pp.max_thrust_r, float(cur[0]), float(cur[1]),
-            cfg.control_period, cfg.dt]
+            cfg.control_period, cfg.dt, *gate]
     assert len(vals) == len(PARAM_NAMES)
     return np.array(vals, dtype=float)
 
@@ -387,7 +396,15 @@ def _step_function(n_sub: int, integrator: str, constant: bool, clamp: bool) -> 
     else:
         new_delta = ca.fmin(ca.fmax(delta + dt_next * mu, p['delta1']), p['delta2'])
     out_carry = ca.vertcat(xs, new_delta, mu)
-    rec = ca.vertcat(y, delta, mu, t_u, t_r, viol)
+    # OdometryGate's rules on this fix (position, speed, yaw rate) and on the move to the
+    # next one (the jump rule, between fixes one control period apart); NaN fails them all
+    moved = ca.hypot(xs[0] - x, xs[1] - yn)
+    ok = ca.logic_and(ca.logic_and(ca.fabs(x) <= p['gate_position'],
+                                   ca.fabs(yn) <= p['gate_position']),
+                      ca.logic_and(ca.hypot(u, v) <= p['gate_speed'],
+                                   ca.fabs(r) <= p['gate_yaw_rate']))
+    ok = ca.logic_and(ok, moved <= p['gate_jump_speed'] * dt_next + p['gate_jump_tol'])
+    rec = ca.vertcat(carry[:6], y, delta, mu, t_u, t_r, viol, ca.if_else(ok, 1.0, 0.0))
     return ca.Function('los_step', [carry, dt_next, mu_cmd, par], [out_carry, rec])
 
 
@@ -430,8 +447,8 @@ class SampleStepper:
 
     def run(self, carry: np.ndarray, dt_next: np.ndarray, mu_cmd: float
             ) -> tuple[np.ndarray, np.ndarray]:
-        """``(carries (n, 8), records (n, 6))``: the state after each step (Delta advanced to
-        the next instant) and each step's :data:`RECORD`."""
+        """``(carries (n, 8), records (n, len(RECORD)))``: the state after each step (Delta
+        advanced to the next instant) and each step's :data:`RECORD`."""
         n = len(dt_next)
         b = self._buffer(n)
         b.args[0][:] = carry
@@ -472,33 +489,19 @@ def check_supported(cfg: 'SimConfig', mpc: LosMpc | None) -> None:
                          'cached by the engine), not a plain LosMpc')
 
 
-def _plausible(gate_params: PlausibilityParams, xs: np.ndarray, t: np.ndarray,
-               prev: tuple[np.ndarray, float] | None) -> None:
-    """The odometry gate over one sample's states ``xs`` (n, 6) at times ``t``: a vectorised
-    test of its rules (position, speed, yaw rate, jump from the previous fix), with a 0.1 %
-    margin on the speeds; where one may fail, the reference's :class:`OdometryGate` replays the
-    fixes from the previous accepted one and raises its ``InputError``."""
-    p = gate_params
-    with np.errstate(invalid='ignore', over='ignore'):
-        ok = (float(abs(xs[:, :2]).max()) <= p.max_position
-              and float(np.hypot(xs[:, 3], xs[:, 4]).max()) <= 0.999 * p.max_speed
-              and float(abs(xs[:, 5]).max()) <= p.max_yaw_rate)
-        if ok and prev is not None:
-            pos = np.vstack([prev[0][None, :2], xs[:, :2]])
-            step = np.hypot(*np.diff(pos, axis=0).T)
-            dt = np.diff(t, prepend=prev[1])
-            ok = bool(np.all(step <= 0.999 * (p.max_speed * dt + p.jump_tolerance)))
-        elif ok and len(t) > 1:
-            step = np.hypot(*np.diff(xs[:, :2], axis=0).T)
-            ok = bool(np.all(step <= 0.999 * (p.max_speed * np.diff(t) + p.jump_tolerance)))
-    if ok:  # NaN compares false: a non-finite state is replayed too
-        return
-    gate = OdometryGate(p)
+def _replay_gate(gate_params: PlausibilityParams, xs: np.ndarray, t: np.ndarray,
+                 prev: tuple[np.ndarray, float] | None) -> None:
+    """The reference's odometry checks (:meth:`.controller.GuidanceController.on_odometry`,
+    :class:`~.plausibility.OdometryGate`) over the fixes ``xs`` (n, 6) at times ``t``, from
+    the previous accepted fix ``prev``: raises the reference's ``InputError`` at the first
+    fix it rejects. Run only where the compiled step's ``plausible`` flag (the same rules
+    with a 0.1 % margin) is false."""
+    gate = OdometryGate(gate_params)
     if prev is not None:
         gate.check(NedState(*(float(c) for c in prev[0])), prev[1])
     for k in range(len(t)):
         vals = tuple(float(c) for c in xs[k]) + (float(t[k]),)
-        if not all(math.isfinite(v) for v in vals):  # GuidanceController.on_odometry
+        if not all(math.isfinite(v) for v in vals):
             raise InputError(f'odometry has a non-finite field or stamp: {vals}')
         gate.check(NedState(*vals[:6]), vals[6])
 
@@ -590,18 +593,19 @@ def simulate_compiled(cfg: 'SimConfig', progress: Any = None,
         n = min(per_block, n_ticks - k) if k < n_ticks else 1
         dts = dt_next[k:k + n] if k < n_ticks else np.zeros(1)
         carries, recs = stepper.run(carry, dts, mu_cmd)
-        states = np.vstack([carry[None, :6], carries[:-1, :6]])
-        if cfg.plausibility is not None:
-            _plausible(cfg.plausibility, states, t_all[k:k + n], prev)
-        if not np.all(np.isfinite(recs[:, :5])):
-            bad = int(np.argmax(~np.all(np.isfinite(recs[:, :5]), axis=1)))
+        if cfg.plausibility is not None and not recs[:, 12].all():
+            # a rule may fail at a fix of this sample or at the next one: replay them exactly
+            last = k + n if k + n <= n_ticks and k < n_ticks else k + n - 1
+            fixes = np.vstack([recs[:, :6], carries[-1:, :6]])[:last - k + 1]
+            _replay_gate(cfg.plausibility, fixes, t_all[k:last + 1], prev)
+        if not np.isfinite(recs[:, :11]).all():
+            bad = int(np.argmax(~np.isfinite(recs[:, :11]).all(axis=1)))
             raise InputError(f"engine='compiled': the control law cannot use the state at "
-                             f't = {t_all[k + bad]} s ({states[bad].tolist()}); the reference '
+                             f't = {t_all[k + bad]} s ({recs[bad, :6].tolist()}); the reference '
                              "engine zeroes the commands there (use engine='reference')")
-        rec[k:k + n, 1:7] = states
-        rec[k:k + n, 7:12] = recs[:, :5]
-        viol_steps += int(recs[:, 5].sum())
-        prev = (states[-1].copy(), float(t_all[k + n - 1]))
+        rec[k:k + n, 1:12] = recs[:, :11]
+        viol_steps += int(recs[:, 11].sum())
+        prev = (recs[-1, :6].copy(), float(t_all[k + n - 1]))
         carry = carries[-1].copy()
         t_steps += time.perf_counter() - t0
         if k == n_ticks:

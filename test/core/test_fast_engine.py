@@ -116,15 +116,17 @@ def test_one_sample_of_steps_equals_the_core_objects(rate: float | None, integra
     par = fast_engine._parameters(cfg, nominal, plant_model, mpc.stability)
     stepper = fast_engine.SampleStepper(plant.steps_in(h), integrator, False, clamp, par)
     carries, recs = stepper.run(np.array(x0 + [5.0, 0.0]), np.diff(t), mu_cmd)
-    states = np.vstack([np.array(x0)[None], carries[:-1, :6]])
-    got = np.column_stack([states, recs[:, 1:5]])
+    col = {name: i for i, name in enumerate(fast_engine.RECORD)}
+    np.testing.assert_array_equal(recs[1:, :6], carries[:-1, :6])  # the state at each step
+    got = np.column_stack([recs[:, :6], recs[:, col['delta']:col['thrust_r'] + 1]])
     np.testing.assert_allclose(got, np.array(ref[:-1]), rtol=0.0, atol=1e-12)
     np.testing.assert_allclose(carries[-1, :7], ref[-1], rtol=0.0, atol=1e-12)
+    assert np.all(recs[:, col['plausible']] == 1.0)
     if clamp:
-        assert np.all(recs[:, 2] < mu_cmd)  # it was clamped
-        assert recs[:, 5].sum() == 0
+        assert np.all(recs[:, col['mu']] < mu_cmd)  # it was clamped
+        assert recs[:, col['violation']].sum() == 0
     else:
-        assert np.all(recs[:, 2] == mu_cmd)
+        assert np.all(recs[:, col['mu']] == mu_cmd)
 
 
 @pytest.mark.parametrize('state', [
