@@ -72,12 +72,15 @@ def bench_engines(repeat: int, duration: float) -> dict[str, dict[str, float]]:
     simulate(cfg, engine='compiled')  # builds and caches the MPC and the step functions
     build_comp = time.perf_counter() - t0
     walls: dict[str, list[float]] = {'reference': [], 'compiled': []}
+    cpus: dict[str, list[float]] = {'reference': [], 'compiled': []}
     solves: dict[str, list[float]] = {'reference': [], 'compiled': []}
     steps: list[float] = []
     for _ in range(repeat):
         for engine in ('reference', 'compiled'):
+            c0 = time.process_time()
             res = simulate(cfg, mpc=ref_mpc) if engine == 'reference' else \
                 simulate(cfg, engine='compiled')
+            cpus[engine].append(time.process_time() - c0)
             walls[engine].append(res.wall_time_s)
             solves[engine].append(float(res.solve_ms.sum()) / 1e3)
             if engine == 'compiled':
@@ -87,6 +90,7 @@ def bench_engines(repeat: int, duration: float) -> dict[str, dict[str, float]]:
         w, sv = np.asarray(walls[engine]), np.asarray(solves[engine])
         out[engine] = {'run_wall_s_median': float(np.median(w)),
                        'run_wall_s_p90': float(np.percentile(w, 90)),
+                       'run_cpu_s_median': float(np.median(cpus[engine])),
                        'mpc_solves_s_median': float(np.median(sv)),
                        'rest_s_median': float(np.median(w - sv)),
                        'build_s': build, 'runs': float(len(w))}
@@ -121,16 +125,18 @@ def main_engines(args: argparse.Namespace) -> int:
           f'{os.cpu_count()} cores, Python {platform.python_version()}, load average '
           f'{load:.2f} at the start')
     r = bench_engines(args.repeat, args.duration)
-    print(f'{"engine":<10} {"run wall s median":>17} {"p90":>7} {"MPC solves s":>12} '
-          f'{"rest s":>7} {"build s":>8}')
+    print(f'{"engine":<10} {"run wall s median":>17} {"p90":>7} {"CPU s median":>12} '
+          f'{"MPC solves s":>12} {"rest s":>7} {"build s":>8}')
     for engine, f in r.items():
         print(f'{engine:<10} {f["run_wall_s_median"]:>17.3f} {f["run_wall_s_p90"]:>7.3f} '
-              f'{f["mpc_solves_s_median"]:>12.3f} {f["rest_s_median"]:>7.3f} '
-              f'{f["build_s"]:>8.2f}')
+              f'{f["run_cpu_s_median"]:>12.3f} {f["mpc_solves_s_median"]:>12.3f} '
+              f'{f["rest_s_median"]:>7.3f} {f["build_s"]:>8.2f}')
     c = r['compiled']
     print(f'compiled: the between-sample steps (one compiled evaluation per sample, with the '
           f'plausibility check) take {c["compiled_steps_s_median"]:.3f} s of the rest; '
-          f'speed-up x{r["reference"]["run_wall_s_median"] / c["run_wall_s_median"]:.1f}',
+          f'speed-up x{r["reference"]["run_wall_s_median"] / c["run_wall_s_median"]:.1f} '
+          '(wall). "MPC solves" is the sum of the solve times; "rest" is the wall time less that; '
+          'CPU is this process\'s CPU time (on a loaded machine the wall time is longer)',
           flush=True)
     out: dict[str, object] = {'engines': r}
     if args.throughput:
