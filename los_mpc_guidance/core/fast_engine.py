@@ -32,11 +32,17 @@ checked over each sample's states and raises the reference's ``InputError`` (rep
 
 from __future__ import annotations
 
+import hashlib
 import math
+import os
+import shutil
+import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import casadi as ca
@@ -80,6 +86,63 @@ class _Buffered:
         self._trigger()
 
 
+#: compile the engine's functions to native code (C through ``cc``, cached on disk); set
+#: ``LOS_MPC_NATIVE=0`` to evaluate them in CasADi's virtual machine instead (the same numbers)
+NATIVE_FLAGS = ('-O1', '-shared', '-fPIC')
+
+
+def native_cache_dir() -> Path:
+    """Where compiled functions are kept: ``$LOS_MPC_CACHE`` or ``~/.cache/los_mpc_guidance``."""
+    base = os.environ.get('LOS_MPC_CACHE') or os.path.join(
+        os.environ.get('XDG_CACHE_HOME') or os.path.expanduser('~/.cache'), 'los_mpc_guidance')
+    return Path(base) / 'native'
+
+
+#: how each function of this process is evaluated: name -> 'native' or why it is not
+native_status: dict[str, str] = {}
+
+
+def native(f: ca.Function) -> ca.Function:
+    """``f`` as native code: CasADi generates C for it, ``cc`` compiles it once into the cache
+    (keyed by a hash of the code, the flags and CasADi's version), and later builds load it.
+    C of the same operations gives the same numbers as CasADi's virtual machine (a test checks
+    it), 3 to 4 times faster here. Without a compiler, with ``LOS_MPC_NATIVE=0`` or if the
+    compilation fails, ``f`` itself (the virtual machine) is returned."""
+    name = f.name()
+    if os.environ.get('LOS_MPC_NATIVE', '1') == '0':
+        native_status[name] = 'virtual machine (LOS_MPC_NATIVE=0)'
+        return f
+    cc = shutil.which(os.environ.get('CC', 'cc'))
+    if cc is None:
+        native_status[name] = 'virtual machine (no C compiler)'
+        return f
+    gen = ca.CodeGenerator(name, {'with_header': False})
+    gen.add(f)
+    src = gen.dump()
+    key = hashlib.sha256('\0'.join([src, ' '.join(NATIVE_FLAGS), ca.__version__]).encode())
+    path = native_cache_dir() / f'{name}_{key.hexdigest()[:24]}.so'
+    if not path.exists():
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
+                c_file = Path(tmp) / f'{name}.c'
+                c_file.write_text(src)
+                so = Path(tmp) / f'{name}.so'
+                subprocess.run([cc, *NATIVE_FLAGS, str(c_file), '-o', str(so), '-lm'],
+                               check=True, capture_output=True, timeout=600)
+                os.replace(so, path)  # atomic: a concurrent build finds a whole file or none
+        except (OSError, subprocess.SubprocessError) as err:
+            native_status[name] = f'virtual machine (compiling failed: {err})'
+            return f
+    try:
+        g = ca.external(name, str(path))
+    except RuntimeError as err:
+        native_status[name] = f'virtual machine (loading failed: {err})'
+        return f
+    native_status[name] = 'native'
+    return g
+
+
 def _dense(f: ca.Function) -> ca.Function:
     """``f`` rebuilt from its SX expressions with every output dense (the same arithmetic)."""
     sx_in = f.sx_in()
@@ -102,8 +165,8 @@ class BufferedLosMpc(LosMpc):
             raise ValueError(f"engine='compiled': mpc.qp_solver = {self.params.qp_solver!r} is "
                              "not supported (only 'qpoases')")
         n = self.params.horizon
-        self._val = _Buffered(_dense(self._f_val))
-        self._jac = _Buffered(_dense(self._f_jac))
+        self._val = _Buffered(native(_dense(self._f_val)))
+        self._jac = _Buffered(native(_dense(self._f_jac)))
         self._reg = 1e-12 * np.eye(n)
         self._n_r = self._f_val.nnz_out(0)
         self._n_g = self._f_val.nnz_out(1)
@@ -420,7 +483,8 @@ def _sample_function(n_steps: int, n_sub: int, integrator: str, constant: bool,
     mu_cmd = ca.MX.sym('mu_cmd')
     par = ca.MX.sym('par', len(PARAM_NAMES))
     outs = acc(carry, dts, ca.repmat(mu_cmd, 1, n_steps), ca.repmat(par, 1, n_steps))
-    return ca.Function('los_sample', [carry, dts, mu_cmd, par], outs)
+    name = f'los_sample_{n_steps}_{n_sub}_{integrator}_{int(constant)}{int(clamp)}'
+    return native(ca.Function(name, [carry, dts, mu_cmd, par], outs))
 
 
 class SampleStepper:

@@ -148,6 +148,33 @@ def test_buffered_mpc_solves_as_the_reference_mpc(state: MpcState) -> None:
         assert ref.stability.check_mu(state.cross_track, state.delta, b.mu, 1.0)
 
 
+def test_native_code_gives_the_virtual_machines_numbers() -> None:
+    """The engine's functions compiled to C (fast_engine.native) against CasADi's virtual
+    machine on the same inputs: equal to the bit (the same operations in the same order)."""
+    cfg = SimConfig()
+    model = VesselModel()
+    mpc = LosMpc(model, cfg.guidance, cfg.stability, cfg.mpc)
+    step = fast_engine._step_function(1, 'euler', False, True).mapaccum('acc', 50)
+    par = fast_engine._parameters(cfg, model, model, mpc.stability)
+    rng = np.random.default_rng(3)
+    cases = [(step, [np.array([1.0, 2.0, 0.3, 0.21, 0.01, 0.02, 5.0, 0.1]),
+                     np.full(50, 0.005), np.full(50, 0.4), np.tile(par, 50)]),
+             (fast_engine._dense(mpc._f_jac),
+              [rng.uniform(-0.5, 0.5, 13), np.array(mpc.cascade_of(
+                  MpcState(2.0, 0.1, 0.2, 0.0, 0.01, 5.0, 0.0)) + [0.0])])]
+    for f, args in cases:
+        g = fast_engine.native(f)
+        if fast_engine.native_status[f.name()] != 'native':
+            pytest.skip(fast_engine.native_status[f.name()])
+        vm, nat = fast_engine._Buffered(f), fast_engine._Buffered(g)
+        for b in (vm, nat):
+            for i, a in enumerate(args):
+                b.args[i][:] = a
+            b()
+        for a, b in zip(vm.res, nat.res):
+            np.testing.assert_array_equal(a, b)
+
+
 # --- layer 2: whole runs -----------------------------------------------------------------------
 def test_paper_experiment_engines_agree(paper: dict[str, SimResult]) -> None:
     assert_engines_agree(paper['reference'], paper['compiled'])
