@@ -19,15 +19,22 @@ loop taken out:
   constraints and Jacobians, same Gauss-Newton SQP, same qpOASES QPs), called through CasADi
   function buffers instead of keyword calls returning ``DM`` (most of a solve's time was the
   conversions, not the arithmetic). Every mu still leaves through :class:`~.planner.AnytimeMpc`
-  and :meth:`~.stability.StabilitySet.check_mu`, as in the reference.
+  and :meth:`~.stability.StabilitySet.check_mu`, as in the reference. Each run starts from a
+  new qpOASES solver, so runs do not depend on the runs before them.
+- **Native code**: those functions (the sample's steps, the MPC's values and Jacobians) are
+  compiled to C once per machine (:func:`native`: CasADi's code generator and ``cc``, cached
+  on disk under :func:`native_cache_dir`); the same operations, so the same numbers as
+  CasADi's virtual machine, which is used when no compiler is found or ``LOS_MPC_NATIVE=0``.
 
 Not supported (a ``ValueError`` names the option): ``wire_frames`` (the ENU/FLU round trip of
 the stack's twin), a ``mu_timeout`` shorter than the MPC's sample time (mu would go stale
-inside a sample), and an ``mpc`` that is not a :class:`BufferedLosMpc`. A state the control law
-cannot represent (non-finite commands: the reference then zeroes the commands and counts it)
-raises :class:`~los_mpc_guidance.errors.InputError` here; the plausibility gate on odometry is
-checked over each sample's states and raises the reference's ``InputError`` (replayed through
-:class:`~.plausibility.OdometryGate` at the first tick a vectorised check flags).
+inside a sample), ``mpc.qp_solver = 'osqp'``, and an ``mpc`` that is not a
+:class:`BufferedLosMpc`. A state the control law cannot represent (non-finite commands: the
+reference then zeroes the commands and counts it) raises
+:class:`~los_mpc_guidance.errors.InputError` here. The plausibility gate on odometry is a flag
+of each compiled step (its rules with a 0.1 % margin); where one is down, the reference's
+:class:`~.plausibility.OdometryGate` replays the sample and raises the reference's
+``InputError``.
 """
 
 from __future__ import annotations
