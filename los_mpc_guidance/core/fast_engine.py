@@ -532,15 +532,12 @@ class SampleStepper:
 # --- the run -----------------------------------------------------------------------------------
 @dataclass
 class EngineTimes:
-    """Where a compiled run's wall time went (s)."""
+    """Where a compiled run's wall time went (s): the MPC samples (planner, solve, checks),
+    the compiled steps between them (with the gate's flags) and the whole run."""
 
     mpc_s: float = 0.0
     steps_s: float = 0.0
     total_s: float = 0.0
-
-
-#: the times of the last compiled run in this process (the benchmark reads them)
-last_times = EngineTimes()
 
 
 def check_supported(cfg: 'SimConfig', mpc: LosMpc | None) -> None:
@@ -548,13 +545,17 @@ def check_supported(cfg: 'SimConfig', mpc: LosMpc | None) -> None:
     if cfg.wire_frames:
         raise ValueError("engine='compiled' does not support sim.wire_frames = True (the "
                          "stack's ENU/FLU round trip); use engine='reference'")
-    if cfg.delta_mode == 'mpc' and cfg.mu_timeout < cfg.mpc.sample_time:
+    if cfg.delta_mode == 'mpc' and not cfg.mu_timeout > cfg.mpc.sample_time + 1e-6:
         raise ValueError(f"engine='compiled' does not support sim.mu_timeout = "
-                         f'{cfg.mu_timeout} < mpc.sample_time = {cfg.mpc.sample_time} (mu '
-                         "would go stale inside a sample); use engine='reference'")
+                         f'{cfg.mu_timeout} <= mpc.sample_time = {cfg.mpc.sample_time} (mu '
+                         "could go stale before the next sample); use engine='reference'")
     if cfg.delta_mode == 'mpc' and cfg.mpc.qp_solver != 'qpoases':
         raise ValueError(f"engine='compiled' does not support mpc.qp_solver = "
                          f"{cfg.mpc.qp_solver!r} (only 'qpoases'); use engine='reference'")
+    if mpc is not None and cfg.delta_mode == 'constant':
+        raise ValueError("engine='compiled' does not take an mpc with sim.delta_mode = "
+                         "'constant' (the reference then applies the mpc's stability set to "
+                         "the constant Delta); pass mpc=None")
     if mpc is not None and not isinstance(mpc, BufferedLosMpc):
         raise ValueError("engine='compiled' needs mpc = a BufferedLosMpc (or None: built and "
                          'cached by the engine), not a plain LosMpc')
@@ -577,9 +578,14 @@ def _replay_gate(gate_params: PlausibilityParams, xs: np.ndarray, t: np.ndarray,
         gate.check(NedState(*vals[:6]), vals[6])
 
 
-def simulate_compiled(cfg: 'SimConfig', progress: Any = None,
-                      mpc: LosMpc | None = None) -> 'SimResult':
-    """:func:`.simulation.simulate` with ``engine='compiled'`` (see the module docstring)."""
+def simulate_compiled(cfg: 'SimConfig', progress: Any = None, mpc: LosMpc | None = None,
+                      times: EngineTimes | None = None) -> 'SimResult':
+    """:func:`.simulation.simulate` with ``engine='compiled'`` (see the module docstring);
+    ``times``, if given, is filled with where the wall time went.
+
+    One run at a time per solver: the cached solver (``mpc=None``) is shared by the runs of a
+    process, so run them one after another (or in separate processes), not on threads.
+    """
     from .simulation import SimResult, _initial_state
 
     check_supported(cfg, mpc)
@@ -691,8 +697,8 @@ def simulate_compiled(cfg: 'SimConfig', progress: Any = None,
 
     smp = np.array(samples) if samples else np.empty((0, 4))
     wall = time.perf_counter() - wall0
-    global last_times
-    last_times = EngineTimes(mpc_s=t_mpc, steps_s=t_steps, total_s=wall)
+    if times is not None:
+        times.mpc_s, times.steps_s, times.total_s = t_mpc, t_steps, wall
     return SimResult(
         config=cfg, t=rec[:, 0], x=rec[:, 1], y_ned=rec[:, 2], psi=rec[:, 3], u=rec[:, 4],
         v=rec[:, 5], r=rec[:, 6], cross_track=rec[:, 7], delta=rec[:, 8], mu=rec[:, 9],

@@ -77,14 +77,15 @@ def bench_engines(repeat: int, duration: float) -> dict[str, dict[str, float]]:
     steps: list[float] = []
     for _ in range(repeat):
         for engine in ('reference', 'compiled'):
+            times = fast_engine.EngineTimes()
             c0 = time.process_time()
             res = simulate(cfg, mpc=ref_mpc) if engine == 'reference' else \
-                simulate(cfg, engine='compiled')
+                fast_engine.simulate_compiled(cfg, times=times)  # = simulate(engine='compiled')
             cpus[engine].append(time.process_time() - c0)
             walls[engine].append(res.wall_time_s)
             solves[engine].append(float(res.solve_ms.sum()) / 1e3)
             if engine == 'compiled':
-                steps.append(fast_engine.last_times.steps_s)
+                steps.append(times.steps_s)
     out: dict[str, dict[str, float]] = {}
     for engine, build in (('reference', build_ref), ('compiled', build_comp)):
         w, sv = np.asarray(walls[engine]), np.asarray(solves[engine])

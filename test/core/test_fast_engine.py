@@ -283,6 +283,7 @@ def test_the_plausibility_gate_raises_the_reference_error() -> None:
 @pytest.mark.parametrize('changes, option', [
     ({'wire_frames': True}, 'wire_frames'),
     ({'mu_timeout': 0.5}, 'mu_timeout'),
+    ({'mu_timeout': 1.0}, 'mu_timeout'),
     ({'mpc': MpcParams(qp_solver='osqp')}, 'qp_solver'),
 ])
 def test_unsupported_options_raise_value_error_naming_them(changes: dict[str, object],
@@ -298,6 +299,10 @@ def test_a_plain_mpc_or_an_unknown_engine_is_refused() -> None:
     plain = LosMpc(VesselModel(cfg.vessel), cfg.guidance, cfg.stability, cfg.mpc)
     with pytest.raises(ValueError, match='BufferedLosMpc'):
         simulate(cfg, engine='compiled', mpc=plain)
+    fast = fast_engine.BufferedLosMpc(VesselModel(cfg.vessel), cfg.guidance, cfg.stability,
+                                      cfg.mpc)
+    with pytest.raises(ValueError, match="delta_mode = 'constant'"):
+        simulate(replace(cfg, delta_mode='constant'), engine='compiled', mpc=fast)
     with pytest.raises(ValueError, match="engine = 'fast' must be one of"):
         simulate(cfg, engine='fast')
 
@@ -305,3 +310,11 @@ def test_a_plain_mpc_or_an_unknown_engine_is_refused() -> None:
 def test_the_stack_twin_stays_on_the_reference_engine() -> None:
     with pytest.raises(ValueError, match='wire_frames'):
         simulate(SimConfig.stack_twin(duration=2.0), engine='compiled')
+
+
+def test_engine_times_are_filled_when_asked() -> None:
+    """The benchmark's breakdown (no timing asserted: only that the parts add up)."""
+    times = fast_engine.EngineTimes()
+    r = fast_engine.simulate_compiled(SimConfig(duration=5.0), times=times)
+    assert times.mpc_s > 0.0 and times.steps_s > 0.0
+    assert times.mpc_s + times.steps_s <= times.total_s == r.wall_time_s
