@@ -10,6 +10,7 @@ speed is measured by ``los_mpc_benchmark --engines``.
 from __future__ import annotations
 
 import csv
+import json
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -318,3 +319,27 @@ def test_engine_times_are_filled_when_asked() -> None:
     r = fast_engine.simulate_compiled(SimConfig(duration=5.0), times=times)
     assert times.mpc_s > 0.0 and times.steps_s > 0.0
     assert times.mpc_s + times.steps_s <= times.total_s == r.wall_time_s
+
+
+def test_progress_is_reported_to_the_end() -> None:
+    seen: list[tuple[float, float]] = []
+    simulate(SimConfig(duration=3.5), progress=lambda t, d: seen.append((t, d)),
+             engine='compiled')
+    assert seen[0] == (0.0, 3.5) and seen[-1] == (3.5, 3.5)
+    assert [t for t, _ in seen] == sorted(t for t, _ in seen)
+
+
+def test_benchmark_prints_both_engines_and_keeps_its_default_output(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    """A smoke run of los_mpc_benchmark (figures printed, nothing about them asserted)."""
+    from los_mpc_guidance.tools import benchmark
+    assert benchmark.main(['--engines', '--repeat', '1', '--duration', '3',
+                           '--json', str(tmp_path / 'e.json')]) == 0
+    out = capsys.readouterr().out
+    assert 'reference' in out and 'compiled' in out and 'speed-up' in out
+    assert set(json.loads((tmp_path / 'e.json').read_text())['engines']) == {
+        'reference', 'compiled'}
+    assert benchmark.main(['--only', 'default', '--repeat', '1', '--duration', '3']) == 0
+    assert 'default (exp. RK4 0.5 s, qpOASES)' in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        benchmark.main(['--throughput', '2'])  # needs --engines
