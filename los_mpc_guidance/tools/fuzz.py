@@ -297,9 +297,12 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
         _wait(lambda: not plant.alive(), 3.0 * args.duration / args.rtf + 120.0)
         # the drop counters reported are those of a status sent after the run: autopilot and
         # planner go on publishing (idle statuses); this process may lag on a loaded machine
+        # (the plant's last status is the one it sends at the end of the run: sim_time = duration)
         t_end = time.monotonic()
         _wait(lambda: all(rep.diag_at.get(n, 0.0) > t_end + 0.5
-                          for n in ('/autopilot', '/mpc_planner')), 30.0)
+                          for n in ('/autopilot', '/mpc_planner'))
+              and float(rep.diag.get('/vessel_plant', {}).get('sim_time', 0.0))
+              >= args.duration - 1e-6, 30.0)
         crashes = [n for n in ('autopilot', 'mpc_planner') if not stack[n].alive()]
         if plant.alive() or plant.returncode() != 0:
             crashes.append(f'vessel_plant (exit {plant.returncode()})')
