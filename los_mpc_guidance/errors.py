@@ -48,3 +48,10 @@ class BagTruncatedError(BagError):
     """An MCAP file ends early (no footer/summary: a recorder killed with ``kill -9``, a copy
     cut short). What comes before the damage can still be read; ``los_mpc_bag recover``
     rebuilds the summary and ``metadata.yaml``."""
+
+
+class TuneSpecError(ParameterError):
+    """A tuning spec (``los_mpc_tune``) or one of its options is not valid: an unknown key, a
+    range the wrong way round, NaN, a search range that leaves out the paper's value, ... The
+    message starts with the path of the offending key (``search.k_y.low: ...``). Raised before
+    any run starts."""
