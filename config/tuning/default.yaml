@@ -20,8 +20,9 @@ search:                  # weights log-uniform, H_p integer; each range holds th
 objective:
   overshoot_max_m: 0.05  # the pick: lowest mean settle time with overshoot <= 0.05 m (the band)
 study:
-  sampler: nsga2         # nsga2 | tpe
+  sampler: tpe           # tpe (multivariate, constant liar) | nsga2 (80 trials: TPE found a denser
+                         # front near the paper's weights than NSGA-II's 5 generations of 16)
   trials: 80             # the paper's trial included
   seed: 2009
-  population: 16
+  population: 16         # nsga2 only
   in_flight: 2

@@ -93,8 +93,8 @@ def write_figure(result: TuneResult, out: Path) -> Path:
     if infeas:
         ax.scatter([t.evaluation.settle_mean_s for t in infeas],
                    [t.evaluation.overshoot_max_m for t in infeas], marker='x', color='0.6',
-                   s=25, label=f'infeasible ({len(infeas)}: a run did not settle or violated '
-                   '(11)-(12))')
+                   s=25, label=f'infeasible ({len(infeas)}): a run did not settle (counted at '
+                   f'{result.spec.duration:g} s) or violated (11)-(12)')
     if feas:
         effort = [t.evaluation.effort_mean_m for t in feas]
         sc = ax.scatter([t.evaluation.settle_mean_s for t in feas],
@@ -109,10 +109,12 @@ def write_figure(result: TuneResult, out: Path) -> Path:
                        label=f'Pareto front of the three objectives ({len(front)})')
     ax.axhline(result.spec.overshoot_max_m, color='tab:red', ls='--', lw=0.8,
                label=f'overshoot bound {result.spec.overshoot_max_m} m')
-    marks = [(result.paper, 'paper', 'tab:red', '*', (12, 12))]
     pick = result.pick
+    paper_name = 'paper = pick' if pick is not None and pick.number == result.paper.number \
+        else 'paper'
+    marks = [(result.paper, paper_name, 'tab:red', '*', (14, -22))]
     if pick is not None and pick.number != result.paper.number:
-        marks.append((pick, 'pick', 'tab:orange', 'D', (12, -26)))
+        marks.append((pick, 'pick', 'tab:orange', 'D', (14, -34)))
     for t, name, colour, marker, offset in marks:
         e = t.evaluation
         if t.state != 'COMPLETE':

@@ -50,6 +50,7 @@ def connect(scheduler: str | None = None, n_workers: int = 2) -> Iterator[Any]:
     if n_workers < 1:
         raise TuneSpecError(f'--workers: {n_workers} must be >= 1')
     os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')  # inherited: one thread per worker
+    os.environ.setdefault('DASK_LOGGING__DISTRIBUTED', 'warning')  # the workers' INFO lines
     cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
                            host=LOOPBACK, dashboard_address=None, silence_logs=logging.ERROR,
                            worker_dashboard_address=None,

@@ -17,10 +17,10 @@ A spec is a YAML mapping (``config/tuning/default.yaml``)::
     objective:
       overshoot_max_m: 0.05  # the pick: the lowest mean settle time with overshoot <= this
     study:
-      sampler: nsga2         # nsga2 | tpe (Optuna, multi-objective, constrained)
+      sampler: tpe           # tpe | nsga2 (Optuna, multi-objective, constrained)
       trials: 80             # budget, the paper's trial included
       seed: 2009             # the sampler's seed: the same spec gives the same trials
-      population: 16         # NSGA-II's population
+      population: 16         # NSGA-II's population (sampler: nsga2)
       in_flight: 2           # trials evaluated at once on the cluster
 
 Scenario keys (:data:`SCENARIO_KEYS`): ``name``; the initial state in the path frame ``y0`` (m,
@@ -109,7 +109,7 @@ class TuneScenario:
 
 @dataclass(frozen=True)
 class StudySettings:
-    sampler: str = 'nsga2'
+    sampler: str = 'tpe'
     trials: int = 80
     seed: int = 2009
     population: int = 16

@@ -48,7 +48,7 @@ def test_the_search_writes_its_tables_and_figure_with_the_paper_first(
     assert (float(paper['k_y']), float(paper['k_delta']), float(paper['k_mu']),
             int(paper['horizon'])) == (0.06, 5e-7, 1e-5, 13)
     assert paper['feasible'] == 'True' and paper['state'] == 'COMPLETE'
-    assert {r['source'] for r in trials[1:]} == {'nsga2'}
+    assert {r['source'] for r in trials[1:]} == {'tpe'}  # the default sampler
     runs = read(tmp_path / 'runs.csv')
     assert len(runs) == 4 * 2 and {r['scenario'] for r in runs} == {'near', 'away'}
     # the objectives of a trial are the reductions of its runs
@@ -68,9 +68,13 @@ def test_the_search_writes_its_tables_and_figure_with_the_paper_first(
             assert not (all(x <= y for x, y in zip(b, a)) and b != a), (r, o)
 
 
-def test_the_same_seed_gives_the_same_trials(client: Any, tmp_path: Path) -> None:
-    spec = parse_spec(SPEC | {'scenarios': SPEC['scenarios'][:1],
-                              'study': SPEC['study'] | {'trials': 3}})
+# past the samplers' random start: TPE models from trial 10 on (n_startup_trials), NSGA-II
+# breeds its second generation (population 2) from trial 2 on
+@pytest.mark.parametrize('sampler, trials', [('tpe', 12), ('nsga2', 4)])
+def test_the_same_seed_gives_the_same_trials(client: Any, tmp_path: Path, sampler: str,
+                                             trials: int) -> None:
+    spec = parse_spec(SPEC | {'duration': 45.0, 'scenarios': SPEC['scenarios'][:1],
+                              'study': SPEC['study'] | {'trials': trials, 'sampler': sampler}})
     tables = []
     for name in ('a', 'b'):
         write_report(run_search(spec, client), tmp_path / name)

@@ -48,7 +48,7 @@ def test_the_shipped_spec_loads_with_the_paper_inside_every_range() -> None:
     for k, r in spec.search.items():
         assert r.low <= paper[k] <= r.high
     assert spec.search['horizon'].integer and not spec.search['k_y'].integer
-    assert spec.study.sampler == 'nsga2' and spec.engine == 'compiled'
+    assert spec.study.sampler == 'tpe' and spec.engine == 'compiled'
 
 
 def test_yaml_exponents_without_a_dot_are_numbers() -> None:
