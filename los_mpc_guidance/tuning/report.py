@@ -89,7 +89,7 @@ def write_figure(result: TuneResult, out: Path) -> Path:
     done = [t for t in result.trials if t.state == 'COMPLETE']
     feas = [t for t in done if t.evaluation.feasible]
     infeas = [t for t in done if not t.evaluation.feasible]
-    fig, ax = plt.subplots(figsize=(9, 6))
+    fig, ax = plt.subplots(figsize=(9, 7.5))
     if infeas:
         ax.scatter([t.evaluation.settle_mean_s for t in infeas],
                    [t.evaluation.overshoot_max_m for t in infeas], marker='x', color='0.6',
@@ -112,9 +112,9 @@ def write_figure(result: TuneResult, out: Path) -> Path:
     pick = result.pick
     paper_name = 'paper = pick' if pick is not None and pick.number == result.paper.number \
         else 'paper'
-    marks = [(result.paper, paper_name, 'tab:red', '*', (14, -22))]
+    marks = [(result.paper, paper_name, 'tab:red', '*', (-10, -90))]
     if pick is not None and pick.number != result.paper.number:
-        marks.append((pick, 'pick', 'tab:orange', 'D', (14, -34)))
+        marks.append((pick, 'pick', 'tab:orange', 'D', (-10, -110)))
     for t, name, colour, marker, offset in marks:
         e = t.evaluation
         if t.state != 'COMPLETE':
@@ -133,7 +133,7 @@ def write_figure(result: TuneResult, out: Path) -> Path:
                  f'({result.spec.study.sampler}, seed {result.spec.study.seed}) of '
                  'K_y, K_Delta, K_mu, H_p')
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7.5, loc='upper right')
+    ax.legend(fontsize=7.5, loc='upper center', bbox_to_anchor=(0.5, -0.1), ncol=2)
     path = out / 'pareto.png'
     fig.tight_layout()
     fig.savefig(path, dpi=110)
