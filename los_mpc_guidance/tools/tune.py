@@ -5,12 +5,14 @@ the runs of each trial on ``dask.distributed`` (a LocalCluster on 127.0.0.1, or
 ``--scheduler ADDRESS``). Writes ``trials.csv``, ``pareto.csv``, ``runs.csv``, ``pareto.png``
 and ``summary.json`` into ``--out`` and prints the best trade-offs against the paper's weights.
 
-Exit codes: 0 done; 2 a bad spec or option (nothing ran); 130 interrupted.
+Exit codes: 0 done; 2 a bad spec or option (nothing ran); 130 interrupted (Ctrl-C or SIGTERM:
+the trials told until then are written).
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -76,19 +78,33 @@ def main(argv: Sequence[str] | None = None) -> int:
               f'{e.settle_mean_s:.2f} s, overshoot {e.overshoot_max_m:.4f} m, effort '
               f'{e.effort_mean_m:.2f} m [{state}]', flush=True)
 
+    old = signal.signal(signal.SIGTERM, _interrupt)  # SIGTERM stops like Ctrl-C
     try:
         with connect(args.scheduler, args.workers) as client:
             result = run_search(spec, client, on_trial=None if args.quiet else line)
+        if not result.trials:
+            raise KeyboardInterrupt
         paths = write_report(result, args.out)
     except KeyboardInterrupt:
-        print('los_mpc_tune: interrupted', file=sys.stderr)
+        print('los_mpc_tune: interrupted before the first trial ended; nothing written',
+              file=sys.stderr)
         return 130
     except (GuidanceError, OSError) as err:
         print(f'los_mpc_tune: {err}', file=sys.stderr)
         return 2
+    finally:
+        signal.signal(signal.SIGTERM, old)
     print(format_summary(result))
     print('wrote ' + ', '.join(str(p) for p in paths))
+    if result.interrupted:
+        print(f'los_mpc_tune: interrupted after {len(result.trials)} of {spec.study.trials} '
+              'trials; the tables and the figure hold those', file=sys.stderr)
+        return 130
     return 0
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
 
 
 if __name__ == '__main__':

@@ -94,6 +94,7 @@ class TuneResult:
     workers: int
     wall_s: float
     study: Any = field(repr=False, default=None)
+    interrupted: bool = False  # Ctrl-C (or SIGTERM in the command): the trials told so far
 
     @property
     def paper(self) -> TrialRecord:
@@ -136,7 +137,10 @@ def distributions(spec: TuneSpec) -> dict[str, Any]:
 def run_search(spec: TuneSpec, client: Any,
                on_trial: Callable[[TrialRecord, int], None] | None = None) -> TuneResult:
     """Run ``spec.study.trials`` trials (the paper's first) with their runs on ``client``.
-    ``on_trial(record, budget)`` is called as each trial is told (progress lines)."""
+    ``on_trial(record, budget)`` is called as each trial is told (progress lines).
+
+    A KeyboardInterrupt ends the search: the result holds the trials told until then
+    (``interrupted``; the trials in flight are cancelled), the paper's first among them."""
     import optuna
     from optuna.trial import TrialState
 
@@ -150,6 +154,7 @@ def run_search(spec: TuneSpec, client: Any,
     queue: deque[tuple[Any, Weights, list[Any]]] = deque()
     records: list[TrialRecord] = []
     asked = 0
+    interrupted = False
     try:
         while queue or asked < budget:
             while asked < budget and len(queue) < spec.study.in_flight:
@@ -176,6 +181,8 @@ def run_search(spec: TuneSpec, client: Any,
             records.append(rec)
             if on_trial is not None:
                 on_trial(rec, budget)
+    except KeyboardInterrupt:
+        interrupted = True
     finally:
         with contextlib.suppress(Exception):
             client.cancel([f for _, _, fs in queue for f in fs])
@@ -183,4 +190,4 @@ def run_search(spec: TuneSpec, client: Any,
     for r in records:
         r.pareto = r.number in front and r.evaluation.feasible
     workers = len(client.scheduler_info().get('workers', {}))
-    return TuneResult(spec, records, workers, time.perf_counter() - t0, study)
+    return TuneResult(spec, records, workers, time.perf_counter() - t0, study, interrupted)

@@ -118,3 +118,51 @@ def test_the_command_on_an_existing_scheduler(client: Any, tmp_path: Path,
     printed = capsys.readouterr().out
     assert 'paper  0' in printed and 'wrote' in printed
     assert len(read(out / 'trials.csv')) == 2 and (out / 'pareto.png').is_file()
+
+
+def test_an_interrupted_search_keeps_the_trials_told(client: Any, tmp_path: Path) -> None:
+    spec = parse_spec(SPEC | {'scenarios': SPEC['scenarios'][:1]})
+
+    def stop(rec: Any, budget: int) -> None:
+        if rec.number == 1:
+            raise KeyboardInterrupt  # what Ctrl-C raises in the command
+
+    result = run_search(spec, client, on_trial=stop)
+    assert result.interrupted and [t.number for t in result.trials] == [0, 1]
+    assert result.paper.number == 0
+    write_report(result, tmp_path)
+    assert len(read(tmp_path / 'trials.csv')) == 2
+
+
+def test_sigterm_stops_the_command_and_writes_the_trials_told(tmp_path: Path) -> None:
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import yaml
+
+    spec = tmp_path / 'spec.yaml'
+    spec.write_text(yaml.safe_dump(SPEC | {'scenarios': SPEC['scenarios'][:1],
+                                           'study': SPEC['study'] | {'trials': 500}}))
+    out = tmp_path / 'out'
+    proc = subprocess.Popen([sys.executable, '-m', 'los_mpc_guidance.tools.tune', str(spec),
+                             '--out', str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        assert proc.stdout is not None
+        deadline = time.monotonic() + 240.0
+        for line in proc.stdout:  # the first trial told: the cluster runs
+            if 'trial 2/500' in line or time.monotonic() > deadline:
+                break
+        os.kill(proc.pid, signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert 'interrupted after' in err
+    rows = read(out / 'trials.csv')
+    assert 2 <= len(rows) < 500 and rows[0]['source'] == 'paper'
