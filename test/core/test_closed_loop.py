@@ -87,7 +87,9 @@ def test_converges_from_a_grid_of_starts(y0: float, heading_deg: float, course: 
     duration = 3.0 * abs(y0) / 0.2 + 200.0
     cfg = SimConfig(duration=duration, dt=0.02, y0=y0, psi_rel0=math.radians(heading_deg),
                     path=StraightPath(3.0, -7.0, course), mpc=MpcParams())
-    r = simulate(cfg)
+    # the compiled engine: the same closed loop (equal to the reference loop to the bit on the
+    # configurations of test_fast_engine.py), and runs of up to 1700 s take a tenth of the time
+    r = simulate(cfg, engine='compiled')
     assert abs(r.cross_track[-1]) < 0.05
     m = trajectory_metrics(r.t, r.cross_track)
     assert m['settling_time_0.05_s'] is not None
@@ -102,7 +104,8 @@ def test_model_mismatch_and_current_still_converge_near_the_path() -> None:
     current pushes it: the guidance stays stable and ends within a small band."""
     from los_mpc_guidance.core.model import VesselParams
     plant = VesselParams(d11=0.72 * 1.3, d22=2.8359539 * 1.3, d33=1.9 * 1.3)
-    r = simulate(SimConfig(duration=200.0, dt=0.01, plant_vessel=plant, current_ned=(0.0, 0.02)))
+    r = simulate(SimConfig(duration=200.0, dt=0.01, plant_vessel=plant, current_ned=(0.0, 0.02)),
+                 engine='compiled')
     assert np.all(np.isfinite(r.cross_track))
     assert abs(r.cross_track[-1]) < 0.5
     assert abs(r.cross_track[-1]) < 0.2 * abs(r.cross_track[0])
