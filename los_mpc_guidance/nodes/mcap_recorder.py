@@ -490,7 +490,7 @@ class McapRecorder(Node):
             self.get_logger().warning(f'the bag starts late: {why}')
         if at_s is not None and (self.late_start_s is None or at_s > self.late_start_s):
             self.late_start_s = at_s
-            self._writer.custom_data[LATE_START_KEY] = f'{at_s:.3f}'
+            self._writer.custom_data[LATE_START_KEY] = f'{at_s:.9f}'  # ns: the log times'
 
     def _check_first_stamp(self, rec: _Recorded, log_ns: int) -> None:
         """First odometry or /clock: later than LATE_START_S into simulated time is late."""

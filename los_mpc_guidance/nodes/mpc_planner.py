@@ -388,6 +388,9 @@ class MpcPlanner(Node):
             self.out.publish(c.PREDICTED_DELTA, Float64MultiArray(data=[float(x) for x in pred]))
             delay_ms = (time.monotonic() - t_wall) * 1e3
             node_delay_ms = (now_seconds(self) - t_node) * 1e3
+            # this status's own tick (the counter may have moved on: the next tick's request
+            # runs on the timer's thread while a solve of the previous one is published here)
+            tick = req.tick if req is not None else self.ticks
             if res.status is MpcStatus.FALLBACK_ZERO and count and req is not None:
                 self.fallbacks += 1
             self.last_status = res.status.value
@@ -405,7 +408,7 @@ class MpcPlanner(Node):
                 ('status', res.status.value), ('mu', mu),
                 ('solve_time_ms', res.solve_time_s * 1e3), ('iterations', res.iterations),
                 ('deadline_misses', self.deadline_misses), ('fallbacks', self.fallbacks),
-                ('ticks', self.ticks), ('publish_delay_ms', delay_ms),
+                ('ticks', tick), ('publish_delay_ms', delay_ms),
                 ('publish_delay_node_ms', node_delay_ms),
                 ('deadline_ms', self._cfg.settings.deadline * 1e3),
                 ('busy_ticks', self.busy_ticks),

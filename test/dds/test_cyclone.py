@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from dds_helpers import Processes, start_stack, wait_for
+from dds_helpers import Processes, stack_argv, wait_for, write_overlay
 
 from los_mpc_guidance.core import frames
 from los_mpc_guidance.core.simulation import SimConfig, simulate
@@ -34,8 +34,16 @@ def test_cyclone_dds_peer_receives_odometry_and_mu(procs: Processes, tmp_path: P
     peer = procs.start('cyclone_peer', ['--python', sys.executable, str(Path(__file__).with_name(
         'cyclone_peer.py')), '--domain', str(ros_domain_id), '--seconds', '30', '--out',
         str(out)])
-    start_stack(procs, tmp_path, rtf=2.0, duration=60.0,
-                wait_nodes=('autopilot', 'mpc_planner'))
+    # lockstep, so the comparison with the headless run below does not depend on the machine's
+    # load (free-running at x2 beside two busy loops the heading was 0.056 rad off once); the
+    # start barrier also waits for a third odom reader - the Cyclone peer, which the plant's
+    # writer then has matched, so the peer gets the run from t = 0
+    overlay = write_overlay(tmp_path / 'lockstep.yaml', {
+        '/**': {'lockstep': {'enabled': True, 'timeout': 60.0}},
+        'vessel_plant': {'publish_clock': True, 'duration': 60.0, 'wait_timeout': 60.0,
+                         'wait_for_ready': 'autopilot,mpc_planner', 'wait_for_subscribers': 3}})
+    for n in ('vessel_plant', 'autopilot', 'mpc_planner'):
+        procs.start(n, stack_argv(overlay))
     wait_for(lambda: peer.poll() is not None, 45.0, 'the Cyclone peer to finish')
     assert peer.returncode == 0, procs.log('cyclone_peer')
     r = json.loads(out.read_text())

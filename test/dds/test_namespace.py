@@ -25,7 +25,7 @@ def test_plain_rclpy_node_under_a_namespace_drives_the_autopilot(
         procs.start(name, stack_argv(overlay, ns=NS, sim_time=False))
     out = tmp_path / 'peer.json'
     peer = procs.start('peer', ['--python', sys.executable, str(Path(__file__).with_name(
-        'peer_node.py')), '--seconds', '6', '--mu', '-0.5', '--out', str(out),
+        'peer_node.py')), '--seconds', '10', '--mu', '-0.5', '--out', str(out),
         '--ros-args', '-r', f'__ns:={NS}'])
     graph = spin.add(Node('graph_probe', context=spin.ctx))
 
@@ -43,6 +43,8 @@ def test_plain_rclpy_node_under_a_namespace_drives_the_autopilot(
     assert r['n_delta'] > 30 and r['n_cross_track'] > 30  # sensor-data subscribers (50 Hz)
     # the peer's mu = -0.5 drove Delta down from 6 (clamped to the admissible interval)
     first, last = r['delta']
+    # (wall time: 10 s of the peer's, from its start; beside two busy loops 6 s saw Delta get
+    # only to 5.07, the start of the peer's window going to discovery and a starved autopilot)
     assert first == pytest.approx(6.0, abs=0.05) and last < 5.0
     assert last >= 3.2 - 1e-9  # never below Delta1
     assert r['cross_track'][-1] < r['cross_track'][0]  # heading for the path

@@ -60,8 +60,10 @@ def test_stack_100s_at_rtf_5_converges_and_matches_simulation(
     assert int(diag['deadline_misses']) + int(diag['fallbacks']) <= 0.25 * int(diag['ticks'])
     # this observer's mu subscription may match the planner late (seen: 3 s of wall time on an
     # idle machine); from its first mu on, it must get every tick's
+    # (as many as the planner published over that span, which may skip a few periods, above)
     mt = [t for t, _ in obs.rec.mu]
-    assert mt and len(mt) >= (mt[-1] - mt[0]) - 1, (len(mt), mt[:3], mt[-3:])
+    skipped = 101 - int(diag['ticks'])
+    assert mt and len(mt) >= (mt[-1] - mt[0]) - 1 - skipped, (len(mt), skipped, mt[:3], mt[-3:])
     ap = obs.diagnostics('/autopilot')[-1]
     assert ap['violations_at_steps'] == '0' and ap['odom_dropped'] == '0'
 

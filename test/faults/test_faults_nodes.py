@@ -184,13 +184,15 @@ def test_plant_restarted_autopilot_and_planner_recover_on_their_own(
                                     and d.num('thrust_surge') != 0.0, restarted) is not None,
                  _wall(2.0 * SLACK), 'restarted plant on fresh commands', stack)
     # the planner ticks on the new clock and plans again (from the Delta the autopilot held)
-    wait_or_fail(lambda: len([d for d in obs.diag('mpc_planner', restarted)
-                              if 'status' in d.values]) >= 3, _wall(4.0),
-                 'three planner ticks on the new clock', stack)
-    plan = [d for d in obs.diag('mpc_planner', restarted) if 'status' in d.values]
-    assert all(d.stamp < t_kill for d in plan), [d.stamp for d in plan]
-    assert any(d.values['status'] in ('optimal', 'best_feasible') for d in plan), \
-        [(d.values['status'], d.message) for d in plan]
+    # (the first ticks after the restart may end without a solve - no fresh odometry yet, or,
+    # on a loaded machine, at the wall-clock deadline: the rule says 0 then; so wait for a
+    # solved tick, not for a count of ticks)
+    def plan() -> list:
+        return [d for d in obs.diag('mpc_planner', restarted) if 'status' in d.values]
+    wait_or_fail(lambda: any(d.values['status'] in ('optimal', 'best_feasible') for d in plan()),
+                 _wall(12.0), lambda: 'a solved planner tick on the new clock: '
+                 f'{[(d.values["status"], d.message) for d in plan()]}', stack)
+    assert all(d.stamp < t_kill for d in plan()), [d.stamp for d in plan()]
     # and the vessel heads for the path again
     wait_sim(obs, stack, new_odom[0].value[3] + 15.0, _wall(15.0))
     y_end = obs.last('odom').value[0]
