@@ -14,6 +14,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/config/campaigns', glob('config/campaigns/*.yaml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -36,6 +37,7 @@ setup(
             'los_mpc_stack_bench = los_mpc_guidance.tools.stack_bench:main',
             'los_mpc_recorder_bench = los_mpc_guidance.tools.recorder_bench:main',
             'los_mpc_fuzz = los_mpc_guidance.tools.fuzz:main',
+            'los_mpc_campaign = los_mpc_guidance.tools.campaign:main',
         ],
         # the pytest plugin of the public testing API (los_mpc_guidance.testing)
         'pytest11': ['los_mpc_guidance = los_mpc_guidance.testing.plugin'],

@@ -48,3 +48,14 @@ class BagTruncatedError(BagError):
     """An MCAP file ends early (no footer/summary: a recorder killed with ``kill -9``, a copy
     cut short). What comes before the damage can still be read; ``los_mpc_bag recover``
     rebuilds the summary and ``metadata.yaml``."""
+
+
+class SpecError(ParameterError):
+    """A campaign spec is not valid: an unknown key, a value out of range, NaN, a model that
+    breaks Theorem 1, ... The message starts with the path of the offending key in the spec
+    (``random.factors.y0.uniform[1]: ...``). Raised before any scenario runs."""
+
+
+class CampaignError(GuidanceError):
+    """A campaign cannot run or resume: an output folder that holds another spec's results, an
+    engine that is not available, a results table that cannot be read."""

@@ -1,0 +1,280 @@
+"""A campaign's summary: figures per grid point, and the plots.
+
+Written next to ``results.csv`` (over the rows of the scenarios asked for):
+
+- ``summary.json``: per group (a grid point, e.g. ``delta_mode=mpc``): scenarios, ok, errors,
+  converged (into the 0.05-m band, staying there to the end) and its fraction, the settle-time
+  distribution (quantiles, s), the worst case (the latest to settle, and the run that ends
+  farthest from the path), constraint violations of Theorem 1 at the MPC samples and at every
+  step (totals and runs with any), MPC solve times and statuses; where convergence fails (the
+  converged fraction per quantile bin of each random factor); the error messages;
+- ``summary.md``: the same as tables;
+- ``yp_plane.png``: trajectories of the kept traces in the (y, psi - chi_p) plane, per group;
+- ``settle_times.png``: settle-time histograms and empirical CDFs, the groups overlaid;
+- ``convergence.png``: each scenario at its (y0, psi0), coloured by settle time, failures marked.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import Counter, defaultdict
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from .spec import CampaignSpec, Scenario
+from .store import Store
+
+SETTLE = 'settling_time_0.05_s'
+QUANTILES = (0.0, 0.05, 0.25, 0.5, 0.75, 0.95, 1.0)
+
+
+def group_label(spec: CampaignSpec, row: dict[str, Any]) -> str:
+    return ', '.join(f'{k}={row[k]}' for k in spec.grid) or 'all'
+
+
+def _num(v: Any) -> float | None:
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+
+
+def group_figures(rows: Sequence[dict[str, Any]], spec: CampaignSpec) -> dict[str, Any]:
+    ok = [r for r in rows if r['status'] == 'ok']
+    conv = [r for r in ok if r['converged']]
+    settle = np.array([r[SETTLE] for r in conv], dtype=float)
+    out: dict[str, Any] = {
+        'scenarios': len(rows), 'ok': len(ok), 'errors': len(rows) - len(ok),
+        'converged': len(conv),
+        'converged_fraction': len(conv) / len(rows) if rows else None,
+        'settle_time_s': ({f'p{int(q * 100)}': float(np.quantile(settle, q)) for q in QUANTILES}
+                          | {'mean': float(settle.mean())}) if settle.size else None,
+    }
+    worst: dict[str, Any] = {}
+    if conv:
+        w = max(conv, key=lambda r: r[SETTLE])
+        worst['latest_to_settle'] = _brief(w, spec)
+    if ok:
+        w = max(ok, key=lambda r: r['y_tail_max_m'])
+        worst['farthest_at_end'] = _brief(w, spec)
+        worst['largest_overshoot'] = _brief(max(ok, key=lambda r: r['overshoot_m'] or 0.0), spec)
+    out['worst'] = worst
+    for where in ('samples', 'steps'):
+        v = [r[f'constraint_violations_at_{where}'] for r in ok
+             if r[f'constraint_violations_at_{where}'] is not None]
+        out[f'violations_at_{where}'] = ({'total': int(sum(v)),
+                                          'runs_with_any': int(sum(1 for x in v if x))}
+                                         if v else None)
+    med = [r['mpc_solve_ms_median'] for r in ok if r['mpc_solve_ms_median'] is not None]
+    if med:
+        out['mpc_solve_ms'] = {
+            'median_of_run_medians': float(np.median(med)),
+            'max_p99': float(max(r['mpc_solve_ms_p99'] for r in ok if r['mpc_solve_ms_p99'])),
+            'max': float(max(r['mpc_solve_ms_max'] for r in ok if r['mpc_solve_ms_max']))}
+        out['mpc_samples'] = {k: int(sum(r[f'mpc_{k}'] or 0 for r in ok))
+                              for k in ('optimal', 'best_feasible', 'fallback_zero')}
+    wall = [r['run_wall_s'] for r in rows if _num(r['run_wall_s']) is not None]
+    out['run_wall_s_mean'] = float(np.mean(wall)) if wall else None
+    out['errors_by_message'] = dict(Counter(str(r['error']).split(':', 1)[0] + ':' +
+                                            str(r['error']).split(':', 1)[-1][:120]
+                                            for r in rows if r['status'] != 'ok'))
+    out['where_not_converged'] = _where(rows, spec)
+    return out
+
+
+def _brief(r: dict[str, Any], spec: CampaignSpec) -> dict[str, Any]:
+    keys = ['id', *spec.factor_names, SETTLE, 'y_tail_max_m', 'y_final_m', 'overshoot_m']
+    return {k: r.get(k) for k in keys}
+
+
+def _where(rows: Sequence[dict[str, Any]], spec: CampaignSpec, bins: int = 5) -> dict[str, Any]:
+    """The converged fraction per quantile bin of each numeric random factor (only when some
+    run did not converge)."""
+    if all(r['converged'] for r in rows):
+        return {}
+    out: dict[str, Any] = {}
+    for name in spec.random:
+        vals = [(_num(r[name]), bool(r['converged'])) for r in rows]
+        vals = [(v, c) for v, c in vals if v is not None]
+        if len(vals) < bins:
+            continue
+        x = np.array([v for v, _ in vals])
+        c = np.array([cc for _, cc in vals])
+        edges = np.unique(np.quantile(x, np.linspace(0.0, 1.0, bins + 1)))
+        if edges.size < 2:
+            continue
+        idx = np.clip(np.searchsorted(edges, x, side='right') - 1, 0, edges.size - 2)
+        out[name] = [{'from': float(edges[i]), 'to': float(edges[i + 1]),
+                      'runs': int(np.sum(idx == i)),
+                      'converged_fraction': float(c[idx == i].mean()) if np.any(idx == i)
+                      else None} for i in range(edges.size - 1)]
+    return out
+
+
+def write_summary(store: Store, spec: CampaignSpec, scenarios: Sequence[Scenario],
+                  report: Any = None) -> dict[str, Any]:
+    """Compute the figures over the rows of ``scenarios`` and write the files of the module
+    docstring; returns the summary document."""
+    wanted = {s.id for s in scenarios}
+    rows = [r for r in store.rows() if str(r['id']) in wanted]
+    groups: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for r in rows:
+        groups[group_label(spec, r)].append(r)
+    doc: dict[str, Any] = {
+        'spec': spec.name, 'spec_sha256': spec.digest(), 'engine': spec.engine,
+        'scenarios_in_spec': spec.n_scenarios, 'scenarios_asked': len(scenarios),
+        'rows': len(rows), 'settle_band_m': 0.05,
+        'duration_s': spec.config(scenarios[0]).duration if scenarios else None,
+        'groups': {g: group_figures(rs, spec) for g, rs in sorted(groups.items())},
+    }
+    if report is not None and report.ran:
+        doc['this_invocation'] = {'ran': report.ran, 'skipped': report.skipped,
+                                  'errors': report.errors, 'wall_s': report.wall_s,
+                                  'workers': report.workers, 'runs_per_s': report.runs_per_s}
+    (store.out / 'summary.json').write_text(json.dumps(doc, indent=2) + '\n')
+    (store.out / 'summary.md').write_text(format_summary(doc) + '\n')
+    if rows:
+        try:
+            write_figures(store, spec, groups)
+        except ImportError:  # pragma: no cover - matplotlib is in requirements.txt
+            pass
+    return doc
+
+
+def _f(v: Any, nd: int = 2) -> str:
+    if v is None:
+        return '-'
+    if isinstance(v, float):
+        return f'{v:.{nd}f}'
+    return str(v)
+
+
+def format_summary(doc: dict[str, Any]) -> str:
+    """summary.md: the figures as text tables."""
+    lines = [f"# Campaign {doc['spec']} ({doc['rows']} of {doc['scenarios_in_spec']} scenarios, "
+             f"engine {doc['engine']}, {_f(doc['duration_s'], 0)} s each)", '',
+             '| group | runs | errors | converged | fraction | settle p5/p50/p95/max [s] | '
+             'violations samples/steps (runs) | solve ms median/p99max |',
+             '|---|---|---|---|---|---|---|---|']
+    for g, m in doc['groups'].items():
+        st = m['settle_time_s']
+        settle = '/'.join(_f(st[k], 1) for k in ('p5', 'p50', 'p95', 'p100')) if st else '-'
+        vs, vt = m['violations_at_samples'], m['violations_at_steps']
+        viol = (f"{vs['total'] if vs else '-'}/{vt['total'] if vt else '-'} "
+                f"({vs['runs_with_any'] if vs else '-'}/{vt['runs_with_any'] if vt else '-'})")
+        sm = m.get('mpc_solve_ms')
+        solve = f"{_f(sm['median_of_run_medians'])}/{_f(sm['max_p99'])}" if sm else '-'
+        lines.append(f"| {g} | {m['scenarios']} | {m['errors']} | {m['converged']} | "
+                     f"{_f(m['converged_fraction'], 4)} | {settle} | {viol} | {solve} |")
+    lines.append('')
+    for g, m in doc['groups'].items():
+        lines.append(f'## {g}')
+        for k, w in m['worst'].items():
+            lines.append(f'- worst ({k}): {json.dumps(w)}')
+        if m['errors_by_message']:
+            lines.append(f"- errors: {json.dumps(m['errors_by_message'])}")
+        for name, bins in m['where_not_converged'].items():
+            cells = ', '.join(f"[{_f(b['from'])}, {_f(b['to'])}]: {_f(b['converged_fraction'], 3)}"
+                              for b in bins)
+            lines.append(f'- converged fraction by {name}: {cells}')
+        lines.append('')
+    inv = doc.get('this_invocation')
+    if inv:
+        lines.append(f"This invocation: {inv['ran']} runs in {_f(inv['wall_s'], 1)} s on "
+                     f"{inv['workers']} workers ({_f(inv['runs_per_s'], 3)} runs/s), "
+                     f"{inv['skipped']} skipped as done.")
+    return '\n'.join(lines)
+
+
+def write_figures(store: Store, spec: CampaignSpec,
+                  groups: dict[str, list[dict[str, Any]]]) -> list[Path]:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    paths: list[Path] = []
+    names = sorted(groups)
+    colours = dict(zip(names, ('tab:blue', 'tab:red', 'tab:green', 'tab:purple', 'tab:orange',
+                               'tab:brown', 'tab:gray', 'tab:olive')))
+
+    # trajectories in the (y, psi) plane
+    fig, axes = plt.subplots(1, len(names), figsize=(5.5 * len(names), 4.8), squeeze=False,
+                             sharey=True)
+    for ax, g in zip(axes[0], names):
+        ids = [str(r['id']) for r in groups[g] if r['status'] == 'ok']
+        traces = store.load_traces(ids)
+        conv = {str(r['id']): bool(r['converged']) for r in groups[g]}
+        for sid, tr in traces.items():
+            psi = np.array(tr['psi'], dtype=float)
+            y = np.array(tr['y'], dtype=float)
+            jump = np.nonzero(np.abs(np.diff(psi)) > math.pi)[0]
+            psi = np.insert(psi, jump + 1, np.nan)  # no line across the +-pi wrap
+            y = np.insert(y, jump + 1, np.nan)
+            ax.plot(y, psi, lw=0.6, alpha=0.6,
+                    color=colours[g] if conv.get(sid, False) else 'k')
+            ax.plot(y[:1], psi[:1], '.', ms=3, color='gray')
+        ax.plot([0.0], [0.0], '*', ms=12, color='gold', mec='k', zorder=5,
+                label='equilibrium (0, 0)')
+        ax.set_title(f'{g}: {len(traces)} trajectories (black: not converged)', fontsize=9)
+        ax.set_xlabel('cross-track error y [m]')
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, loc='upper right')
+    axes[0][0].set_ylabel('heading psi - chi_p [rad]')
+    fig.suptitle(f'{spec.name}: trajectories in the (y, psi) plane (dots: start)')
+    fig.tight_layout()
+    paths.append(store.out / 'yp_plane.png')
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    # settle-time distributions
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    all_t = [r[SETTLE] for g in names for r in groups[g] if r['status'] == 'ok' and r['converged']]
+    if all_t:
+        bins = np.linspace(0.0, max(all_t) * 1.02, 40)
+        for g in names:
+            t = np.sort([r[SETTLE] for r in groups[g] if r['status'] == 'ok' and r['converged']])
+            if not t.size:
+                continue
+            ax1.hist(t, bins=bins, alpha=0.5, color=colours[g], label=f'{g} (n={t.size})')
+            ax2.step(t, np.arange(1, t.size + 1) / len(groups[g]), where='post',
+                     color=colours[g], label=g)
+    ax1.set_xlabel('settle time into |y| < 0.05 m [s]')
+    ax1.set_ylabel('runs')
+    if all_t:
+        ax1.legend(fontsize=8)
+        ax2.legend(fontsize=8)
+    ax1.grid(True, alpha=0.3)
+    ax2.set_xlabel('settle time [s]')
+    ax2.set_ylabel('fraction of runs settled (of all runs)')
+    ax2.set_ylim(0.0, 1.02)
+    ax2.grid(True, alpha=0.3)
+    fig.suptitle(f'{spec.name}: settle-time distribution')
+    fig.tight_layout()
+    paths.append(store.out / 'settle_times.png')
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    # where it converges, over the initial (y0, psi0)
+    if 'y0' in spec.factor_names and 'psi0' in spec.factor_names:
+        fig, axes = plt.subplots(1, len(names), figsize=(5.5 * len(names), 4.5), squeeze=False)
+        vmax = max(all_t) if all_t else 1.0
+        for ax, g in zip(axes[0], names):
+            rs = groups[g]
+            good = [r for r in rs if r['status'] == 'ok' and r['converged']]
+            bad = [r for r in rs if not (r['status'] == 'ok' and r['converged'])]
+            sc = ax.scatter([r['y0'] for r in good], [r['psi0'] for r in good],
+                            c=[r[SETTLE] for r in good], s=6, cmap='viridis', vmin=0.0,
+                            vmax=vmax)
+            if bad:
+                ax.scatter([r['y0'] for r in bad], [r['psi0'] for r in bad], marker='x',
+                           s=20, color='red', label=f'not converged ({len(bad)})')
+                ax.legend(fontsize=7)
+            ax.set_title(f'{g}: {len(good)}/{len(rs)} converged', fontsize=9)
+            ax.set_xlabel('y(0) [m]')
+            ax.set_ylabel('psi(0) - chi_p [rad]')
+            fig.colorbar(sc, ax=ax, label='settle time [s]')
+        fig.tight_layout()
+        paths.append(store.out / 'convergence.png')
+        fig.savefig(paths[-1], dpi=110)
+        plt.close(fig)
+    return paths
