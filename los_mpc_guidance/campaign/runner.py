@@ -12,8 +12,8 @@ spec's folder), expands the spec, submits every scenario not done yet as one tas
 - an interrupted campaign (Ctrl-C, kill): the rows written so far are on disk; the same
   command again skips them.
 
-The local cluster listens on the loopback interface only (scheduler, workers, nannies) and has
-no dashboard.
+The local cluster listens on the loopback interface only (scheduler, workers, nannies, the
+scheduler's HTTP server on a free port) and has no dashboard.
 """
 
 from __future__ import annotations
@@ -82,13 +82,20 @@ def connect(scheduler: str | None = None, n_workers: int | None = None) -> Itera
         raise CampaignError(f'--workers = {n} must be >= 1')
     # the workers inherit OPENBLAS_NUM_THREADS=1 (scripts/env.sh): one thread each
     os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+    # no dashboard; the scheduler's HTTP server (health, metrics) on a free loopback port
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host=LOOPBACK,
-                           dashboard_address=None, worker_dashboard_address=None)
+                           dashboard_address=None, worker_dashboard_address=None,
+                           scheduler_kwargs={'dashboard': False,
+                                             'dashboard_address': f'{LOOPBACK}:0'})
     try:
         client = Client(cluster)
         try:
             yield client
         finally:
+            # workers first, then the scheduler (closing the scheduler under running workers
+            # makes each log a failed heartbeat)
+            with contextlib.suppress(Exception):
+                client.retire_workers(close_workers=True)
             client.close()
     finally:
         cluster.close()

@@ -25,8 +25,7 @@ from typing import Any
 import numpy as np
 
 from ..core.metrics import METRIC_KEYS
-from ..core.model import VesselModel
-from ..core.mpc import LosMpc, MpcStatus
+from ..core.mpc import MpcStatus
 from ..core.simulation import SimConfig, SimResult, simulate
 from ..errors import CampaignError
 from .spec import CampaignSpec, Scenario
@@ -75,26 +74,14 @@ class ScenarioOutcome:
     trace: dict[str, np.ndarray] | None = field(default=None, repr=False)
 
 
-# one solver per worker process and model: building LosMpc costs about 0.1 s, and a solver
-# reused through simulate(..., mpc=) gives the same numbers to the bit (it is reset)
-_SOLVERS: dict[tuple[Any, ...], LosMpc] = {}
-
-
-def _solver(cfg: SimConfig) -> LosMpc:
-    key = (cfg.vessel, cfg.guidance, cfg.stability, cfg.mpc)
-    mpc = _SOLVERS.get(key)
-    if mpc is None:
-        if len(_SOLVERS) >= 8:
-            _SOLVERS.clear()
-        mpc = LosMpc(VesselModel(cfg.vessel), cfg.guidance, cfg.stability, cfg.mpc)
-        _SOLVERS[key] = mpc
-    return mpc
-
-
 def simulate_with(cfg: SimConfig, engine: str) -> SimResult:
     """``simulate(cfg)`` on the chosen engine (the one place the engine is switched)."""
+    # a solver of its own per run (simulate builds it, about 0.1 s): a LosMpc reused through
+    # simulate(..., mpc=) is reset, but its second run can differ from a fresh one in the last
+    # bits (seen here: y(400 s) 2.9591551699688203 against ...208), and a row must not depend
+    # on which scenarios the worker ran before
     if engine == 'reference':
-        return simulate(cfg, mpc=_solver(cfg) if cfg.delta_mode == 'mpc' else None)
+        return simulate(cfg)
     check_engine(engine)
     return simulate(cfg, engine=engine)  # type: ignore[call-arg]
 

@@ -53,6 +53,7 @@ import hashlib
 import itertools
 import json
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
@@ -272,15 +273,15 @@ def _base_value(path: str, default: Any, v: Any, nullable: bool = False) -> Any:
 
 
 def _located(err: Exception, paths: Mapping[str, str], fallback: str) -> SpecError:
-    """A SpecError for a dataclass's ParameterError: prefixed with the spec path of the field
-    its message names (``mpc.horizon = ...`` -> ``base.mpc.horizon``), else ``fallback``."""
+    """A SpecError for a dataclass's ParameterError, prefixed with the spec path of the field
+    its message names (``mpc.horizon = ...`` -> ``base.mpc.horizon``): the first field of
+    ``paths`` the message mentions, else ``fallback``."""
     msg = str(err)
-    head = msg.split(' ', 1)[0]
-    best = fallback
+    best, at = fallback, len(msg) + 1
     for key, path in paths.items():
-        if head == key or msg.startswith(key + ' ') or msg.startswith(key + ':'):
-            best = path
-            break
+        m = re.search(rf'(?<![\w.]){re.escape(key)}(?![\w])', msg)
+        if m is not None and m.start() < at:
+            best, at = path, m.start()
     return SpecError(f'{best}: {msg}')
 
 
@@ -405,8 +406,8 @@ def _plant_vessel(vessel: VesselParams, factors: Mapping[str, float]) -> VesselP
 
 
 # --- parsing -----------------------------------------------------------------------------------
-def load_spec(path: str | Path) -> CampaignSpec:
-    """Read and validate a spec file.
+def load_spec(path: str | Path, validate_scenarios: bool = True) -> CampaignSpec:
+    """Read and validate a spec file (see :func:`parse_spec`).
 
     Raises:
         SpecError: the file is not a valid spec (the message names the key).
@@ -419,7 +420,7 @@ def load_spec(path: str | Path) -> CampaignSpec:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as err:
         raise SpecError(f'{path}: not valid YAML: {err}') from err
-    return parse_spec(doc)
+    return parse_spec(doc, validate_scenarios)
 
 
 def parse_spec(doc: Any, validate_scenarios: bool = True) -> CampaignSpec:
@@ -559,8 +560,7 @@ def check_scenarios(spec: CampaignSpec, field_paths: Mapping[str, str] | None = 
     theorem: dict[tuple[Any, ...], StabilitySet | SpecError] = {}
     for sc in (scenarios if scenarios is not None else spec.scenarios()):
         where = f'scenario {sc.id} {sc.as_dict()}'
-        varied = ', '.join(spec.factor_paths[k] for k in spec.factor_paths
-                           if not k.startswith('delta_mode')) or 'base'
+        varied = ', '.join(spec.factor_paths.values()) or 'base'
         try:
             cfg = spec.config(sc)
         except ParameterError as err:

@@ -4,7 +4,7 @@ The spec is validated first (every scenario's configuration built; errors name t
 nothing runs if it is not valid (exit 2). Then the scenarios not yet in DIR run, on a
 LocalCluster on 127.0.0.1 (``--workers``, default one per core) or on ``--scheduler ADDRESS``,
 with a progress bar (done, failed, rate, time left); each row is written as it completes.
-At the end: ``summary.json``, ``summary.md`` and the figures. Ctrl-C stops (exit 130); the
+At the end: ``summary.json``, ``summary.md`` and the figures. Ctrl-C or SIGTERM stops (exit 130); the
 same command again resumes. See :mod:`los_mpc_guidance.campaign`.
 
 Exit codes: 0 done (some scenarios may have failed: they are rows with their error),
@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -50,6 +51,20 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="measure dask's per-task overhead with N empty tasks on the "
                              'cluster and exit')
     args = parser.parse_args(argv)
+    # SIGTERM stops like Ctrl-C (the cluster closed, the rows written kept); a background
+    # job started from a script has SIGINT ignored, so this is how to stop one
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        return _main(args, parser)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt(f'signal {signum}')
+
+
+def _main(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     if args.limit is not None and args.limit < 1:
         parser.error('--limit must be >= 1')
     try:

@@ -12,7 +12,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 PREFIX = REPO / 'install' / 'los_mpc_guidance'
 EXECUTABLES = ('vessel_plant', 'autopilot', 'mpc_planner', 'mcap_recorder', 'los_mpc_paper',
-               'los_mpc_benchmark', 'los_mpc_bag', 'los_mpc_recorder_bench')
+               'los_mpc_benchmark', 'los_mpc_bag', 'los_mpc_recorder_bench', 'los_mpc_campaign')
 
 
 def test_package_xml_is_format_3_ament_python() -> None:

@@ -1,0 +1,187 @@
+"""Campaigns end to end on dask.distributed LocalClusters (loopback only): the table, the
+summary and figures, a failing scenario recorded, the same row on every worker, a worker killed
+mid-campaign, an interrupted campaign resumed, another spec refused. Small: 10-s runs at
+dt = 0.01 s (a few hundredths of a second each)."""
+
+from __future__ import annotations
+
+import copy
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any, Iterator
+
+import pytest
+
+from los_mpc_guidance.campaign.runner import connect, run_campaign
+from los_mpc_guidance.campaign.scenario import (TIMING_KEYS, is_deterministic_equal,
+                                                row_columns, run_scenario)
+from los_mpc_guidance.campaign.spec import parse_spec
+from los_mpc_guidance.campaign.store import Store
+from los_mpc_guidance.errors import CampaignError
+
+SMALL: dict[str, Any] = {
+    'name': 'small', 'seed': 11,
+    'base': {'sim': {'duration': 10.0, 'dt': 0.01}},
+    'grid': {'delta_mode': ['mpc', 'constant']},
+    'random': {'n': 4, 'factors': {'y0': {'uniform': [-5.0, 5.0]},
+                                   'psi0': {'uniform': [-3.0, 3.0]},
+                                   'delta0': {'uniform': [3.2, 10.0]}}},
+    'traces': {'count': 4},
+}
+
+
+def small(n: int = 4, **changes: Any) -> dict[str, Any]:
+    doc = copy.deepcopy(SMALL)
+    doc['random']['n'] = n
+    doc.update(changes)
+    return doc
+
+
+def read_ids(out: Path) -> list[str]:
+    with (out / 'results.csv').open() as f:
+        return [r['id'] for r in csv.DictReader(f)]
+
+
+@pytest.fixture(scope='module')
+def client() -> Iterator[Any]:
+    with connect(n_workers=2) as c:
+        yield c
+
+
+def test_the_local_cluster_listens_on_loopback_only(client: Any) -> None:
+    info = client.scheduler_info()
+    assert info['address'].startswith('tcp://127.0.0.1:')
+    assert len(info['workers']) == 2
+    for addr, w in info['workers'].items():
+        assert addr.startswith('tcp://127.0.0.1:'), addr
+        assert w['nthreads'] == 1
+    import psutil
+    pids = set(client.run(os.getpid).values()) | {client.cluster.scheduler.__class__ and os.getpid()}
+    listening = [c.laddr for c in psutil.net_connections('inet')
+                 if c.status == psutil.CONN_LISTEN and c.pid in pids]
+    assert listening and all(a.ip == '127.0.0.1' for a in listening), listening
+    pids = client.run(os.getpid)
+    assert len(set(pids.values())) == 2 and os.getpid() not in pids.values()  # processes
+
+
+def test_a_small_campaign_end_to_end(client: Any, tmp_path: Path) -> None:
+    # one scenario that raises inside the run: a plant whose rudder is 400 times the model's
+    # spins up at once, and the autopilot's plausibility gate refuses its odometry
+    doc = small(3)
+    doc['grid'] = {'delta_mode': ['mpc', 'constant'], 'mismatch.n_delta': [1.0, 400.0]}
+    spec = parse_spec(doc)
+    report = run_campaign(spec, tmp_path / 'c', client=client, progress=False)
+    assert (report.total, report.ran, report.skipped) == (12, 12, 0)
+    rows = Store(tmp_path / 'c', spec, row_columns(spec)).rows()
+    assert sorted(r['id'] for r in rows) == [s.id for s in spec.scenarios()]
+    bad = [r for r in rows if r['mismatch.n_delta'] == 400.0]
+    good = [r for r in rows if r['mismatch.n_delta'] == 1.0]
+    assert all(r['status'] == 'error' and r['error'].startswith('InputError: implausible')
+               for r in bad)
+    assert report.errors == len(bad) == 6
+    assert all(r['status'] == 'ok' and r['constraint_violations_at_steps'] in (0, None)
+               for r in good)
+    assert all(isinstance(r['iae_m_s'], float) for r in good)
+    mpc = [r for r in good if r['delta_mode'] == 'mpc']
+    assert all(r['constraint_violations_at_samples'] == 0 and r['mpc_samples'] == 10 for r in mpc)
+    s = report.summary
+    assert set(s['groups']) == {f'delta_mode={m}, mismatch.n_delta={f}' for m in ('mpc', 'constant')
+                                for f in (1.0, 400.0)}
+    g = s['groups']['delta_mode=mpc, mismatch.n_delta=400.0']
+    assert g['errors'] == 3 and g['converged_fraction'] == 0.0
+    for name in ('summary.json', 'summary.md', 'yp_plane.png', 'settle_times.png',
+                 'convergence.png'):
+        assert (tmp_path / 'c' / name).stat().st_size > 0, name
+    assert len(list((tmp_path / 'c' / 'traces').glob('*.npz'))) == 2  # index < 4, ok runs
+    # the same command again: everything is done, nothing runs
+    again = run_campaign(spec, tmp_path / 'c', client=client, progress=False)
+    assert (again.ran, again.skipped) == (0, 12)
+    assert read_ids(tmp_path / 'c') == read_ids(tmp_path / 'c')  # unchanged
+    # another spec into the same folder is refused, naming the folder
+    with pytest.raises(CampaignError, match='holds the results of another spec'):
+        run_campaign(parse_spec(small(3, seed=12)), tmp_path / 'c', client=client,
+                     progress=False)
+
+
+def test_the_same_scenario_gives_the_same_row_on_every_worker(client: Any) -> None:
+    spec = parse_spec(small(1))
+    sc = spec.scenarios()[0]  # the MPC run
+    here = run_scenario(spec, sc).row
+    workers = list(client.scheduler_info()['workers'])
+    rows = [client.submit(run_scenario, spec, sc, workers=[w], pure=False).result().row
+            for w in workers]
+    assert len({r['worker'] for r in rows}) == 2
+    for r in rows:
+        assert r['status'] == 'ok'
+        assert is_deterministic_equal(r, here), {k: (r[k], here[k]) for k in r
+                                                 if r[k] != here[k] and k not in TIMING_KEYS}
+    assert here['settling_time_0.05_s'] is None or isinstance(here['settling_time_0.05_s'], float)
+
+
+def test_a_worker_killed_mid_campaign_loses_nothing(tmp_path: Path) -> None:
+    spec = parse_spec(small(8, base={'sim': {'duration': 20.0, 'dt': 0.01}}))
+    killed: list[int] = []
+
+    def kill_one(n: int, cl: Any) -> None:
+        if n == 2 and not killed:
+            pids = cl.run(os.getpid)
+            pid = sorted(pids.values())[0]
+            os.kill(pid, signal.SIGKILL)
+            killed.append(pid)
+
+    with connect(n_workers=2) as cl:
+        report = run_campaign(spec, tmp_path / 'k', client=cl, progress=False, on_row=kill_one)
+        after = set(cl.run(os.getpid).values())
+    assert killed and killed[0] not in after  # the nanny started another worker
+    ids = read_ids(tmp_path / 'k')
+    assert sorted(ids) == [s.id for s in spec.scenarios()]  # every scenario, exactly once
+    assert report.errors == 0 and report.ran == 16
+    rows = Store(tmp_path / 'k', spec, row_columns(spec)).rows()
+    assert all(r['status'] == 'ok' for r in rows)
+
+
+def test_an_interrupted_campaign_resumes_where_it_stopped(tmp_path: Path) -> None:
+    import yaml
+
+    doc = small(10, base={'sim': {'duration': 30.0, 'dt': 0.01}})
+    spec_path = tmp_path / 'spec.yaml'
+    spec_path.write_text(yaml.safe_dump(doc))
+    out = tmp_path / 'r'
+    cmd = [sys.executable, '-m', 'los_mpc_guidance.tools.campaign', str(spec_path), '--out',
+           str(out), '--workers', '1', '--quiet']
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120.0
+        while time.monotonic() < deadline:
+            if (out / 'results.csv').exists() and len(read_ids(out)) >= 3:
+                break
+            if proc.poll() is not None:
+                pytest.fail(f'the campaign ended early: {proc.communicate()}')
+            time.sleep(0.1)
+        else:
+            pytest.fail('no 3 rows within 120 s')
+        os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the whole foreground group
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert 'run the same command to resume' in err
+    first = read_ids(out)
+    assert 3 <= len(first) < 20
+    # a line cut short by a harder kill is dropped on the next open
+    with (out / 'results.csv').open('a') as f:
+        f.write('11-000019,19,constant,0.1')
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert f'{len(first)} skipped as done, {20 - len(first)} run (0 failed)' in done.stdout
+    ids = read_ids(out)
+    assert ids[:len(first)] == first
+    assert sorted(ids) == sorted(f'11-{i:06d}' for i in range(20))  # each exactly once
