@@ -165,6 +165,11 @@ def run_campaign(spec: CampaignSpec, out: Path, *, scheduler: str | None = None,
                     _run(cl, spec, pending, store, report, bar, on_row)
         except KeyboardInterrupt:
             report.interrupted = True
+            bar.close()
+            report.wall_s = time.perf_counter() - t0
+            if summarise:  # over the rows written so far
+                from .summary import write_summary
+                report.summary = write_summary(store, spec, scenarios, report)
             raise
         finally:
             bar.close()

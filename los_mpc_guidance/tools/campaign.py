@@ -93,8 +93,8 @@ def _main(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         print(f'los_mpc_campaign: {err}', file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f'los_mpc_campaign: interrupted; the rows written are in {args.out}/results.csv; '
-              'run the same command to resume', file=sys.stderr)
+        print(f'los_mpc_campaign: interrupted; the rows written are in {args.out}/results.csv '
+              '(summary.md over them); run the same command to resume', file=sys.stderr)
         return 130
     print(f'{report.skipped} skipped as done, {report.ran} run ({report.errors} failed) in '
           f'{report.wall_s:.1f} s on {report.workers} workers'
