@@ -108,6 +108,15 @@ def test_a_small_campaign_end_to_end(client: Any, tmp_path: Path) -> None:
                      progress=False)
 
 
+def test_a_campaign_on_an_existing_scheduler(client: Any, tmp_path: Path) -> None:
+    """--scheduler ADDRESS: a client of its own to a running cluster (here the fixture's)."""
+    spec = parse_spec(small(1))
+    report = run_campaign(spec, tmp_path / 's', scheduler=client.scheduler.address,
+                          progress=False)
+    assert (report.ran, report.errors, report.workers) == (2, 0, 2)
+    assert sorted(read_ids(tmp_path / 's')) == [s.id for s in spec.scenarios()]
+
+
 def test_the_same_scenario_gives_the_same_row_on_every_worker(client: Any) -> None:
     spec = parse_spec(small(1))
     sc = spec.scenarios()[0]  # the MPC run
