@@ -111,6 +111,33 @@ def _where(rows: Sequence[dict[str, Any]], spec: CampaignSpec, bins: int = 5) ->
     return out
 
 
+def _paired(rows: Sequence[dict[str, Any]], spec: CampaignSpec) -> dict[str, Any] | None:
+    """MPC against constant Delta on the same initial condition (``delta_mode`` in the grid):
+    pairs where both settled, how often the MPC settled first, the settle-time differences."""
+    if set(spec.grid.get('delta_mode', ())) != {'mpc', 'constant'}:
+        return None
+    others = [k for k in spec.grid if k != 'delta_mode']
+    by: dict[tuple[Any, ...], dict[str, dict[str, Any]]] = defaultdict(dict)
+    for r in rows:
+        key = (int(r['index']) // spec.n_grid, *(r[k] for k in others))
+        by[key][str(r['delta_mode'])] = r
+    both = [(p['mpc'], p['constant']) for p in by.values() if len(p) == 2]
+    settled = [(m[SETTLE], c[SETTLE]) for m, c in both if m['converged'] and c['converged']]
+    if not settled:
+        return {'pairs': len(both), 'both_settled': 0}
+    diff = np.array([c - m for m, c in settled])
+    return {'pairs': len(both), 'both_settled': len(settled),
+            'mpc_settles_first': int(np.sum(diff > 0.0)),
+            'mpc_settles_first_fraction': float(np.mean(diff > 0.0)),
+            'constant_minus_mpc_s': {'p5': float(np.quantile(diff, 0.05)),
+                                     'p50': float(np.median(diff)),
+                                     'p95': float(np.quantile(diff, 0.95)),
+                                     'min': float(diff.min()), 'max': float(diff.max())},
+            'only_mpc_settled': sum(1 for m, c in both if m['converged'] and not c['converged']),
+            'only_constant_settled': sum(1 for m, c in both
+                                         if c['converged'] and not m['converged'])}
+
+
 def write_summary(store: Store, spec: CampaignSpec, scenarios: Sequence[Scenario],
                   report: Any = None) -> dict[str, Any]:
     """Compute the figures over the rows of ``scenarios`` and write the files of the module
@@ -127,6 +154,9 @@ def write_summary(store: Store, spec: CampaignSpec, scenarios: Sequence[Scenario
         'duration_s': spec.config(scenarios[0]).duration if scenarios else None,
         'groups': {g: group_figures(rs, spec) for g, rs in sorted(groups.items())},
     }
+    paired = _paired(rows, spec)
+    if paired:
+        doc['mpc_vs_constant'] = paired
     if report is not None and report.ran:
         doc['this_invocation'] = {'ran': report.ran, 'skipped': report.skipped,
                                   'errors': report.errors, 'wall_s': report.wall_s,
@@ -177,6 +207,17 @@ def format_summary(doc: dict[str, Any]) -> str:
             cells = ', '.join(f"[{_f(b['from'])}, {_f(b['to'])}]: {_f(b['converged_fraction'], 3)}"
                               for b in bins)
             lines.append(f'- converged fraction by {name}: {cells}')
+        lines.append('')
+    pv = doc.get('mpc_vs_constant')
+    if pv and pv.get('both_settled'):
+        d = pv['constant_minus_mpc_s']
+        lines.append(f"MPC against constant Delta on the same initial condition: {pv['pairs']} "
+                     f"pairs, both settled in {pv['both_settled']}; the MPC settled first in "
+                     f"{pv['mpc_settles_first']} ({_f(pv['mpc_settles_first_fraction'], 3)}); "
+                     f"constant minus MPC settle time p5/p50/p95 = {_f(d['p5'], 1)}/"
+                     f"{_f(d['p50'], 1)}/{_f(d['p95'], 1)} s (min {_f(d['min'], 1)}, max "
+                     f"{_f(d['max'], 1)}); only the MPC settled: {pv['only_mpc_settled']}, only "
+                     f"the constant: {pv['only_constant_settled']}.")
         lines.append('')
     inv = doc.get('this_invocation')
     if inv:
