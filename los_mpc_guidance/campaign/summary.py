@@ -245,17 +245,26 @@ def write_figures(store: Store, spec: CampaignSpec,
         ids = [str(r['id']) for r in groups[g] if r['status'] == 'ok']
         traces = store.load_traces(ids)
         conv = {str(r['id']): bool(r['converged']) for r in groups[g]}
+        zoom = ax.inset_axes((0.04, 0.04, 0.34, 0.3))  # near the equilibrium
         for sid, tr in traces.items():
             psi = np.array(tr['psi'], dtype=float)
             y = np.array(tr['y'], dtype=float)
             jump = np.nonzero(np.abs(np.diff(psi)) > math.pi)[0]
             psi = np.insert(psi, jump + 1, np.nan)  # no line across the +-pi wrap
             y = np.insert(y, jump + 1, np.nan)
-            ax.plot(y, psi, lw=0.6, alpha=0.6,
-                    color=colours[g] if conv.get(sid, False) else 'k')
+            colour = colours[g] if conv.get(sid, False) else 'k'
+            ax.plot(y, psi, lw=0.6, alpha=0.6, color=colour)
             ax.plot(y[:1], psi[:1], '.', ms=3, color='gray')
-        ax.plot([0.0], [0.0], '*', ms=12, color='gold', mec='k', zorder=5,
-                label='equilibrium (0, 0)')
+            zoom.plot(y, psi, lw=0.6, alpha=0.6, color=colour)
+            zoom.plot(y[-1:], psi[-1:], '.', ms=3, color=colour)
+        for a in (ax, zoom):
+            a.plot([0.0], [0.0], '*', ms=12 if a is ax else 8, color='gold', mec='k',
+                   zorder=5, label='equilibrium (0, 0)')
+        zoom.set_xlim(-3.0, 3.0)
+        zoom.set_ylim(-0.6, 0.6)
+        zoom.tick_params(labelsize=6)
+        zoom.set_title('|y| < 3 m (dots: end)', fontsize=7)
+        zoom.grid(True, alpha=0.3)
         ax.set_title(f'{g}: {len(traces)} trajectories (black: not converged)', fontsize=9)
         ax.set_xlabel('cross-track error y [m]')
         ax.grid(True, alpha=0.3)
