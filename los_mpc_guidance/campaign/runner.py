@@ -134,11 +134,12 @@ def run_campaign(spec: CampaignSpec, out: Path, *, scheduler: str | None = None,
                  n_workers: int | None = None, limit: int | None = None,
                  progress: bool = True, client: Any = None,
                  on_row: Callable[[int, Any], None] | None = None,
-                 summarise: bool = True) -> CampaignReport:
+                 summarise: bool = True, retry_errors: bool = False) -> CampaignReport:
     """Run the scenarios of ``spec`` (its first ``limit``) not yet in ``out`` and write them.
 
     ``client``: an existing ``distributed.Client`` (else :func:`connect`). ``on_row(n, client)``
     is called after each row written (tests use it to kill a worker mid-campaign).
+    ``retry_errors``: the scenarios recorded as errors run again (their rows are removed first).
 
     Raises:
         CampaignError: the folder holds another spec, the engine is not available.
@@ -146,6 +147,8 @@ def run_campaign(spec: CampaignSpec, out: Path, *, scheduler: str | None = None,
     """
     check_engine(spec.engine)
     store = Store(out, spec, row_columns(spec))
+    if retry_errors:
+        store.drop_errors()
     scenarios = spec.scenarios(limit)
     done = store.done()
     pending = [s for s in scenarios if s.id not in done]
@@ -186,6 +189,11 @@ def _run(client: Any, spec: CampaignSpec, pending: list[Scenario], store: Store,
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
 
+    try:  # workers that cannot import the package would turn every scenario into an error
+        client.submit(_probe, pure=False).result()
+    except Exception as err:  # noqa: BLE001 - any failure here means the cluster cannot run it
+        raise CampaignError(f'the cluster\'s workers cannot run los_mpc_guidance: '
+                            f'{type(err).__name__}: {err}') from err
     tag = spec.digest()[:12]
     by_key = {f'lmg-{tag}-{s.id}': s for s in pending}
     futures = client.map(_task, pending, spec=spec, engine=spec.engine, key=list(by_key),
@@ -232,6 +240,12 @@ def measure_overhead(client: Any, n: int = 2000) -> dict[str, float]:
     return {'tasks': float(n), 'wall_s': wall, 'tasks_per_s': n / wall,
             'ms_per_task': 1e3 * wall / n,
             'workers': float(len(client.scheduler_info()['workers']))}
+
+
+def _probe() -> str:
+    """What a worker must be able to do before it gets scenarios: import the runner."""
+    import los_mpc_guidance.campaign.scenario as sc
+    return sc.__name__
 
 
 def _noop(i: int) -> int:

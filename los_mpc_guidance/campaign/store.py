@@ -115,6 +115,27 @@ class Store:
             f.flush()
             os.fsync(f.fileno())
 
+    def drop_errors(self) -> int:
+        """Remove the rows of failed scenarios (``--retry-errors``: they run again), rewriting
+        the table atomically; returns how many."""
+        rows = self.rows()
+        keep = [r for r in rows if r['status'] == 'ok']
+        if len(keep) == len(rows):
+            return 0
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator='\n')
+        w.writerow(self.columns)
+        for r in keep:
+            w.writerow([encode(r.get(k)) for k in self.columns])
+        tmp = self.path.with_suffix('.csv.tmp')
+        with tmp.open('w', newline='') as f:
+            f.write(buf.getvalue())
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, self.path)
+        self._done = {str(r['id']): 'ok' for r in keep}
+        return len(rows) - len(keep)
+
     def rows(self) -> list[dict[str, Any]]:
         """Every row written so far, decoded."""
         text = self.path.read_text()

@@ -46,6 +46,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="override the spec's engine (it is part of the spec's hash)")
     parser.add_argument('--check', action='store_true',
                         help='validate the spec, print what it expands to, run nothing')
+    parser.add_argument('--retry-errors', action='store_true',
+                        help='run the scenarios recorded as errors again (their rows are '
+                             'replaced)')
     parser.add_argument('--quiet', action='store_true', help='no progress bar')
     parser.add_argument('--overhead', type=int, metavar='N', default=None,
                         help="measure dask's per-task overhead with N empty tasks on the "
@@ -85,7 +88,7 @@ def _main(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
             return 0
         report = run_campaign(spec, args.out, scheduler=args.scheduler,
                               n_workers=args.workers, limit=args.limit,
-                              progress=not args.quiet)
+                              progress=not args.quiet, retry_errors=args.retry_errors)
     except (SpecError, CampaignError) as err:
         print(f'los_mpc_campaign: {err}', file=sys.stderr)
         return 2

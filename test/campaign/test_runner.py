@@ -102,6 +102,11 @@ def test_a_small_campaign_end_to_end(client: Any, tmp_path: Path) -> None:
     again = run_campaign(spec, tmp_path / 'c', client=client, progress=False)
     assert (again.ran, again.skipped) == (0, 12)
     assert read_ids(tmp_path / 'c') == read_ids(tmp_path / 'c')  # unchanged
+    # --retry-errors: the failed scenarios run again (and fail again), each still once
+    retried = run_campaign(spec, tmp_path / 'c', client=client, progress=False,
+                           retry_errors=True)
+    assert (retried.ran, retried.errors, retried.skipped) == (6, 6, 6)
+    assert sorted(read_ids(tmp_path / 'c')) == [s.id for s in spec.scenarios()]
     # another spec into the same folder is refused, naming the folder
     with pytest.raises(CampaignError, match='holds the results of another spec'):
         run_campaign(parse_spec(small(3, seed=12)), tmp_path / 'c', client=client,
