@@ -77,9 +77,10 @@ class ScenarioOutcome:
 def simulate_with(cfg: SimConfig, engine: str) -> SimResult:
     """``simulate(cfg)`` on the chosen engine (the one place the engine is switched)."""
     # a solver of its own per run (simulate builds it, about 0.1 s): a LosMpc reused through
-    # simulate(..., mpc=) is reset, but its second run can differ from a fresh one in the last
-    # bits (seen here: y(400 s) 2.9591551699688203 against ...208), and a row must not depend
-    # on which scenarios the worker ran before
+    # simulate(..., mpc=) is reset (LosMpc.reset forgets only the primal warm start), but its
+    # second run can differ from a fresh one (seen here: y(10 s) 2.9591551699688203 against
+    # ...208; the overshoot of a 400-s run by 1e-9 relative), and a row must not depend on
+    # which scenarios the worker ran before
     if engine == 'reference':
         return simulate(cfg)
     check_engine(engine)
