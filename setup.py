@@ -15,6 +15,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/config/tuning', glob('config/tuning/*.yaml')),
+        ('share/' + package_name + '/config/campaigns', glob('config/campaigns/*.yaml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -38,6 +39,7 @@ setup(
             'los_mpc_recorder_bench = los_mpc_guidance.tools.recorder_bench:main',
             'los_mpc_fuzz = los_mpc_guidance.tools.fuzz:main',
             'los_mpc_tune = los_mpc_guidance.tools.tune:main',
+            'los_mpc_campaign = los_mpc_guidance.tools.campaign:main',
         ],
         # the pytest plugin of the public testing API (los_mpc_guidance.testing)
         'pytest11': ['los_mpc_guidance = los_mpc_guidance.testing.plugin'],

@@ -55,3 +55,14 @@ class TuneSpecError(ParameterError):
     range the wrong way round, NaN, a search range that leaves out the paper's value, ... The
     message starts with the path of the offending key (``search.k_y.low: ...``). Raised before
     any run starts."""
+
+
+class SpecError(ParameterError):
+    """A campaign spec is not valid: an unknown key, a value out of range, NaN, a model that
+    breaks Theorem 1, ... The message starts with the path of the offending key in the spec
+    (``random.factors.y0.uniform[1]: ...``). Raised before any scenario runs."""
+
+
+class CampaignError(GuidanceError):
+    """A campaign cannot run or resume: an output folder that holds another spec's results, an
+    engine that is not available, a results table that cannot be read."""
