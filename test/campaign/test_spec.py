@@ -154,7 +154,7 @@ def test_an_unknown_engine_is_refused_before_anything_runs(
 def test_the_compiled_engine_gives_the_reference_row() -> None:
     """The same scenarios (MPC and constant Delta, a current, mismatch) on both engines: the
     same metrics, within the engines' stated tolerances (test/core/test_fast_engine.py)."""
-    from los_mpc_guidance.campaign.scenario import METRIC_KEYS, run_scenario
+    from los_mpc_guidance.campaign.scenario import METRIC_KEYS, TIMING_KEYS, run_scenario
     from los_mpc_guidance.campaign.spec import parse_spec
     spec = parse_spec({
         'name': 'engines', 'seed': 3, 'base': {'sim': {'duration': 40.0, 'dt': 0.02}},
@@ -166,7 +166,7 @@ def test_the_compiled_engine_gives_the_reference_row() -> None:
         ref = run_scenario(spec, sc, engine='reference').row
         fast = run_scenario(spec, sc, engine='compiled').row
         assert ref['status'] == fast['status'] == 'ok', (ref, fast)
-        for k in METRIC_KEYS:
+        for k in (k for k in METRIC_KEYS if k not in TIMING_KEYS):  # (solve times differ)
             a, b = ref[k], fast[k]
             if isinstance(a, float) and isinstance(b, float):
                 assert b == pytest.approx(a, rel=1e-6, abs=1e-6), (sc.id, k)
