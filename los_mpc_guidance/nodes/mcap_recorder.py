@@ -55,6 +55,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.clock import Clock, ClockType
@@ -697,9 +698,18 @@ def main(args: Sequence[str] | None = None) -> int:
         except (ParameterError, BagError) as err:
             print(f'mcap_recorder: {err}', file=sys.stderr)
             return EXIT_BAD_PARAMETERS
+        except RCLError:
+            # Ctrl-C while it starts: the signal handler has shut the context down, and the
+            # next subscription it creates fails; that is an interrupt, not an error
+            if rclpy.ok():
+                raise
+            return 0
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        if rclpy.ok():  # (a callback that created a subscription as the signal came: see above)
+            raise
     finally:
         if node is not None:
             node.close()

@@ -168,6 +168,10 @@ def test_run_stack_refuses_a_second_stack_on_its_domain(procs: Processes, ros_en
                                     timeout=30).returncode == 1, 60.0,
              'the autopilot on the graph')
     out_dir = tmp_path / 'run'
+    # run_stack.sh watches the graph for 2 s by default; a starved autopilot (two busy loops
+    # beside the suite) once answered discovery later than that, so the refusal is tested with a
+    # wider window (the check returns as soon as it sees the node)
+    env['LMG_DOMAIN_CHECK_WAIT'] = '15.0'
     p = _run_stack(env, '--duration', '5', '--rtf', '10', '--no-record', '--out', str(out_dir))
     assert p.returncode == 2, p.stdout + p.stderr
     assert f'ROS_DOMAIN_ID={ros_env["ROS_DOMAIN_ID"]} already has nodes of a stack: /autopilot' \
