@@ -61,3 +61,13 @@ def test_setup_does_not_rebuild_when_nothing_changed() -> None:
                              timeout=300, cwd=repo)
         assert out.returncode == 0, out.stdout + out.stderr
     assert '[setup]' not in out.stdout, out.stdout
+
+
+def test_test_modules_have_unique_names() -> None:
+    """pytest imports test modules by basename (rootdir mode, no __init__.py): two folders with
+    a test_spec.py made the whole collection error out."""
+    import collections
+    root = Path(__file__).resolve().parents[2]
+    names = collections.Counter(p.name for d in ('test', 'examples')
+                                for p in (root / d).rglob('test_*.py'))
+    assert [n for n, k in names.items() if k > 1] == []
