@@ -65,9 +65,11 @@ def default_workers() -> int:
 
 
 @contextlib.contextmanager
-def connect(scheduler: str | None = None, n_workers: int | None = None) -> Iterator[Any]:
+def connect(scheduler: str | None = None, n_workers: int | None = None,
+            silence_logs: int | None = None) -> Iterator[Any]:
     """A ``distributed.Client``: to ``scheduler`` if given, else to a new LocalCluster of
-    ``n_workers`` single-threaded worker processes on 127.0.0.1 (default: one per core)."""
+    ``n_workers`` single-threaded worker processes on 127.0.0.1 (default: one per core).
+    ``silence_logs``: the workers' log level (LocalCluster's option; default its own)."""
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
@@ -83,10 +85,11 @@ def connect(scheduler: str | None = None, n_workers: int | None = None) -> Itera
     # the workers inherit OPENBLAS_NUM_THREADS=1 (scripts/env.sh): one thread each
     os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
     # no dashboard; the scheduler's HTTP server (health, metrics) on a free loopback port
+    extra = {} if silence_logs is None else {'silence_logs': silence_logs}
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host=LOOPBACK,
                            dashboard_address=None, worker_dashboard_address=None,
                            scheduler_kwargs={'dashboard': False,
-                                             'dashboard_address': f'{LOOPBACK}:0'})
+                                             'dashboard_address': f'{LOOPBACK}:0'}, **extra)
     try:
         client = Client(cluster)
         try:

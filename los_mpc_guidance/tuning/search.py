@@ -26,46 +26,24 @@ from ..errors import TuneSpecError
 from .evaluate import Evaluation, collect, submit_evaluation
 from .spec import TuneSpec, Weights
 
-LOOPBACK = '127.0.0.1'
 OBJECTIVES = ('settle_mean_s', 'overshoot_max_m', 'effort_mean_m')
 
 
 @contextlib.contextmanager
 def connect(scheduler: str | None = None, n_workers: int = 2) -> Iterator[Any]:
-    """A ``distributed.Client``: to the scheduler at ``scheduler`` if given, else to a new
-    LocalCluster of ``n_workers`` single-threaded worker processes on 127.0.0.1."""
-    from distributed import Client, LocalCluster
+    """A ``distributed.Client``: the campaign runner's (:func:`..campaign.runner.connect`: to
+    ``scheduler`` if given, else a LocalCluster of ``n_workers`` single-threaded worker processes
+    on 127.0.0.1, no dashboard), with dask's INFO lines (connections opened and closed) quiet."""
+    from ..campaign.runner import connect as cluster
 
-    # the client's and the cluster's INFO lines (connections opened and closed) are not news
     for name in ['distributed', *[n for n in logging.root.manager.loggerDict
                                   if n.startswith('distributed.')]]:
         logging.getLogger(name).setLevel(logging.WARNING)
-    if scheduler is not None:
-        client = Client(scheduler)
-        try:
-            yield client
-        finally:
-            client.close()
-        return
-    if n_workers < 1:
+    if scheduler is None and n_workers < 1:
         raise TuneSpecError(f'--workers: {n_workers} must be >= 1')
-    os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')  # inherited: one thread per worker
     os.environ.setdefault('DASK_LOGGING__DISTRIBUTED', 'warning')  # the workers' INFO lines
-    cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                           host=LOOPBACK, dashboard_address=None, silence_logs=logging.ERROR,
-                           worker_dashboard_address=None,
-                           scheduler_kwargs={'dashboard': False,
-                                             'dashboard_address': f'{LOOPBACK}:0'})
-    try:
-        client = Client(cluster)
-        try:
-            yield client
-        finally:
-            with contextlib.suppress(Exception):
-                client.retire_workers(close_workers=True)
-            client.close()
-    finally:
-        cluster.close()
+    with cluster(scheduler, n_workers, silence_logs=logging.ERROR) as client:
+        yield client
 
 
 @dataclass
