@@ -216,10 +216,11 @@ def wait_for_acks(publishers: Sequence[Any], timeout_s: float) -> bool:
     publisher acknowledged its samples (so that the last samples of a node that is about to exit
     are delivered). True if all were acknowledged.
 
-    ``Publisher.wait_for_all_acked`` takes a timeout, but with a reader whose process was killed
-    (it is still matched until its lease expires) the call was seen not to return (a plant that
-    did not exit after a recorder was killed with SIGKILL); so it runs in a daemon thread and
-    this returns at the deadline whatever the call does.
+    ``Publisher.wait_for_all_acked`` takes a timeout, but a reader whose process was killed
+    stays matched until its lease expires, and a plant once did not exit after a recorder was
+    killed with SIGKILL (in a loaded run; this call is where the plant waits on its readers, the
+    cause was not proven); so it runs in a daemon thread and this returns at the deadline
+    whatever the call does.
     """
     result: list[bool] = []
 
