@@ -12,7 +12,8 @@ import time
 from pathlib import Path
 
 import pytest
-from fault_helpers import RTF, StackFactory, plant_time_at, sim_time_params, wait_sim
+from fault_helpers import (RTF, StackFactory, plant_time_at, sim_time_params, wait_or_fail,
+                           wait_sim)
 
 from los_mpc_guidance.tools.stack_bench import Observer, node_command
 
@@ -60,6 +61,11 @@ def test_recorder_killed_nothing_else_affected_bag_readable_to_last_chunk(
     stack.start_all()
     obs = observer
     wait_sim(obs, stack, 8.0, 60.0)
+    # the rates before the kill come from the nodes' statuses of the 6 s before it; this
+    # observer may match a node's /diagnostics seconds late (seen: its first autopilot status
+    # at 7.06 s), so the kill waits until it holds five of each
+    wait_or_fail(lambda: all(len(obs.diag(n)) >= 5 for n in ('autopilot', 'vessel_plant')),
+                 60.0, 'five statuses of the autopilot and of the plant at the observer', stack)
     chunk_s = CHUNK_S
     others = ('vessel_plant', 'autopilot', 'mpc_planner')
     pids = {n: stack[n].pid for n in others}
