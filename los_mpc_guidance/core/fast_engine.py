@@ -695,19 +695,11 @@ def simulate_compiled(cfg: 'SimConfig', progress: Any = None, mpc: LosMpc | None
     if progress is not None:
         progress(cfg.duration, cfg.duration)
 
-    smp = np.array(samples) if samples else np.empty((0, 4))
     wall = time.perf_counter() - wall0
     if times is not None:
         times.mpc_s, times.steps_s, times.total_s = t_mpc, t_steps, wall
-    return SimResult(
-        config=cfg, t=rec[:, 0], x=rec[:, 1], y_ned=rec[:, 2], psi=rec[:, 3], u=rec[:, 4],
-        v=rec[:, 5], r=rec[:, 6], cross_track=rec[:, 7], delta=rec[:, 8], mu=rec[:, 9],
-        thrust_u=rec[:, 10], thrust_r=rec[:, 11], sample_t=smp[:, 0], sample_mu=smp[:, 1],
-        sample_lambda1=smp[:, 2], sample_lambda2=smp[:, 3], sample_status=statuses,
-        solve_ms=np.array(solve_ms),
-        violations_at_samples=viol_samples if use_mpc else None,
-        violations_at_steps=viol_steps if use_mpc else None,
-        wall_time_s=wall, mpc_results=results)
+    return SimResult.from_records(cfg, rec, samples, statuses, solve_ms,
+                                  (viol_samples, viol_steps) if use_mpc else None, wall, results)
 
 
 __all__ = ['BufferedLosMpc', 'SampleStepper', 'EngineTimes', 'cached_mpc', 'check_supported',

@@ -150,6 +150,25 @@ class SimResult:
     wall_time_s: float
     mpc_results: list[MpcResult] = field(default_factory=list, repr=False)
 
+    @classmethod
+    def from_records(cls, config: SimConfig, rec: np.ndarray, samples: list, statuses: list[str],
+                     solve_ms: list[float], violations: tuple[int, int] | None,
+                     wall_time_s: float, mpc_results: list[MpcResult]) -> 'SimResult':
+        """The result of either engine from its records: ``rec`` one row per control step
+        ``[t, x, y, psi, u, v, r, cross_track, delta, mu, T_u, T_r]``, ``samples`` one
+        ``[t, mu, lambda1, lambda2]`` per MPC sample, ``violations`` (at samples, at steps) or
+        None without the MPC."""
+        smp = np.array(samples) if samples else np.empty((0, 4))
+        return cls(
+            config=config, t=rec[:, 0], x=rec[:, 1], y_ned=rec[:, 2], psi=rec[:, 3],
+            u=rec[:, 4], v=rec[:, 5], r=rec[:, 6], cross_track=rec[:, 7], delta=rec[:, 8],
+            mu=rec[:, 9], thrust_u=rec[:, 10], thrust_r=rec[:, 11], sample_t=smp[:, 0],
+            sample_mu=smp[:, 1], sample_lambda1=smp[:, 2], sample_lambda2=smp[:, 3],
+            sample_status=statuses, solve_ms=np.array(solve_ms),
+            violations_at_samples=violations[0] if violations is not None else None,
+            violations_at_steps=violations[1] if violations is not None else None,
+            wall_time_s=wall_time_s, mpc_results=mpc_results)
+
     def metrics(self) -> dict[str, object]:
         return run_metrics(self.t, self.cross_track, self.delta, self.violations_at_samples,
                            self.violations_at_steps, self.solve_ms, self.wall_time_s)
@@ -250,16 +269,10 @@ def simulate(config: SimConfig | None = None, progress: Progress | None = None,
     if progress is not None:
         progress(cfg.duration, cfg.duration)
 
-    smp = np.array(samples) if samples else np.empty((0, 4))
-    return SimResult(
-        config=cfg, t=rec[:, 0], x=rec[:, 1], y_ned=rec[:, 2], psi=rec[:, 3], u=rec[:, 4],
-        v=rec[:, 5], r=rec[:, 6], cross_track=rec[:, 7], delta=rec[:, 8], mu=rec[:, 9],
-        thrust_u=rec[:, 10], thrust_r=rec[:, 11], sample_t=smp[:, 0], sample_mu=smp[:, 1],
-        sample_lambda1=smp[:, 2], sample_lambda2=smp[:, 3], sample_status=statuses,
-        solve_ms=np.array(solve_ms),
-        violations_at_samples=viol_samples if use_mpc else None,
-        violations_at_steps=ctl.violations_at_steps if use_mpc else None,
-        wall_time_s=time.perf_counter() - wall0, mpc_results=results)
+    return SimResult.from_records(
+        cfg, rec, samples, statuses, solve_ms,
+        (viol_samples, ctl.violations_at_steps) if use_mpc else None,
+        time.perf_counter() - wall0, results)
 
 
 def _initial_state(cfg: SimConfig) -> list[float]:
