@@ -22,13 +22,18 @@ simulated time with wild values.
 
 Every output is checked all the time (the fuzzer's writers are best effort, its checking
 readers reliable, so they never match; only ``guidance/mu`` is fuzzed reliably, to reach the
-autopilot's reliable subscription, and is not checked during its phase): commands finite and
-within the vessel's actuator limits, Delta in [Delta1, Delta2], abs(mu) <= Delta_bar, odometry
-finite.
+autopilot's reliable subscription, and is not checked from the start of its phase until the
+fuzzer's own end-of-phase marker (``MU_MARKER``, sent last on the same writer, so everything the
+fuzzer sent before it has been taken) has come back to its reader): commands finite and within
+the vessel's actuator limits, Delta in [Delta1, Delta2], abs(mu) <= Delta_bar, odometry finite.
+
+The run lasts at least ``--duration`` simulated seconds and, however slowly the fuzz goes through
+(a loaded machine), until ``--after`` simulated seconds of odometry received after the last
+phase; then the fuzzer stops the stack itself (SIGINT; the plant's ``duration`` is only a cap).
 At the end it prints crashes (a node that exited early, exit code != 0, or a ``Traceback``),
-the bad outputs, the drops each node counted (its last ``/diagnostics``) and whether the vessel
-still settled (abs(y) over the last 10 simulated seconds below ``--settle-m``). Exit code 0 if
-all holds, 1 otherwise. ``--trusted`` runs the stack with ``trusted.*`` set (then every
+the bad outputs, the drops each node counted (a ``/diagnostics`` status sent after the fuzz) and
+whether the vessel still settled (abs(y) over the last 10 simulated seconds received below
+``--settle-m``). Exit code 0 if all holds, 1 otherwise. ``--trusted`` runs the stack with ``trusted.*`` set (then every
 fuzzed topic is refused while the fuzzer publishes on it: README, "Who may command").
 """
 
@@ -49,6 +54,11 @@ from .. import contract as c
 
 WILD = (math.nan, math.inf, -math.inf, 1e308, -1e308, 5e-324, -5e-324, 2.2250738585072014e-308,
         -0.0, 0.0, 1e155, -1e155)
+
+#: sent last on the fuzzer's reliable guidance/mu writer: its return ends the mu phase's pause of
+#: the guidance/mu check (a value no planner publishes: abs(mu) > Delta_bar, dropped by the
+#: autopilot like the rest of the fuzz)
+MU_MARKER = -123456.789
 
 PHASES: dict[str, tuple[str, ...]] = {
     'odom': (c.ODOM,),
@@ -79,7 +89,10 @@ class Report:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog='los_mpc_fuzz', description=__doc__.split('\n\n')[0])
     ap.add_argument('--messages', type=int, default=10000, help='per input topic')
-    ap.add_argument('--duration', type=float, default=150.0, help='simulated s of the run')
+    ap.add_argument('--duration', type=float, default=150.0,
+                    help='simulated s of the run, at least (see --after)')
+    ap.add_argument('--after', type=float, default=40.0,
+                    help='simulated s of the run after the last phase, at least')
     ap.add_argument('--quiet', type=float, default=10.0, help='simulated s before the fuzzing')
     ap.add_argument('--rtf', type=float, default=2.0, help='real-time factor of the run')
     ap.add_argument('--settle-m', type=float, default=0.2, help='abs(y) bound of "settled", m')
@@ -124,7 +137,9 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
     params: dict[str, dict[str, Any]] = {
         '/**': {'use_sim_time': True},
         'vessel_plant': {'use_sim_time': False, 'publish_clock': True,
-                         'real_time_factor': float(args.rtf), 'duration': float(args.duration),
+                         # a cap: the fuzzer ends the run (--duration, --after)
+                         'real_time_factor': float(args.rtf),
+                         'duration': float(args.duration) + 3600.0,
                          'wait_for_nodes': 'autopilot,mpc_planner', 'wait_timeout': 60.0}}
     if args.trusted:
         params['/**'].update({'trusted.planner': 'mpc_planner', 'trusted.autopilot': 'autopilot',
@@ -133,7 +148,8 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
     stack = Stack(dom.domain_id, args.workdir, config, env=dom.env, params=params)
     rng = random.Random(args.seed)
     rep = Report()
-    state = {'t': 0.0, 'phase': '', 'done': False}
+    state: dict[str, Any] = {'t': 0.0, 'phase': '', 'done': False, 'mu_paused': False,
+                             't_odom': -math.inf}
     lock = threading.Lock()
 
     ctx = Context()
@@ -143,7 +159,7 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
     ex.add_node(node)
 
     def fuzzed(topic: str) -> bool:  # only guidance/mu's fuzz reaches the checks
-        return topic == c.MU and state['phase'] == 'mu'
+        return topic == c.MU and state['mu_paused']
 
     def check(topic: str, ok: bool, what: Callable[[], str]) -> None:
         if fuzzed(topic):
@@ -166,11 +182,22 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
               lambda: f'Delta = {m.data!r} outside [{d1}, {d2}]')
 
     def on_mu(m: Float64) -> None:
+        if m.data == MU_MARKER and state['mu_paused']:
+            state['mu_paused'] = False  # all the fuzz sent before it has been taken
+            return
         check(c.MU, math.isfinite(m.data) and abs(m.data) <= dbar + 1e-9,
               lambda: f'mu = {m.data!r}')
 
+    # guidance/state's cross_track_m is NaN while the autopilot has no usable odometry (the
+    # contract: README, "Nodes and topics"); never +-inf, and every other field finite
+    nan_ok = {c.GUIDANCE_STATE: c.LAYOUTS[c.GUIDANCE_STATE].index('cross_track_m')}
+
+    def finite_record(topic: str, data: Any) -> bool:
+        k = nan_ok.get(topic)
+        return all(math.isfinite(v) or (i == k and math.isnan(v)) for i, v in enumerate(data))
+
     def on_array(topic: str) -> Callable[[Float64MultiArray], None]:
-        return lambda m: check(topic, all(math.isfinite(v) for v in m.data),
+        return lambda m: check(topic, finite_record(topic, m.data),
                                lambda: f'non-finite {list(m.data)[:6]}')
 
     def on_odom(m: Odometry) -> None:
@@ -181,6 +208,7 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
             s = frames.enu_odometry_to_ned(*vals)
             t = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
             with lock:
+                state['t_odom'] = max(state['t_odom'], t)
                 rep.y_tail.append((t, path.errors(s.x, s.y)[1]))
                 if len(rep.y_tail) > 5000:
                     del rep.y_tail[:1000]
@@ -271,12 +299,14 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
     code = 1
     t_wall0 = time.monotonic()
     try:
-        for n in ('vessel_plant', 'autopilot', 'mpc_planner'):
+        for n in NODE_NAMES:
             stack.start(n)
         plant = stack['vessel_plant']
         _wait(lambda: state['t'] >= args.quiet or not plant.alive(), 120.0)
         for phase, topics in PHASES.items():
             state['phase'] = phase
+            if phase == 'mu':
+                state['mu_paused'] = True
             pubs = {t: publisher(t) for t in topics}
             _wait(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 10.0)
             time.sleep(1.0)  # (the other side of each match)
@@ -284,36 +314,48 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
                 for t in topics:
                     pubs[t].publish(message(t))
                     rep.sent[t] = rep.sent.get(t, 0) + 1
-                if i % 200 == 199:
-                    time.sleep(0.05)  # let the stack breathe: a flood, not a stall
+                if i % 10 == 9:  # bursts of 10: a flood, not a stall; the nodes keep the
+                    # latest command only (keep-last 1), so every burst reaches them
+                    time.sleep(0.02)
                 if not plant.alive():
                     break
-            if phase == 'mu':  # what is in flight arrives while guidance/mu is not checked
+            if phase == 'mu':  # the check resumes when the marker is back (in order, after
+                # everything this writer sent; bounded: a lost marker leaves mu unchecked)
+                pubs[c.MU].publish(Float64(data=MU_MARKER))
                 pubs[c.MU].wait_for_all_acked(Duration(seconds=5.0))
-                time.sleep(1.0)
+                _wait(lambda: not state['mu_paused'] or not plant.alive(), 60.0)
+                state['mu_paused'] = False
             for p in pubs.values():
                 node.destroy_publisher(p)
         state['phase'] = ''
-        _wait(lambda: not plant.alive(), 3.0 * args.duration / args.rtf + 120.0)
-        # the drop counters reported are those of a status sent after the run: autopilot and
-        # planner go on publishing (idle statuses); this process may lag on a loaded machine
-        # (the plant's last status is the one it sends at the end of the run: sim_time = duration)
+        # the run's end: --duration, and --after simulated s of odometry *received* after the
+        # fuzz (so the settle check has its data however far this process lags behind)
+        t_until = max(args.duration, state['t'] + args.after)
+        _wait(lambda: state['t_odom'] >= t_until or not plant.alive(),
+              3.0 * t_until / args.rtf + 120.0)
+        # the drop counters reported are those of statuses sent after the fuzz (every node
+        # publishes its status at least once a second, also while idle)
         t_end = time.monotonic()
         _wait(lambda: all(rep.diag_at.get(n, 0.0) > t_end + 0.5
-                          for n in ('/autopilot', '/mpc_planner'))
-              and float(rep.diag.get('/vessel_plant', {}).get('sim_time', 0.0))
-              >= args.duration - 1e-6, 30.0)
-        crashes = [n for n in ('autopilot', 'mpc_planner') if not stack[n].alive()]
-        if plant.alive() or plant.returncode() != 0:
-            crashes.append(f'vessel_plant (exit {plant.returncode()})')
+                          for n in ('/autopilot', '/mpc_planner', '/vessel_plant'))
+              or not plant.alive(), 30.0)
+        crashes = [n for n in NODE_NAMES if not stack[n].alive()]
+        reached = state['t_odom'] >= t_until
+        if not reached:
+            crashes.append(f'the run did not reach t = {t_until:.0f} s '
+                           f'(odometry up to {state["t_odom"]:.1f} s)')
+        for n in reversed(NODE_NAMES):  # the fuzzer ends the run: each node must stop cleanly
+            if n not in crashes:
+                code_n = stack[n].stop()
+                if code_n != 0:
+                    crashes.append(f'{n} (exit {code_n} on SIGINT)')
         logs = stack.logs()
         if 'Traceback' in logs:
             crashes.append('a Traceback in the logs')
         short = [t for t, n in rep.sent.items() if n < args.messages]
-        if short:  # the plant ended the run (its duration) before the fuzz was through
-            crashes.append(f'incomplete fuzz: the run ended while sending {", ".join(short)} '
-                           '(a longer --duration)')
-        tail = [abs(y) for t, y in rep.y_tail if t >= args.duration - 10.0]
+        if short:  # the plant ended the run before the fuzz was through
+            crashes.append(f'incomplete fuzz: the run ended while sending {", ".join(short)}')
+        tail = [abs(y) for t, y in rep.y_tail if t >= state['t_odom'] - 10.0]
         settled = bool(tail) and max(tail) < args.settle_m
         code = _print(args, rep, crashes, settled, tail, (d1, d2), time.monotonic() - t_wall0)
     finally:
@@ -337,6 +379,8 @@ def _wait(cond: Callable[[], bool], timeout: float) -> None:
         time.sleep(0.05)
 
 
+NODE_NAMES = ('vessel_plant', 'autopilot', 'mpc_planner')
+
 DROP_KEYS = ('odom_dropped', 'odom_implausible', 'mu_dropped', 'cmd_dropped', 'cmd_saturated',
              'foreign_dropped', 'unusable_states', 'rejected_mu', 'fallbacks')
 
@@ -344,7 +388,8 @@ DROP_KEYS = ('odom_dropped', 'odom_implausible', 'mu_dropped', 'cmd_dropped', 'c
 def _print(args: argparse.Namespace, rep: Report, crashes: list[str], settled: bool,
            tail: list[float], bounds: tuple[float, float], wall: float) -> int:
     print(f'los_mpc_fuzz: {args.messages} messages per input topic, seed {args.seed}, '
-          f'x{args.rtf}, {args.duration} s simulated, {wall:.0f} s wall'
+          f'x{args.rtf}, at least {args.duration} s simulated and {args.after} s after the fuzz, '
+          f'{wall:.0f} s wall'
           + (', trusted.* set' if args.trusted else ', trusted.* empty'))
     print('sent: ' + ', '.join(f'{t} {n}' for t, n in rep.sent.items()))
     print('outputs checked: '

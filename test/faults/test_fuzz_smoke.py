@@ -16,8 +16,11 @@ pytestmark = pytest.mark.dds
 
 @pytest.mark.parametrize('trusted', [False, True])
 def test_fuzz_short_run(tmp_path: Path, trusted: bool) -> None:
+    # the run lasts until 30 simulated s of odometry have come back after the fuzz (however long
+    # a loaded machine takes to send it), then the fuzzer stops the stack
     argv = [sys.executable, '-m', 'los_mpc_guidance.tools.fuzz', '--messages', '300',
-            '--duration', '90', '--quiet', '5', '--rtf', '3', '--workdir', str(tmp_path)]
+            '--duration', '40', '--after', '30', '--quiet', '5', '--rtf', '3',
+            '--workdir', str(tmp_path)]
     p = subprocess.run(argv + (['--trusted'] if trusted else []), capture_output=True, text=True,
                        timeout=300)
     out = p.stdout
