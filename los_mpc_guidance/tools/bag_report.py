@@ -41,6 +41,7 @@ SUFFIXES = {
     'bounds': 'guidance/mu_bounds', 'predicted': 'guidance/predicted_delta',
     'surge': 'cmd/surge', 'rudder': 'cmd/rudder', 'odom': 'odom', 'diag': 'diagnostics',
     'clock': 'clock', 'state': 'guidance/state', 'cmd_stamped': 'cmd/stamped',
+    'mu_stamped': 'guidance/mu_stamped',
 }
 
 
@@ -160,7 +161,7 @@ def load_run(bag: Bag, name: str | None = None, ns: str | None = None,
         elif key == 'bounds':
             acc[key].append((t, list(msg.data)))
             pub['bounds'].append(raw.publish_time)
-        elif key in ('predicted', 'state', 'cmd_stamped'):
+        elif key in ('predicted', 'state', 'cmd_stamped', 'mu_stamped'):
             acc[key].append((t, list(msg.data)))
         elif key == 'diag':
             acc[key].append((t, [{kv.key: kv.value for kv in s.values} for s in msg.status]))
@@ -223,8 +224,13 @@ def load_run(bag: Bag, name: str | None = None, ns: str | None = None,
                 if v is not None:
                     run.violations_at_steps = max(v, run.violations_at_steps or 0)
     run.solve_t, run.solve_ms = np.array(solve_t), np.array(solve_ms)
-    run.violations_at_samples, run.unpaired_mu = sample_violations(
-        run.mu, run.bounds_t, run.bounds, pub=(run.mu_pub, run.bounds_pub))
+    stamped = [r[1] for r in acc.get('mu_stamped', []) if len(r[1]) >= 4]
+    if stamped:
+        run.violations_at_samples, run.unpaired_mu = stamped_violations(
+            np.array([r[:4] for r in stamped], dtype=float))
+    else:  # a bag without the stamped record: pair mu with its tick's mu_bounds
+        run.violations_at_samples, run.unpaired_mu = sample_violations(
+            run.mu, run.bounds_t, run.bounds, pub=(run.mu_pub, run.bounds_pub))
     run.audit = audit_bag(bag)
     return run
 
@@ -276,6 +282,19 @@ def _violating(mu: Series, bounds_t: np.ndarray, bounds: np.ndarray,
     nearest, paired = _pair(mu, bounds_t, window_s, pub)
     b = bounds[nearest]
     return paired & ((mu[1] < b[:, 0] - tol) | (mu[1] > b[:, 1] + tol))
+
+
+def stamped_violations(records: np.ndarray, tol: float = BOUND_TOL) -> tuple[int, int]:
+    """``(violations, unpaired)`` from ``guidance/mu_stamped`` records ``[stamp, mu, low,
+    high]``: each carries the admissible interval of its own tick (Theorem 1, eq. (22)), so
+    nothing has to be paired and the count does not depend on the order in which a loaded
+    machine delivered ``mu`` and ``mu_bounds`` (a first solve that ends after the next tick
+    started publishes its mu after that tick's bounds). Records with non-finite bounds are
+    unpaired."""
+    mu, low, high = records[:, 1], records[:, 2], records[:, 3]
+    ok = np.isfinite(low) & np.isfinite(high)
+    bad = ok & ((mu < low - tol) | (mu > high + tol) | ~np.isfinite(mu))
+    return int(np.count_nonzero(bad)), int(np.count_nonzero(~ok))
 
 
 def sample_violations(mu: Series, bounds_t: np.ndarray, bounds: np.ndarray,

@@ -44,21 +44,13 @@ def _planner_ticks(bag: Bag) -> dict[int, tuple[float, str]]:
     return out
 
 
-def _ticks_vs_recorded(bag: Bag, node: str, topic: str) -> tuple[int, int]:
-    """(ticks the node counted, messages of ``topic`` recorded) between the node's first
-    diagnostics after its first recorded ``topic`` message and its last diagnostics."""
-    n = 0
-    rows: list[tuple[int, int]] = []
-    for m in bag.messages(['/diagnostics', topic]):
-        if m.topic == topic:
-            n += 1
-            continue
+def _last_status(bag: Bag) -> dict[str, dict[str, str]]:
+    """node name -> the key/values of its last status recorded in ``bag``."""
+    out: dict[str, dict[str, str]] = {}
+    for m in bag.messages(['/diagnostics']):
         for st in bag.decode(m).status:
-            kv = {v.key: v.value for v in st.values}
-            if st.name == node and 'ticks' in kv and n > 0:
-                rows.append((int(kv['ticks']), n))
-    assert len(rows) >= 2, f'no diagnostics of {node} after its first {topic}'
-    return rows[-1][0] - rows[0][0], rows[-1][1] - rows[0][1]
+            out[st.name] = {v.key: v.value for v in st.values}
+    return out
 
 
 @pytest.fixture(scope='module')
@@ -115,14 +107,21 @@ def test_live_run_bag_has_every_topic(live_bag: Path) -> None:
     assert types['/clock'] == 'rosgraph_msgs/msg/Clock'
     # 50 Hz in simulated time for SIM_S s: the plant's odometry and clock are complete
     assert counts['/odom'] >= 50 * SIM_S * 0.98 and counts['/clock'] >= 50 * SIM_S * 0.98
-    # nothing lost: between two diagnostics, as many messages as the node counted ticks
-    # (each autopilot tick publishes the four topics, each planner tick one mu)
+    # nothing lost: the bag holds every message a node had published by its last recorded
+    # status (its own published.<topic> counter), and at most a second's worth more (what it
+    # published after that status, before it was stopped); counters, not the order in which a
+    # loaded recorder took the topics
     b = open_bag(live_bag, strict=True)
-    for topic in ('/cmd/surge', '/cmd/rudder', '/guidance/delta'):
-        ticks, got = _ticks_vs_recorded(b, '/autopilot', topic)
-        assert ticks > 0.5 * 50 * SIM_S and abs(got - ticks) <= 2, (topic, ticks, got)
-    ticks, got = _ticks_vs_recorded(b, '/mpc_planner', '/guidance/mu')
-    assert ticks > 0.8 * SIM_S and abs(got - ticks) <= 1, ('/guidance/mu', ticks, got)
+    last = _last_status(b)
+    for node, topic, per_s, least in (('/autopilot', '/cmd/surge', 50, 0.5 * 50 * SIM_S),
+                                      ('/autopilot', '/cmd/rudder', 50, 0.5 * 50 * SIM_S),
+                                      ('/autopilot', '/guidance/delta', 50, 0.5 * 50 * SIM_S),
+                                      ('/mpc_planner', '/guidance/mu', 1, 0.8 * SIM_S),
+                                      ('/mpc_planner', '/guidance/mu_stamped', 1, 0.8 * SIM_S)):
+        published = int(last[node][f'published.{topic}'])
+        got = counts[topic]
+        assert published > least and published <= got <= published + per_s + 1, \
+            (topic, published, got)
     assert counts['/guidance/mu_bounds'] >= 0.8 * SIM_S   # the planner may come up late
     assert counts['/guidance/cross_track_error'] >= 0.5 * 50 * SIM_S
     # the plant repeats its initial odometry at t = 0 while it waits for subscribers
@@ -221,7 +220,10 @@ def test_kill9_recorder_does_not_affect_the_stack(procs: Procs, tmp_path: Path) 
     # the stack went on after the kill: the planner ticked and the autopilot commanded to the end
     after = [m.log_time for m in full.messages(['/guidance/mu']) if m.log_time > t_kill]
     assert len(after) >= (sim_s - t_kill * 1e-9) * 0.8, (len(after), t_kill)
-    assert (full.topics['/cmd/surge'].last_ns or 0) >= (sim_s - 1.0) * 1e9
+    # ... to (near) the end: a witness lagging on a loaded machine may not have taken the last
+    # seconds of commands when the autopilot is stopped (seen: 36.8 of 40 s beside two busy
+    # loops); the witness is the test's instrument, the mu count after the kill is the point
+    assert (full.topics['/cmd/surge'].last_ns or 0) >= (sim_s - 5.0) * 1e9
     # everything the victim has is also in the witness' bag (same stream, up to the kill)
     # the same DDS samples (source timestamp + bytes) in both bags, up to the kill; only the
     # first ticks may be missing in one of them (its subscription matched a bit later)
