@@ -31,8 +31,13 @@ def run_and_compare(procs: Processes, spin: Spin, tmp_path: Path, rtf: float,
     for name in ('autopilot', 'mpc_planner'):
         assert procs.procs[name].poll() is None, procs.log(name)
     t, y = (np.array(a) for a in cross_track(obs.rec))
-    assert len(t) > 0.9 * duration * 50, f'{len(t)} odometry messages for {duration} s at 50 Hz'
-    assert t[0] == 0.0 and y[0] == pytest.approx(4.0)
+    # the run seen (but for a tail the plant may not wait for), densely enough to compare: this
+    # process may lag behind a plant at x5 on a loaded machine and its reader (keep-last 1000)
+    # lose samples the writer could not hold;
+    # the plant publishes every period (its own counter, below), the question is the stack
+    assert t[0] == 0.0 and y[0] == pytest.approx(4.0) and t[-1] >= duration - 10.0, (t[0], t[-1])
+    assert len(t) > 0.5 * duration * 50, f'{len(t)} odometry messages for {duration} s at 50 Hz'
+    assert np.max(np.diff(t)) < 5.0, 'a gap of more than 5 s in the odometry received'
     ref = simulate(SimConfig(duration=duration))
     err = np.abs(y - np.interp(t, ref.t, ref.cross_track))
     print(f'rtf {rtf}: {duration} s simulated in {wall:.1f} s wall; max |y_dds - y_sim| = '
@@ -64,6 +69,10 @@ def test_stack_100s_at_rtf_5_converges_and_matches_simulation(
     mt = [t for t, _ in obs.rec.mu]
     skipped = 101 - int(diag['ticks'])
     assert mt and len(mt) >= (mt[-1] - mt[0]) - 1 - skipped, (len(mt), skipped, mt[:3], mt[-3:])
+    # the plant published every odometry period of the run (t = 0 included), whatever the
+    # observer received
+    pl = obs.diagnostics('/vessel_plant')[-1]
+    assert int(pl[c.published_key('/odom')]) >= 100 * 50, pl
     ap = obs.diagnostics('/autopilot')[-1]
     assert ap['violations_at_steps'] == '0' and ap['odom_dropped'] == '0'
 
