@@ -27,13 +27,18 @@ def test_alarm_rule() -> None:
 
 
 @pytest.mark.dds
-def test_no_alarm_on_a_nominal_run(lmg_stack: Any, monitor: Any) -> None:
+def test_no_alarm_on_a_nominal_run_and_the_guidance_equals_the_golden_run(
+        lmg_stack: Any, monitor: Any) -> None:
     result = lmg_stack(90.0)
     assert_bag_complete(result.run)
     assert_no_violations(result.run)
     assert_settles(result.run, band_m=0.05, by_s=60.0)
     assert monitor.changes == [] and not monitor.monitor.alarm
     assert monitor.monitor.max_abs_y_armed < 0.05  # it did see the run after arming
+    # the regression of the guidance against the golden run (70 s, recorded the same way; a
+    # lockstep run is deterministic, so its first 70 s are the golden run's, to the tolerance)
+    assert_close_to(result.run, read_run(GOLDEN_RUN),
+                    {'cross_track': 1e-6, 'delta': 1e-6, 'mu': 1e-6})
 
 
 @pytest.mark.dds
@@ -58,10 +63,3 @@ def test_replayed_bag_drives_the_monitor(lmg_replay: Any, monitor: Any) -> None:
     # the monitor saw exactly what the bag holds after arming
     armed = run.cross_track.value[run.cross_track.t >= monitor.monitor.params.arm_after_s]
     assert monitor.monitor.max_abs_y_armed == pytest.approx(abs(armed).max())
-
-
-@pytest.mark.dds
-def test_guidance_regression_against_the_golden_run(lmg_stack: Any) -> None:
-    result = lmg_stack(read_run(GOLDEN_RUN).duration_s)
-    assert_close_to(result.run, read_run(GOLDEN_RUN),
-                    {'cross_track': 1e-6, 'delta': 1e-6, 'mu': 1e-6})
