@@ -56,15 +56,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     # SIGTERM stops like Ctrl-C (the cluster closed, the rows written kept); a background
     # job started from a script has SIGINT ignored, so this is how to stop one
-    previous = signal.signal(signal.SIGTERM, _interrupt)
+    previous = {signal.SIGTERM: signal.signal(signal.SIGTERM, _interrupt)}
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not if ignored
+        previous[signal.SIGINT] = signal.signal(signal.SIGINT, _interrupt)
     try:
         return _main(args, parser)
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def _interrupt(signum: int, frame: object) -> None:
+    _quiet_dask()
     raise KeyboardInterrupt(f'signal {signum}')
+
+
+def _quiet_dask() -> None:
+    """On an interrupt the cluster closes with its tasks cancelled mid-flight; dask's nannies
+    then log the cancellations as errors with tracebacks (``CancelledError`` in
+    ``Nanny.close``), which is noise after a requested stop: only critical messages remain."""
+    import logging
+    logging.getLogger('distributed').setLevel(logging.CRITICAL)
 
 
 def _main(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
