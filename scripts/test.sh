@@ -45,15 +45,17 @@ trap 'stop_load; trap - INT; kill -INT $$' INT
 trap 'stop_load; exit 143' TERM
 trap 'stop_load; exit 129' HUP
 if [ "$load" -gt 0 ]; then
-  # job control on while starting them: bash puts each background job in a process group of its
-  # own (pgid = its pid, set in parent and child, so no race), which stop_load kills whole
-  set -m
-  for _ in $(seq "$load"); do
-    sh -c 'while :; do :; done' &
-    busy_pgids+=("$!")
-  done
-  set +m
-  echo "scripts/test.sh: running beside $load busy loop(s), process groups ${busy_pgids[*]}" >&2
+  # The loops run in one session of their own, as if started from another terminal. With the
+  # kernel's autogroup scheduling (Linux's default: /proc/sys/kernel/sched_autogroup_enabled),
+  # CPU time is shared between sessions first: loops inside the suite's own session would take
+  # their share only from pytest's in-process parts (its observers, a fuzzer it runs) and hardly
+  # from the nodes, which the tests start in sessions of their own. setsid runs in the
+  # background job itself (not a process-group leader, so it does not fork): the session's id,
+  # its process group and $! are one pid, which stop_load kills whole.
+  setsid sh -c 'for _ in $(seq "$1"); do sh -c "while :; do :; done" & done; wait' sh "$load" &
+  busy_pgids+=("$!")
+  echo "scripts/test.sh: running beside $load busy loop(s), in session/process group" \
+       "${busy_pgids[*]}" >&2
 fi
 
 set +e

@@ -331,8 +331,10 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
         # the run's end: --duration, and --after simulated s of odometry *received* after the
         # fuzz (so the settle check has its data however far this process lags behind)
         t_until = max(args.duration, state['t'] + args.after)
+        # (bounded only against a hang: a starved stack runs far slower than --rtf; a trusted
+        # run beside two busy loops reached 80 s of 110 in 230 s of wall time)
         _wait(lambda: state['t_odom'] >= t_until or not plant.alive(),
-              3.0 * t_until / args.rtf + 120.0)
+              10.0 * t_until / args.rtf + 300.0)
         # the drop counters reported are those of statuses sent after the fuzz (every node
         # publishes its status at least once a second, also while idle)
         t_end = time.monotonic()
@@ -370,7 +372,12 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
 
 def _spin(ex: Any, ctx: Any, state: dict[str, Any]) -> None:
     while not state['done'] and ctx.ok():
-        ex.spin_once(timeout_sec=0.05)
+        try:
+            ex.spin_once(timeout_sec=0.05)
+        except Exception:  # noqa: BLE001 - the executor torn down under a starved spin: done
+            if state['done'] or not ctx.ok():
+                return
+            raise
 
 
 def _wait(cond: Callable[[], bool], timeout: float) -> None:

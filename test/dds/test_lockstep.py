@@ -31,7 +31,7 @@ from los_mpc_guidance.tools.twin import twin_config
 
 pytestmark = pytest.mark.dds
 
-SIM_S = 60.0
+SIM_S = 40.0  # s: long enough for the MPC to shorten Delta and converge most of the way
 #: the raw payloads compared between runs
 RAW_TOPICS = (c.ODOM, c.CMD_SURGE, c.CMD_RUDDER, c.CMD_STAMPED, c.DELTA, c.CROSS_TRACK,
               c.GUIDANCE_STATE, c.MU, c.MU_STAMPED, c.MU_BOUNDS, c.PREDICTED_DELTA)
