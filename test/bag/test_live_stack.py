@@ -16,6 +16,7 @@ from conftest import LIB, REPO, Procs, recorder_argv, wait_for
 from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import Stores, get_typestore
 
+from los_mpc_guidance.bag.audit import audit_bag
 from los_mpc_guidance.bag.reader import Bag, open_bag
 from los_mpc_guidance.testing.domains import leased_domain
 from los_mpc_guidance.tools.bag_report import load_run
@@ -107,27 +108,36 @@ def test_live_run_bag_has_every_topic(live_bag: Path) -> None:
     assert types['/clock'] == 'rosgraph_msgs/msg/Clock'
     # 50 Hz in simulated time for SIM_S s: the plant's odometry and clock are complete
     assert counts['/odom'] >= 50 * SIM_S * 0.98 and counts['/clock'] >= 50 * SIM_S * 0.98
-    # nothing lost: the bag holds every message a node had published by its last recorded
-    # status (its own published.<topic> counter), and at most a second's worth more (what it
-    # published after that status, before it was stopped); counters, not the order in which a
-    # loaded recorder took the topics
+    # nothing lost without the bag saying so: it holds every message a node had published by
+    # its last recorded status (its own published.<topic> counter) but for those its audit
+    # reports missing at the start (free-running, the barrier waits for odometry readers only:
+    # a loaded recorder matched the autopilot's writers 5 s late once, and the audit said so),
+    # and at most a second's worth more (published after that status, before the node was
+    # stopped); counters, not the order in which a loaded recorder took the topics
     b = open_bag(live_bag, strict=True)
     last = _last_status(b)
+    aud = audit_bag(b)
+    assert not aud.lost, aud.lost
     for node, topic, per_s, least in (('/autopilot', '/cmd/surge', 50, 0.5 * 50 * SIM_S),
                                       ('/autopilot', '/cmd/rudder', 50, 0.5 * 50 * SIM_S),
                                       ('/autopilot', '/guidance/delta', 50, 0.5 * 50 * SIM_S),
                                       ('/mpc_planner', '/guidance/mu', 1, 0.8 * SIM_S),
                                       ('/mpc_planner', '/guidance/mu_stamped', 1, 0.8 * SIM_S)):
         published = int(last[node][f'published.{topic}'])
-        got = counts[topic]
-        assert published > least and published <= got <= published + per_s + 1, \
-            (topic, published, got)
+        got, late = counts[topic], aud.topics[topic].missing_at_start
+        assert published > least and published <= got + late and got <= published + per_s + 1, \
+            (topic, published, got, late)
+        if late:
+            assert aud.late_start_s is not None and not aud.complete, (topic, aud.late_start_s)
     assert counts['/guidance/mu_bounds'] >= 0.8 * SIM_S   # the planner may come up late
     assert counts['/guidance/cross_track_error'] >= 0.5 * 50 * SIM_S
     # the plant repeats its initial odometry at t = 0 while it waits for subscribers
     odom_t = [m.log_time for m in b.messages(['/odom']) if m.log_time > 0]
     assert (len(odom_t) - 1) / ((odom_t[-1] - odom_t[0]) * 1e-9) == pytest.approx(50.0, rel=0.01)
-    assert b.topics['/guidance/mu'].rate_hz == pytest.approx(1.0, rel=0.05)
+    # the planner ticks at 1 Hz of its own clock: the stamps its mu_stamped records carry (the
+    # log times are the recorder's clock, which a loaded recorder reads late: 1.07 Hz once)
+    stamps = np.array([b.decode(m).data[0] for m in b.messages(['/guidance/mu_stamped'])])
+    assert np.median(np.diff(stamps)) == pytest.approx(1.0, abs=0.021), stamps[:5]
 
 
 def test_live_run_mu_admissible_and_y_converges(live_bag: Path) -> None:
