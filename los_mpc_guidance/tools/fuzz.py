@@ -33,8 +33,9 @@ phase; then the fuzzer stops the stack itself (SIGINT; the plant's ``duration`` 
 At the end it prints crashes (a node that exited early, exit code != 0, or a ``Traceback``),
 the bad outputs, the drops each node counted (a ``/diagnostics`` status sent after the fuzz) and
 whether the vessel still settled (abs(y) over the last 10 simulated seconds received below
-``--settle-m``). Exit code 0 if all holds, 1 otherwise. ``--trusted`` runs the stack with ``trusted.*`` set (then every
-fuzzed topic is refused while the fuzzer publishes on it: README, "Who may command").
+``--settle-m``). Exit code 0 if all holds, 1 otherwise. ``--trusted`` runs the stack with
+``trusted.*`` set (then every fuzzed topic is refused while the fuzzer publishes on it: README,
+"Who may command").
 """
 
 from __future__ import annotations
@@ -320,7 +321,7 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
                 if not plant.alive():
                     break
             if phase == 'mu':  # the check resumes when the marker is back (in order, after
-                # everything this writer sent; bounded: a lost marker leaves mu unchecked)
+                # everything this writer sent; bounded: after 60 s the check resumes anyway)
                 pubs[c.MU].publish(Float64(data=MU_MARKER))
                 pubs[c.MU].wait_for_all_acked(Duration(seconds=5.0))
                 _wait(lambda: not state['mu_paused'] or not plant.alive(), 60.0)
