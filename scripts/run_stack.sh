@@ -35,6 +35,15 @@
 # the children are stopped by PID: SIGINT, then SIGTERM and SIGKILL after bounded waits; the
 # recorder is started first and stopped last.
 set -euo pipefail
+# A shell started in the background by a non-interactive shell (`cmd &` in a script, nohup, CI
+# runners) inherits SIGINT ignored, and bash can neither trap nor reset a signal ignored on
+# entry: Ctrl-C/`kill -INT` would then do nothing, here and in every child. Re-exec once with
+# SIGINT's default disposition (GNU env; without it, go on as before). SIGHUP is left alone
+# (nohup ignores it on purpose).
+if [ -z "${LMG_SIGNALS_RESET:-}" ] && env --default-signal=INT true 2>/dev/null; then
+  LMG_SIGNALS_RESET=1 exec env --default-signal=INT "$BASH" "$0" "$@"
+fi
+unset LMG_SIGNALS_RESET
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 duration=100
 rtf=""

@@ -9,11 +9,15 @@ Fixtures, built on :mod:`los_mpc_guidance.testing`:
   :func:`~los_mpc_guidance.testing.run_stack`) and returns the :class:`StackRun`;
 - ``lmg_replay``: ``lmg_replay(bag, **kwargs)`` starts a replay into ``lmg_domain`` that is
   stopped at teardown, and returns the :class:`Replay`.
+
+It also restores SIGINT's default handler when pytest starts with it ignored
+(:func:`pytest_configure`).
 """
 
 from __future__ import annotations
 
 import contextlib
+import signal
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
@@ -21,6 +25,18 @@ import pytest
 
 from .replay import Replay, replaying
 from .stack import Domain, StackRun, private_domain, run_stack
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Give SIGINT back its default handler if pytest was started with it ignored.
+
+    A suite started in the background by a non-interactive shell (``pytest &`` in a script, a CI
+    runner) inherits SIGINT ignored, and so would every process it starts: a stack stopped with
+    SIGINT would then run on. A Python handler here becomes the default disposition in each
+    child at exec.
+    """
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture
