@@ -48,9 +48,13 @@ def test_sigint_at_any_moment_stops_run_stack(ros_env: dict[str, str], tmp_path:
     if when == 'starting':
         env['LMG_DOMAIN_CHECK_WAIT'] = '0.1'
     args = ['--duration', '1000']  # lockstep, recording (the defaults)
+    # at 0.5 s the script starts as from a background job of a non-interactive shell (a CI
+    # runner, `run_stack.sh &` in a script): SIGINT ignored on entry, which bash cannot trap;
+    # the script re-execs itself with SIGINT's default disposition, so the signal still stops it
+    ignored = (lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)) if when == '0.5s' else None
     p = subprocess.Popen([str(REPO / 'scripts' / 'run_stack.sh'), *args, '--out', str(out_dir)],
                          env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                         start_new_session=True)
+                         start_new_session=True, preexec_fn=ignored)
     logs = out_dir / 'logs'
     try:
         if when in ('0.5s', '1.5s'):
