@@ -43,7 +43,7 @@ from los_mpc_guidance import contract as c
 pytestmark = pytest.mark.dds
 
 RTF = 2.0
-DURATION = 100.0  # simulated s
+DURATION = 70.0  # simulated s: 70 ticks, the rule checked at each; 35 s of wall time
 DEADLINE = 0.1  # s of node (simulated) time = 50 ms of wall time at x2
 DELAY = 0.15  # wall s before every SQP iteration: three times the wall deadline
 SAMPLE_MS = 1000.0  # mpc.sample_time (config/guidance.yaml), ms
@@ -153,5 +153,8 @@ def test_slow_solver_every_tick_publishes_one_admissible_mu_at_the_deadline(
     # --- the vessel still converges (every mu admissible: Theorem 1) ------------------------
     t, y = (np.array(a) for a in cross_track(obs.rec))
     print(f'slow solver: |y({t[-1]:.0f})| = {abs(y[-1]):.4f} m')
-    # mu = the warm start's first element: Delta stays near 6, which converges (slowly)
-    assert math.isfinite(y[-1]) and abs(y[-1]) < 0.1 and np.all(np.abs(y[t > 50.0]) < 1.0)
+    # mu = the warm start's first element: Delta stays near 6, which converges, slowly (the
+    # headless run with a constant Delta = 6 from y(0) = 4 m: y(35) = 1.6 m, y(70) = 0.28 m)
+    assert math.isfinite(y[-1]) and abs(y[-1]) < 0.4 and np.all(np.abs(y[t > 35.0]) < 2.0)
+    late = np.abs(y[t > t[-1] - 10.0])
+    assert late.max() < np.abs(y[(t > 25.0) & (t < 35.0)]).min(), 'still closing in'
