@@ -1,4 +1,4 @@
-"""Path geometry, line-of-sight guidance (6) and the feedback-linearising autopilot (4)-(5).
+"""Path geometry, line-of-sight guidance (6), integral LOS and the autopilot (4)-(5).
 
 Frames: NED Earth-fixed frame, FRD body frame (see ``model.py``). A straight path is a point
 ``(x0, y0)`` and a course ``chi_p`` (rad, clockwise from north). The paper's path is the x-axis
@@ -50,21 +50,42 @@ class StraightPath:
         return wrap_angle(psi - self.course)
 
 
+#: ``guidance.mode`` values: the paper's LOS (6), or integral LOS (Borhaug et al. 2008)
+GUIDANCE_MODES = ('los', 'ilos')
+
+
 @dataclass(frozen=True)
 class GuidanceParams:
-    """Desired surge speed and autopilot gains of (4)-(5); paper values by default."""
+    """Desired surge speed and autopilot gains of (4)-(5); paper values by default.
+
+    ``mode``: ``'los'`` (the paper's (6)) or ``'ilos'``, the integral LOS of Borhaug, Pavlov and
+    Pettersen (2008) against a constant current (:func:`ilos_reference`). ``ilos_gain`` is its
+    integral gain sigma (m/s, > 0; unused in ``'los'`` mode). Linearised about the path with
+    a constant Delta, no current and the heading loop at rest, ILOS gives
+    ``y_ddot + (u_d/Delta) y_dot + (u_d sigma/Delta^2) y = 0``: critically damped at
+    ``sigma = u_d/4``, the default's 0.05 m/s for u_d = 0.2 m/s (a larger sigma oscillates
+    with the same decay rate ``u_d/(2 Delta)``). A current of crab angle beta scales the two
+    coefficients by about ``cos(beta)^3`` and ``cos(beta)^2``.
+    """
 
     u_d: float = 0.2  # m/s
     k_u: float = 5.0  # 1/s
     k_psi: float = 10.0  # 1/s^2
     k_r: float = 6.3  # 1/s
+    mode: str = 'los'  # 'los' | 'ilos'
+    ilos_gain: float = 0.05  # m/s, sigma of ILOS
 
     def __post_init__(self) -> None:
-        for name in ('u_d', 'k_u', 'k_psi', 'k_r'):
+        for name in ('u_d', 'k_u', 'k_psi', 'k_r', 'ilos_gain'):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ParameterError(f'guidance.{name} = {value!r} must be a finite number > 0'
-                                     + (' (the desired surge speed u_d)' if name == 'u_d' else ''))
+                                     + (' (the desired surge speed u_d)' if name == 'u_d' else '')
+                                     + (' (the ILOS integral gain sigma, m/s)'
+                                        if name == 'ilos_gain' else ''))
+        if self.mode not in GUIDANCE_MODES:
+            raise ParameterError(f'guidance.mode = {self.mode!r} must be one of '
+                                 f'{list(GUIDANCE_MODES)}')
 
 
 class LosReference(NamedTuple):
@@ -113,6 +134,58 @@ def los_reference(y: float, delta: float, y_dot: float, mu: float,
                         psi_d_ddot=psi_d_ddot)
 
 
+class IlosReference(NamedTuple):
+    """ILOS heading and its derivatives (path frame), and the integral state's rate."""
+
+    ref: LosReference  # psi_d, psi_d_dot, psi_d_ddot of the ILOS law
+    y_int_dot: float  # s/s = 1, d y_int / dt
+    effective: float  # m, y + sigma y_int: the error the LOS angle acts on
+
+
+def ilos_reference(y: float, y_int: float, delta: float, y_dot: float, mu: float,
+                   y_ddot: float, sigma: float) -> IlosReference:
+    """Integral LOS (Borhaug, Pavlov and Pettersen, CDC 2008, eqs. of their Section III) with
+    the anti-windup integration rate, and its exact derivatives for the autopilot (5)::
+
+        psi_d     = -atan((y + sigma y_int) / Delta)                  (ILOS heading)
+        y_int_dot = Delta y / ((y + sigma y_int)^2 + Delta^2)        (anti-windup rate)
+
+    ``y_int`` (s) is the integral state and ``sigma`` (m/s) its gain; the rate shrinks as the
+    error the LOS acts on, ``e = y + sigma y_int``, grows, which keeps the integral from
+    winding up far from the path. With ``g = e^2 + Delta^2`` and ``Delta_dot = mu`` (the
+    paper's piecewise-constant mu, ``mu_dot = 0``)::
+
+        e_dot      = y_dot + sigma y_int_dot
+        y_int_ddot = (mu y + Delta y_dot) / g - Delta y (2 e e_dot + 2 Delta mu) / g^2
+        e_ddot     = y_ddot + sigma y_int_ddot
+
+    and psi_d_dot, psi_d_ddot are :func:`los_reference` at ``(e, Delta, e_dot, mu, e_ddot)``
+    (the LOS angle of (6) with e in place of y). Evaluated scaled by ``s = max(|e|, Delta)``.
+    At ``y_int = 0`` and ``sigma -> 0`` this is (6).
+
+    Raises:
+        InputError: an argument is not finite, Delta <= 0 or sigma <= 0, or a value lies
+            beyond the float range.
+    """
+    args = (y, y_int, delta, y_dot, mu, y_ddot, sigma)
+    if not (delta > 0.0 and sigma > 0.0 and all(math.isfinite(a) for a in args)):
+        raise InputError(f'ILOS needs finite inputs, Delta > 0 and sigma > 0; got (y, y_int, '
+                         f'Delta, y_dot, mu, y_ddot, sigma) = {args}')
+    e = y + sigma * y_int
+    s = max(abs(e), delta)
+    eh, dh, yh = e / s, delta / s, y / s
+    d = eh * eh + dh * dh  # g / s^2, in [1, 2]
+    y_int_dot = dh * yh / d
+    e_dot = y_dot + sigma * y_int_dot
+    y_int_ddot = ((mu * yh + dh * y_dot) / (s * d)
+                  - 2.0 * dh * yh * (eh * e_dot + dh * mu) / (s * d * d))
+    e_ddot = y_ddot + sigma * y_int_ddot
+    if not all(math.isfinite(v) for v in (e, y_int_dot, e_dot, e_ddot)):
+        raise InputError(f'the ILOS rates at (y, y_int, Delta, y_dot, mu, y_ddot, sigma) = '
+                         f'{args} lie beyond the float range')
+    return IlosReference(los_reference(e, delta, e_dot, mu, e_ddot), y_int_dot, e)
+
+
 class AutopilotOutput(NamedTuple):
     """One evaluation of (4)-(5)."""
 
@@ -123,6 +196,7 @@ class AutopilotOutput(NamedTuple):
     psi_d: float  # rad, NED heading reference
     psi_d_dot: float  # rad/s
     heading_error: float  # rad, psi - psi_d wrapped
+    y_int_dot: float = 0.0  # 1, the ILOS integral state's rate (0 in 'los' mode)
 
 
 class Autopilot:
@@ -137,22 +211,25 @@ class Autopilot:
         self.params = params
 
     def compute(self, cross_track: float, psi_rel: float, u: float, v: float, r: float,
-                delta: float, mu: float, path_course: float = 0.0) -> AutopilotOutput:
+                delta: float, mu: float, path_course: float = 0.0,
+                y_int: float = 0.0) -> AutopilotOutput:
         """Commands for the state (y, psi - chi_p, u, v, r), lookahead Delta and mu = Delta_dot.
 
         (4) ``tau_u = -F_u - k_u (u - u_d)``
         (5) ``tau_r = -F_r + psi_d_ddot - k_psi (psi - psi_d) - k_r (r - psi_d_dot)``
-        ``psi_d_ddot`` uses y_ddot from (1b), (3a) under (4) and (3b).
+        ``psi_d_ddot`` uses y_ddot from (1b), (3a) under (4) and (3b). In ``'ilos'`` mode psi_d
+        and its derivatives are :func:`ilos_reference`'s at the integral state ``y_int`` (s;
+        ignored in ``'los'`` mode), and the output carries ``y_int_dot``.
 
         Raises:
             InputError: an argument is not finite, Delta <= 0, or the commands are not
                 representable as floats (e.g. speeds whose squares overflow); it names the
                 state. Every output of a call that returns is finite.
         """
-        args = (cross_track, psi_rel, u, v, r, delta, mu, path_course)
+        args = (cross_track, psi_rel, u, v, r, delta, mu, path_course, y_int)
         if not all(math.isfinite(a) for a in args):
             raise InputError(f'the autopilot (4)-(5) needs a finite state; got (y, psi, u, v, r, '
-                             f'Delta, mu, course) = {args}')
+                             f'Delta, mu, course, y_int) = {args}')
         m, p = self.model, self.params
         y = cross_track
         s, c = math.sin(psi_rel), math.cos(psi_rel)
@@ -162,13 +239,19 @@ class Autopilot:
         u_dot = -p.k_u * u_err  # (3a) with (4)
         v_dot = m.Y(u) * v + m.X(u) * r  # (3b)
         y_ddot = u_dot * s + u * c * r + v_dot * c - v * s * r
-        psi_d, psi_d_dot, psi_d_ddot = los_reference(y, delta, y_dot, mu, y_ddot)  # (6)
+        y_int_dot = 0.0
+        if p.mode == 'ilos':
+            ilos = ilos_reference(y, y_int, delta, y_dot, mu, y_ddot, p.ilos_gain)
+            psi_d, psi_d_dot, psi_d_ddot = ilos.ref
+            y_int_dot = ilos.y_int_dot
+        else:
+            psi_d, psi_d_dot, psi_d_ddot = los_reference(y, delta, y_dot, mu, y_ddot)  # (6)
         err = wrap_angle(psi_rel - psi_d)
         tau_r = (-m.F_r(u, v, r) + psi_d_ddot - p.k_psi * err
                  - p.k_r * (r - psi_d_dot))  # (5)
         t_u, t_r = m.thrust_from_tau(tau_u, tau_r)
         out = AutopilotOutput(tau_u, tau_r, t_u, t_r, wrap_angle(psi_d + path_course),
-                              psi_d_dot, err)
+                              psi_d_dot, err, y_int_dot)
         if not all(math.isfinite(x) for x in out):
             raise InputError(f'the commands (4)-(5) at (y, psi, u, v, r, Delta, mu) = '
                              f'{args[:7]} lie beyond the float range: {out}')
