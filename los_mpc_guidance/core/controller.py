@@ -22,6 +22,23 @@ One control instant ``t_k`` is two calls:
 In lockstep (``mu_period`` set) :meth:`~GuidanceController.mu_due` says when a planner tick's mu
 must arrive before step 2.
 
+**Routes** (:mod:`.route`): ``path`` may be a :class:`~.route.Route`. The controller then holds
+a :class:`~.route.RouteTracker`; :meth:`~GuidanceController.advance` applies the switching rule
+to the odometry in use, and everything downstream (the LOS (6), the clamp of (11)-(12), the
+autopilot) uses the active leg, so each leg is the paper's straight path. At a switch
+(``GuidanceSnapshot.switched``, also at a new route): Delta is kept (continuous and inside
+[Delta1, Delta2], a box that does not depend on y); the mu in force, chosen for the old leg,
+is replaced by 0 (admissible at every y while Delta is in the box) until a mu for the new leg
+arrives - a mu tagged with another leg (``on_mu(..., leg=)``) is dropped; the per-step clamp
+evaluates (11)-(12) at the new leg's y from the switch instant on; the ILOS integral is reset.
+The caller ticks the planner at once (the headless loop solves at the switch instant). At the
+end of the route ``route.end_of_route: stop`` gives zero thrust commands from then on.
+
+**Integral LOS** (``guidance.mode: ilos``, :func:`~.guidance.ilos_reference`): the integral
+state y_int (s) is integrated like Delta, ``y_int_k = y_int_{k-1} + (t_k - t_{k-1})
+y_int_dot_{k-1}`` with the rate of the last commanded step (held without odometry), and reset
+at each leg switch.
+
 Hard invariants, at every step and in both modes (``clamp_per_step`` false relaxes only the
 clamp to the admissible interval): Delta in [Delta1, Delta2] (11), by a hard clamp that only
 bites in paper-faithful mode (counted in ``delta_clamped``), and ``|mu| <= Delta_bar`` (12)
@@ -38,6 +55,7 @@ from .frames import NedState
 from .guidance import Autopilot, GuidanceParams, StraightPath
 from .model import VesselModel
 from .plausibility import OdometryGate, PlausibilityParams
+from .route import Route, RouteTracker
 from .stability import DeltaIntegrator, StabilitySet
 
 
@@ -72,12 +90,17 @@ class ControllerSettings:
 class GuidanceSnapshot:
     """The guidance state at ``stamp``: Delta there (m), the mu applied over the interval that
     ended there (m/s) and the cross-track error of the odometry in use (m; NaN without one).
-    The payload of ``guidance/state``."""
+    The payload of ``guidance/state``. On a route: the active leg's index and whether it
+    became active at this instant (``switched``: the planner should tick at once), and the
+    cross-track error on that leg; ``y_int`` is the ILOS integral state (s; 0 in LOS mode)."""
 
     stamp: float
     delta: float
     mu_prev: float
     cross_track: float
+    leg: int = 0
+    switched: bool = False
+    y_int: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -97,6 +120,9 @@ class ControlOutput:
     commanded: bool
     odom_stamp: float  # stamp of the odometry used (NaN without one)
     saturated: bool = False  # the actuator limits bit (vessel.max_thrust_u / max_thrust_r)
+    leg: int = 0  # the active leg of a route (0 on a single path)
+    stopped: bool = False  # end of route with end_of_route 'stop': zero thrust, not commanded
+    y_int: float = 0.0  # s, the ILOS integral state at this instant (0 in LOS mode)
 
 
 @dataclass
@@ -114,6 +140,10 @@ class ControllerStatus:
     odom_implausible: int = 0
     #: control steps whose commands were saturated (vessel.max_thrust_u / max_thrust_r)
     thrust_saturated: int = 0
+    #: leg switches of a route, and mu for another leg than the active one (dropped)
+    leg_switches: int = 0
+    mu_wrong_leg: int = 0
+    route_finished: bool = False
     saturating: bool = False
     mu_stale: bool = False
     odom_stale: bool = True
@@ -135,7 +165,8 @@ class GuidanceController:
         guidance: u_d and the gains of (4)-(5).
         stability: Theorem 1's set; None runs a constant Delta = ``delta0`` (mu ignored; the
             paper's constant-Delta comparison, which may lie outside the set).
-        path: the straight path (NED).
+        path: the straight path (NED), or a :class:`~.route.Route` (legs, switching rule,
+            end of route; module docstring).
         delta0: Delta(0), m (in [Delta1, Delta2] unless ``stability`` is None).
         settings: timing.
         plausibility: the physical plausibility gate on odometry (:mod:`.plausibility`);
@@ -143,13 +174,17 @@ class GuidanceController:
     """
 
     def __init__(self, model: VesselModel, guidance: GuidanceParams,
-                 stability: StabilitySet | None, path: StraightPath, delta0: float,
+                 stability: StabilitySet | None, path: StraightPath | Route, delta0: float,
                  settings: ControllerSettings,
                  plausibility: PlausibilityParams | None = PlausibilityParams()) -> None:
         if not (math.isfinite(delta0) and delta0 > 0.0):
             raise ParameterError(f'delta0 = {delta0!r} must be > 0 (LOS needs Delta > 0)')
         self.autopilot = Autopilot(model, guidance)
-        self.path = path
+        self.tracker: RouteTracker | None = None
+        self._new_leg = False
+        self.path: StraightPath = self._set_path(path)
+        self._y_int = 0.0
+        self._y_int_dot = 0.0
         self.settings = settings
         self.stability = stability
         self._integ = (DeltaIntegrator(stability, delta0, clamp=settings.clamp_per_step)
@@ -163,12 +198,40 @@ class GuidanceController:
         self.status = ControllerStatus()
 
     # --- configuration ---------------------------------------------------------------------
+    def _set_path(self, path: StraightPath | Route) -> StraightPath:
+        """Follow ``path``: a straight line, or a route (a new tracker from leg 0 unless it is
+        the route followed already; the next :meth:`advance` reports it as a switch)."""
+        if isinstance(path, Route):
+            if self.tracker is None or self.tracker.route != path:
+                self.tracker = RouteTracker(path)
+                self._new_leg = True
+            return self.tracker.path
+        self.tracker = None
+        return path
+
+    def set_route(self, route: StraightPath | Route) -> None:
+        """Follow a new route (or line) from the next step on (e.g. a ``nav_msgs/Path`` on
+        ``guidance/route``, converted by :meth:`Route.from_enu_points`, which raises for a bad
+        one before anything changes). A route starts at its first leg; Delta is kept."""
+        self.path = self._set_path(route)
+
+    @property
+    def leg(self) -> int:
+        """The active leg (0 on a single path)."""
+        return self.tracker.leg if self.tracker is not None else 0
+
+    @property
+    def y_int(self) -> float:
+        """The ILOS integral state now, s (0 in LOS mode)."""
+        return self._y_int
+
     def reconfigure(self, model: VesselModel, guidance: GuidanceParams,
-                    stability: StabilitySet | None, path: StraightPath,
+                    stability: StabilitySet | None, path: StraightPath | Route,
                     settings: ControllerSettings,
                     plausibility: PlausibilityParams | None = None) -> None:
         """Apply new parameters at the next step; Delta, counters and inputs are kept
-        (``plausibility`` None keeps the gate as it is; the jump reference is kept).
+        (``plausibility`` None keeps the gate as it is; the jump reference is kept; the same
+        route keeps its active leg, another one starts at its first leg).
 
         Raises:
             ParameterError: the current Delta lies outside the new [Delta1, Delta2].
@@ -180,7 +243,7 @@ class GuidanceController:
                 f'the current Delta = {self._integ.delta:.4f} m would lie outside the new '
                 f'[stability.delta1, stability.delta2] = [{p.delta1}, {p.delta2}] (11)')
         self.autopilot = Autopilot(model, guidance)
-        self.path = path
+        self.path = self._set_path(path)
         self.settings = settings
         if stability is not None and self._integ is not None:
             old = self._integ
@@ -235,8 +298,10 @@ class GuidanceController:
                 raise
         self._odom = (state, stamp)
 
-    def on_mu(self, mu: float, t: float) -> None:
-        """The planner's mu, received (or stamped, in lockstep) at ``t`` s.
+    def on_mu(self, mu: float, t: float, leg: int | None = None) -> None:
+        """The planner's mu, received (or stamped, in lockstep) at ``t`` s; ``leg``: the route
+        leg it was computed for (None: the active one). A mu for another leg than the active
+        one (computed before a switch) is dropped and counted in ``mu_wrong_leg``.
 
         Raises:
             InputError: ``mu`` is not finite (counted in ``mu_dropped``; nothing changes).
@@ -244,6 +309,9 @@ class GuidanceController:
         if not math.isfinite(mu):
             self.status.mu_dropped += 1
             raise InputError(f'non-finite mu ({mu})')
+        if leg is not None and leg != self.leg:
+            self.status.mu_wrong_leg += 1
+            return
         self._mu = (float(mu), t)
 
     def mu_due(self, stamp: float) -> bool:
@@ -288,13 +356,44 @@ class GuidanceController:
             if self._integ is not None:
                 self._integ.advance(dt, st.mu_applied)
                 self._keep_in_box()
+            if self._y_int_dot != 0.0:
+                self._y_int += dt * self._y_int_dot  # the ILOS integral, as Delta (22b)
         else:
             self._t_start = now
         self._t_last = now
         y = math.nan
+        switched = False
         if self._odom is not None:
+            if self.tracker is not None:
+                switched = self._follow_route(now, self._odom[0])
             y = self.path.errors(self._odom[0].x, self._odom[0].y)[1]
-        return GuidanceSnapshot(now, self.delta, st.mu_applied, y)
+        return GuidanceSnapshot(now, self.delta, st.mu_applied, y, self.leg, switched,
+                                self._y_int)
+
+    def _follow_route(self, now: float, state: NedState) -> bool:
+        """The switching rule at the odometry in use; True if a leg became active now."""
+        assert self.tracker is not None
+        st = self.status
+        upd = self.tracker.update(state.x, state.y)
+        if upd.just_finished:
+            st.route_finished = True
+            policy = self.tracker.route.params.end_of_route
+            st.events.append(f'end of the route at leg {upd.leg} (t = {now:.3f} s): '
+                             + ('zero thrust commands (end_of_route: stop)' if policy == 'stop'
+                                else 'holding the last leg\'s course (end_of_route: '
+                                'hold_course)'))
+        if not (upd.switched or self._new_leg):
+            return False
+        self._new_leg = False
+        if upd.switched:
+            st.leg_switches += 1
+            st.events.append(f'leg {upd.leg} active (t = {now:.3f} s, cross-track '
+                             f'{upd.cross_track:.3f} m): mu = 0 until the planner\'s mu for it')
+        self.path = upd.path
+        # the old leg's mu was chosen for another y: 0 is admissible at any y (Theorem 1)
+        self._mu = (0.0, now)
+        self._y_int = self._y_int_dot = 0.0  # the ILOS integral belongs to a leg
+        return True
 
     def _keep_in_box(self) -> None:
         assert self._integ is not None and self.stability is not None
@@ -318,12 +417,20 @@ class GuidanceController:
                                  f'{s.odom_timeout} s: zero commands, Delta held')
             st.odom_stale = True
             st.mu_applied = 0.0
-            return ControlOutput(now, 0.0, 0.0, delta, 0.0, 0.0, math.nan, False, math.nan)
+            self._y_int_dot = 0.0
+            return ControlOutput(now, 0.0, 0.0, delta, 0.0, 0.0, math.nan, False, math.nan,
+                                 leg=self.leg, y_int=self._y_int)
         if st.odom_stale and st.ticks > 1:
             st.events.append('odometry is arriving again')
         st.odom_stale = False
         state, stamp = odom
         _, y = self.path.errors(state.x, state.y)
+        if self.tracker is not None and self.tracker.finished and \
+                self.tracker.route.params.end_of_route == 'stop':
+            st.mu_commanded = st.mu_applied = self._y_int_dot = 0.0
+            st.saturating = False
+            return ControlOutput(now, 0.0, 0.0, delta, 0.0, 0.0, y, False, stamp,
+                                 leg=self.leg, stopped=True, y_int=self._y_int)
         psi_rel = self.path.relative_heading(state.psi)
         mu_cmd = self._current_mu(now) if self._integ is not None else 0.0
         try:
@@ -334,7 +441,7 @@ class GuidanceController:
             else:
                 mu = 0.0
             out = self.autopilot.compute(y, psi_rel, state.u, state.v, state.r, delta, mu,
-                                         self.path.course)
+                                         self.path.course, self._y_int)
         except InputError as err:
             # a state the control law cannot represent (values whose squares overflow, ...):
             # zero commands and Delta held, as without odometry; the run goes on
@@ -342,9 +449,12 @@ class GuidanceController:
             st.events.append(f'the control law cannot use this state ({err}): zero commands, '
                              'Delta held')
             st.mu_commanded, st.mu_applied = mu_cmd, 0.0
+            self._y_int_dot = 0.0
             return ControlOutput(now, 0.0, 0.0, delta, 0.0, mu_cmd,
-                                 y if math.isfinite(y) else math.nan, False, stamp)
+                                 y if math.isfinite(y) else math.nan, False, stamp,
+                                 leg=self.leg, y_int=self._y_int)
         st.mu_commanded, st.mu_applied = mu_cmd, mu
+        self._y_int_dot = out.y_int_dot
         t_u, t_r = self.autopilot.model.params.saturate(out.thrust_u, out.thrust_r)
         sat = (t_u, t_r) != (out.thrust_u, out.thrust_r)
         if sat:
@@ -355,7 +465,8 @@ class GuidanceController:
         elif st.saturating:
             st.events.append('actuator limits no longer bite')
         st.saturating = sat
-        return ControlOutput(now, t_u, t_r, delta, mu, mu_cmd, y, True, stamp, sat)
+        return ControlOutput(now, t_u, t_r, delta, mu, mu_cmd, y, True, stamp, sat, self.leg,
+                             y_int=self._y_int)
 
     def step(self, now: float) -> ControlOutput | None:
         """:meth:`advance` and :meth:`control` at ``now`` (None if time did not advance)."""

@@ -28,8 +28,9 @@ loop taken out:
 
 Not supported (a ``ValueError`` names the option): ``wire_frames`` (the ENU/FLU round trip of
 the stack's twin), a ``mu_timeout`` shorter than the MPC's sample time (mu would go stale
-inside a sample), ``mpc.qp_solver = 'osqp'``, and an ``mpc`` that is not a
-:class:`BufferedLosMpc`. A state the control law cannot represent (non-finite commands: the
+inside a sample), ``mpc.qp_solver = 'osqp'``, an ``mpc`` that is not a
+:class:`BufferedLosMpc`, a ``route`` and ``guidance.mode = 'ilos'`` (issue 11: the reference
+engine runs them). A state the control law cannot represent (non-finite commands: the
 reference then zeroes the commands and counts it) raises
 :class:`~los_mpc_guidance.errors.InputError` here. The plausibility gate on odometry is a flag
 of each compiled step (its rules with a 0.1 % margin); where one is down, the reference's
@@ -542,6 +543,13 @@ class EngineTimes:
 
 def check_supported(cfg: 'SimConfig', mpc: LosMpc | None) -> None:
     """Raise ``ValueError`` naming the first option the compiled engine does not run."""
+    if cfg.route is not None:
+        raise ValueError("engine='compiled' does not support sim.route (a route of waypoints: "
+                         "leg switches and the planner tick at a switch); use "
+                         "engine='reference'")
+    if cfg.guidance.mode != 'los':
+        raise ValueError(f"engine='compiled' does not support guidance.mode = "
+                         f"{cfg.guidance.mode!r} (only 'los'); use engine='reference'")
     if cfg.wire_frames:
         raise ValueError("engine='compiled' does not support sim.wire_frames = True (the "
                          "stack's ENU/FLU round trip); use engine='reference'")

@@ -10,6 +10,18 @@ fallback to mu = 0 (always admissible while Delta is in [Delta1, Delta2]), the f
 that raises (reset, fallback, the next tick solves again). It always returns an
 :class:`~.mpc.MpcResult`.
 
+On a route (:mod:`.route`) the planner solves for the leg the autopilot follows: the
+snapshot's ``leg`` (the guidance controller owns the switching rule, so the two cannot
+disagree), and its ``switched`` flag asks for a tick at once (the headless loop solves at the
+switch instant, outside the T_s grid). The request carries the leg, so that the mu can be
+tagged with it (:meth:`~.controller.GuidanceController.on_mu` drops a mu for another leg).
+
+In ILOS mode (``guidance.mode: ilos``) the MPC keeps the paper's LOS prediction model
+(13)-(18) and treats the current and the integral state as model mismatch: the request is
+built from the measured cross-track error and heading as in LOS mode, and every mu is checked
+against Theorem 1's set at the measured (y, Delta). See the README, "Currents (ILOS)", for what
+that keeps (the constraints (11)-(12) at every sample and step) and what was only measured.
+
 The deadline is one mechanism: whoever owns the clock (the planner node's deadline timer, or a
 budget in a headless run) calls :meth:`AnytimeMpc.cut`, which returns the incumbent (or zero)
 at once and makes the solve under way stop at its next iteration.
@@ -29,6 +41,7 @@ from .controller import GuidanceSnapshot
 from .frames import NedState
 from .guidance import StraightPath
 from .mpc import LosMpc, MpcResult, MpcState, MpcStatus
+from .route import Route
 from .stability import MuInterval, StabilitySet
 
 
@@ -41,6 +54,7 @@ class PlanRequest:
     state: MpcState
     bounds: MuInterval
     sample_time: float  # s, T_s: a mu is held this long
+    leg: int = 0  # the route leg the state is measured on (0 on a single path)
 
 
 @dataclass(frozen=True)
@@ -62,9 +76,12 @@ def zero_result(state_delta: float, horizon: int, message: str, solve_time_s: fl
 
 
 class Planner:
-    """Builds each tick's :class:`PlanRequest` (paper: MPC at T_s, from the measured state)."""
+    """Builds each tick's :class:`PlanRequest` (paper: MPC at T_s, from the measured state).
 
-    def __init__(self, stability: StabilitySet, path: StraightPath, sample_time: float,
+    ``path``: the straight path, or a :class:`~.route.Route` whose leg is the snapshot's.
+    """
+
+    def __init__(self, stability: StabilitySet, path: StraightPath | Route, sample_time: float,
                  horizon: int, timeouts: PlannerTimeouts = PlannerTimeouts()) -> None:
         self.stability = stability
         self.path = path
@@ -87,17 +104,21 @@ class Planner:
             why = 'no fresh guidance state (Delta)'
         elif not self.stability.delta_in_bounds(snapshot.delta, 1e-9):
             why = f'Delta = {snapshot.delta} outside [Delta1, Delta2]'
+        elif isinstance(self.path, Route) and not 0 <= snapshot.leg < self.path.n_legs:
+            why = f'leg {snapshot.leg} is not a leg of the route ({self.path.n_legs} legs)'
         if why:
             self.no_state_ticks += 1
             delta = snapshot.delta if snapshot is not None else math.nan
             return zero_result(delta, self.horizon, why)
         assert odom is not None and snapshot is not None
         st = odom[0]
-        _, y = self.path.errors(st.x, st.y)
-        state = MpcState(cross_track=y, psi_rel=self.path.relative_heading(st.psi), u=st.u,
+        path = self.path.legs[snapshot.leg] if isinstance(self.path, Route) else self.path
+        _, y = path.errors(st.x, st.y)
+        state = MpcState(cross_track=y, psi_rel=path.relative_heading(st.psi), u=st.u,
                          v=st.v, r=st.r, delta=snapshot.delta, mu_prev=snapshot.mu_prev)
         bounds = self.stability.admissible_mu(y, snapshot.delta, self.sample_time)
-        return PlanRequest(self.ticks, now, state, bounds, self.sample_time)
+        return PlanRequest(self.ticks, now, state, bounds, self.sample_time,
+                           snapshot.leg if isinstance(self.path, Route) else 0)
 
 
 class AnytimeMpc:

@@ -13,6 +13,14 @@ Euler with 0.005-s steps, control at every step (200 Hz), MPC at T_s = 1 s with 
 the autopilot's period (50 Hz), odometry through the wire's ENU/FLU fields and back, the
 stack's times to the nanosecond (:mod:`.timebase`); a lockstep run over DDS equals it.
 
+**Routes** (``SimConfig.route``, :mod:`.route`): the controller follows the route's legs; at a
+leg switch (reported by :meth:`~.controller.GuidanceController.advance`) the planner solves at
+once, at the switch instant, for the new leg (outside the T_s grid; the grid goes on), and the
+mu is tagged with the leg. ``SimResult.leg`` is the active leg at every step,
+``switch_t`` the switch instants and ``sample_switch`` marks the solves made for a switch.
+**ILOS** is ``guidance.mode: ilos`` (:class:`~.guidance.GuidanceParams`); ``SimResult.y_int``
+is its integral state. Without a route and in LOS mode every existing field is what it was.
+
 Time is simulated; the MPC runs without a wall-clock budget unless one is given, so a run is
 reproducible to the bit on one machine.
 """
@@ -38,6 +46,7 @@ from .mpc import LosMpc, MpcParams, MpcResult, MpcStatus
 from .plant import Plant
 from .planner import AnytimeMpc, Planner
 from .plausibility import PlausibilityParams
+from .route import Route
 from .stability import StabilityParams
 
 Progress = Callable[[float, float], None]
@@ -53,7 +62,8 @@ class SimConfig:
     delta_mode: str = 'mpc'
     delta0: float = 6.0  # m, Delta(0) (the constant value in 'constant' mode)
     clamp_per_step: bool = True  # False: paper-faithful (mu checked at samples only)
-    # initial state, in the path frame: y = cross-track (m), psi_rel = psi - chi_p (rad)
+    # initial state, in the path frame (a route's first leg, from its first waypoint):
+    # y = cross-track (m), psi_rel = psi - chi_p (rad)
     y0: float = 4.0
     along0: float = 0.0
     psi_rel0: float = 0.0
@@ -61,6 +71,8 @@ class SimConfig:
     v0: float = 0.0
     r0: float = 0.0
     path: StraightPath = field(default_factory=StraightPath)
+    #: a route of waypoints (NED) to follow instead of ``path`` (None: ``path``)
+    route: Route | None = None
     vessel: VesselParams = field(default_factory=VesselParams)  # the autopilot's and MPC's model
     plant_vessel: VesselParams | None = None  # None: the same as ``vessel``
     current_ned: tuple[float, float] | None = None  # m/s
@@ -149,16 +161,33 @@ class SimResult:
     violations_at_steps: int | None
     wall_time_s: float
     mpc_results: list[MpcResult] = field(default_factory=list, repr=False)
+    #: the active route leg at every step (0 without a route)
+    leg: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int), repr=False)
+    #: the ILOS integral state at every step, s (0 in LOS mode)
+    y_int: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+    #: the instants a new leg became active, s
+    switch_t: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+    #: per MPC sample: True if it was solved for a leg switch (at the switch instant)
+    sample_switch: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool),
+                                      repr=False)
+    #: when the end of the route was reached, s (NaN: not reached, or no route)
+    route_end_t: float = math.nan
 
     @classmethod
     def from_records(cls, config: SimConfig, rec: np.ndarray, samples: list, statuses: list[str],
                      solve_ms: list[float], violations: tuple[int, int] | None,
-                     wall_time_s: float, mpc_results: list[MpcResult]) -> 'SimResult':
+                     wall_time_s: float, mpc_results: list[MpcResult],
+                     route_rec: np.ndarray | None = None, switch_t: list[float] | None = None,
+                     sample_switch: list[bool] | None = None,
+                     route_end_t: float = math.nan) -> 'SimResult':
         """The result of either engine from its records: ``rec`` one row per control step
         ``[t, x, y, psi, u, v, r, cross_track, delta, mu, T_u, T_r]``, ``samples`` one
         ``[t, mu, lambda1, lambda2]`` per MPC sample, ``violations`` (at samples, at steps) or
-        None without the MPC."""
+        None without the MPC; ``route_rec`` one ``[leg, y_int]`` per step (None: zeros),
+        ``switch_t`` the switch instants, ``sample_switch`` one flag per sample."""
         smp = np.array(samples) if samples else np.empty((0, 4))
+        n = len(rec)
+        rr = route_rec if route_rec is not None else np.zeros((n, 2))
         return cls(
             config=config, t=rec[:, 0], x=rec[:, 1], y_ned=rec[:, 2], psi=rec[:, 3],
             u=rec[:, 4], v=rec[:, 5], r=rec[:, 6], cross_track=rec[:, 7], delta=rec[:, 8],
@@ -167,7 +196,12 @@ class SimResult:
             sample_status=statuses, solve_ms=np.array(solve_ms),
             violations_at_samples=violations[0] if violations is not None else None,
             violations_at_steps=violations[1] if violations is not None else None,
-            wall_time_s=wall_time_s, mpc_results=mpc_results)
+            wall_time_s=wall_time_s, mpc_results=mpc_results,
+            leg=rr[:, 0].astype(int), y_int=rr[:, 1].copy(),
+            switch_t=np.array(switch_t if switch_t is not None else [], dtype=float),
+            sample_switch=np.array(sample_switch if sample_switch is not None
+                                   else [False] * len(smp), dtype=bool),
+            route_end_t=route_end_t)
 
     def metrics(self) -> dict[str, object]:
         return run_metrics(self.t, self.cross_track, self.delta, self.violations_at_samples,
@@ -210,10 +244,12 @@ def simulate(config: SimConfig | None = None, progress: Progress | None = None,
         else:
             mpc.reset()
         anytime = AnytimeMpc(mpc)
-        planner = Planner(mpc.stability, cfg.path, cfg.mpc.sample_time, cfg.mpc.horizon)
+        planner = Planner(mpc.stability, cfg.route if cfg.route is not None else cfg.path,
+                          cfg.mpc.sample_time, cfg.mpc.horizon)
     h = cfg.control_period
     ctl = GuidanceController(
-        nominal, cfg.guidance, mpc.stability if mpc is not None else None, cfg.path, cfg.delta0,
+        nominal, cfg.guidance, mpc.stability if mpc is not None else None,
+        cfg.route if cfg.route is not None else cfg.path, cfg.delta0,
         ControllerSettings(period=h, clamp_per_step=cfg.clamp_per_step,
                            mu_timeout=cfg.mu_timeout, odom_timeout=cfg.odom_timeout),
         cfg.plausibility)
@@ -225,6 +261,10 @@ def simulate(config: SimConfig | None = None, progress: Progress | None = None,
     per_sample = int(round(cfg.mpc.sample_time / h)) if use_mpc else 0
 
     rec = np.empty((n_ticks + 1, 12))
+    route_rec = np.zeros((n_ticks + 1, 2))
+    switch_t: list[float] = []
+    sample_switch: list[bool] = []
+    route_end_t = math.nan
     samples: list[tuple[float, float, float, float]] = []
     statuses: list[str] = []
     solve_ms: list[float] = []
@@ -237,7 +277,13 @@ def simulate(config: SimConfig | None = None, progress: Progress | None = None,
         st = odometry_fields(xv).to_ned() if cfg.wire_frames else NedState(*(float(c) for c in xv))
         ctl.on_odometry(st, t)
         snap = ctl.advance(t)
-        if use_mpc and k % per_sample == 0 and k < n_ticks:
+        # a new leg: a leg switch (not the route's activation at the start)
+        switched = snap is not None and snap.switched and (k > 0 or snap.leg > 0)
+        if switched:
+            switch_t.append(t)
+        if snap is not None and math.isnan(route_end_t) and ctl.status.route_finished:
+            route_end_t = t
+        if use_mpc and k < n_ticks and (k % per_sample == 0 or switched):
             assert planner is not None and anytime is not None and mpc is not None
             req = planner.request(t, ctl.odometry, snap)
             if isinstance(req, MpcResult):
@@ -248,8 +294,9 @@ def simulate(config: SimConfig | None = None, progress: Progress | None = None,
                 assert got is not None  # nothing cuts a headless solve
                 res = got
                 l1, l2 = req.bounds.lambda1, req.bounds.lambda2
-            ctl.on_mu(res.mu, t)
+            ctl.on_mu(res.mu, t, snap.leg if snap is not None else None)
             samples.append((t, res.mu, l1, l2))
+            sample_switch.append(switched)
             statuses.append(res.status.value)
             solve_ms.append(res.solve_time_s * 1e3)
             results.append(res)
@@ -260,6 +307,7 @@ def simulate(config: SimConfig | None = None, progress: Progress | None = None,
         out = ctl.control(t)
         rec[k] = (t, xv[0], xv[1], xv[2], xv[3], xv[4], xv[5], out.cross_track, out.delta,
                   out.mu_applied, out.thrust_u, out.thrust_r)
+        route_rec[k] = (out.leg, out.y_int)
         if k == n_ticks:
             break
         plant.advance_steps(steps_per_control, (out.thrust_u, out.thrust_r))
@@ -272,14 +320,14 @@ def simulate(config: SimConfig | None = None, progress: Progress | None = None,
     return SimResult.from_records(
         cfg, rec, samples, statuses, solve_ms,
         (viol_samples, ctl.violations_at_steps) if use_mpc else None,
-        time.perf_counter() - wall0, results)
+        time.perf_counter() - wall0, results, route_rec, switch_t, sample_switch, route_end_t)
 
 
 def _initial_state(cfg: SimConfig) -> list[float]:
     """``[x, y, psi, u, v, r]`` NED/FRD: ``initial_ned``, or the path-frame start."""
     if cfg.initial_ned is not None:
         return [float(c) for c in cfg.initial_ned]
-    path = cfg.path
+    path = cfg.route.legs[0] if cfg.route is not None else cfg.path
     c, s = math.cos(path.course), math.sin(path.course)
     u0 = cfg.guidance.u_d if cfg.u0 is None else cfg.u0
     return [path.x0 + cfg.along0 * c - cfg.y0 * s, path.y0 + cfg.along0 * s + cfg.y0 * c,
