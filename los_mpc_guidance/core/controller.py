@@ -37,7 +37,9 @@ end of the route ``route.end_of_route: stop`` gives zero thrust commands from th
 **Integral LOS** (``guidance.mode: ilos``, :func:`~.guidance.ilos_reference`): the integral
 state y_int (s) is integrated like Delta, ``y_int_k = y_int_{k-1} + (t_k - t_{k-1})
 y_int_dot_{k-1}`` with the rate of the last commanded step (held without odometry), and reset
-at each leg switch.
+at each leg switch. The per-step clamp of (11)-(12) is evaluated at the error the LOS law acts
+on, ``e = y + sigma y_int`` (:func:`~.guidance.los_error`; ``e = y`` in LOS mode), as the
+planner's MPC and its checks are.
 
 Hard invariants, at every step and in both modes (``clamp_per_step`` false relaxes only the
 clamp to the admissible interval): Delta in [Delta1, Delta2] (11), by a hard clamp that only
@@ -52,7 +54,7 @@ from dataclasses import dataclass, field
 
 from ..errors import InputError, ParameterError
 from .frames import NedState
-from .guidance import Autopilot, GuidanceParams, StraightPath
+from .guidance import Autopilot, GuidanceParams, StraightPath, los_error
 from .model import VesselModel
 from .plausibility import OdometryGate, PlausibilityParams
 from .route import Route, RouteTracker
@@ -435,7 +437,8 @@ class GuidanceController:
         mu_cmd = self._current_mu(now) if self._integ is not None else 0.0
         try:
             if self._integ is not None:
-                mu = self._integ.choose(mu_cmd, y, s.period)
+                e = los_error(y, self._y_int, self.autopilot.params)  # y in LOS mode
+                mu = self._integ.choose(mu_cmd, e, s.period)
                 if abs(mu - mu_cmd) > 1e-12:
                     st.clamped_steps += 1
             else:

@@ -134,6 +134,20 @@ def los_reference(y: float, delta: float, y_dot: float, mu: float,
                         psi_d_ddot=psi_d_ddot)
 
 
+def los_error(cross_track: float, y_int: float, params: GuidanceParams) -> float:
+    """The error the heading law acts on, m: ``y`` in ``'los'`` mode (6), ``e = y + sigma
+    y_int`` in ``'ilos'`` mode (:func:`ilos_reference`).
+
+    It is the ``y`` at which Theorem 1's set (11)-(12) is evaluated and from which the MPC
+    predicts (the planner's request, the controller's per-step clamp, the checks): in ILOS
+    mode the LOS law of (6) acts on e, so the paper's (y, v) system (16)-(17) is the e system
+    up to the integral's rate ``sigma y_int_dot`` and the current.
+    """
+    if params.mode == 'ilos':
+        return cross_track + params.ilos_gain * y_int
+    return cross_track
+
+
 class IlosReference(NamedTuple):
     """ILOS heading and its derivatives (path frame), and the integral state's rate."""
 

@@ -16,11 +16,15 @@ disagree), and its ``switched`` flag asks for a tick at once (the headless loop 
 switch instant, outside the T_s grid). The request carries the leg, so that the mu can be
 tagged with it (:meth:`~.controller.GuidanceController.on_mu` drops a mu for another leg).
 
-In ILOS mode (``guidance.mode: ilos``) the MPC keeps the paper's LOS prediction model
-(13)-(18) and treats the current and the integral state as model mismatch: the request is
-built from the measured cross-track error and heading as in LOS mode, and every mu is checked
-against Theorem 1's set at the measured (y, Delta). See the README, "Currents (ILOS)", for what
-that keeps (the constraints (11)-(12) at every sample and step) and what was only measured.
+In ILOS mode (``guidance.mode: ilos``, ``guidance`` given) the MPC keeps the paper's
+prediction model (13)-(18) but predicts from the error the heading law acts on,
+``e = y + sigma y_int`` (:func:`~.guidance.los_error`, with the snapshot's integral state), in
+place of y: the integral state is held over the horizon and the current is not modelled.
+Theorem 1's set is evaluated at e too (the request's bounds, the final check), as the
+controller's per-step clamp is. Measured (README, "Currents (ILOS)"): predicting from the
+measured y instead (current and integral as pure mismatch) sees the crab angle as a heading
+towards the path, drives Delta to Delta2 and leaves |y| at 0.57-0.61 m after 400 s in a
+0.05 m/s cross current; predicting from e brings |y| below 0.003 m, no constraint violated.
 
 The deadline is one mechanism: whoever owns the clock (the planner node's deadline timer, or a
 budget in a headless run) calls :meth:`AnytimeMpc.cut`, which returns the incumbent (or zero)
@@ -39,7 +43,7 @@ import numpy as np
 
 from .controller import GuidanceSnapshot
 from .frames import NedState
-from .guidance import StraightPath
+from .guidance import GuidanceParams, StraightPath, los_error
 from .mpc import LosMpc, MpcResult, MpcState, MpcStatus
 from .route import Route
 from .stability import MuInterval, StabilitySet
@@ -79,12 +83,16 @@ class Planner:
     """Builds each tick's :class:`PlanRequest` (paper: MPC at T_s, from the measured state).
 
     ``path``: the straight path, or a :class:`~.route.Route` whose leg is the snapshot's.
+    ``guidance``: the autopilot's guidance parameters, for its mode (None: LOS; in ILOS mode
+    the MPC solves from ``e = y + sigma y_int``, module docstring).
     """
 
     def __init__(self, stability: StabilitySet, path: StraightPath | Route, sample_time: float,
-                 horizon: int, timeouts: PlannerTimeouts = PlannerTimeouts()) -> None:
+                 horizon: int, timeouts: PlannerTimeouts = PlannerTimeouts(),
+                 guidance: GuidanceParams | None = None) -> None:
         self.stability = stability
         self.path = path
+        self.guidance = guidance
         self.sample_time = sample_time
         self.horizon = horizon
         self.timeouts = timeouts
@@ -114,6 +122,8 @@ class Planner:
         st = odom[0]
         path = self.path.legs[snapshot.leg] if isinstance(self.path, Route) else self.path
         _, y = path.errors(st.x, st.y)
+        if self.guidance is not None:
+            y = los_error(y, snapshot.y_int, self.guidance)  # e = y + sigma y_int in ILOS mode
         state = MpcState(cross_track=y, psi_rel=path.relative_heading(st.psi), u=st.u,
                          v=st.v, r=st.r, delta=snapshot.delta, mu_prev=snapshot.mu_prev)
         bounds = self.stability.admissible_mu(y, snapshot.delta, self.sample_time)

@@ -19,7 +19,8 @@ once, at the switch instant, for the new leg (outside the T_s grid; the grid goe
 mu is tagged with the leg. ``SimResult.leg`` is the active leg at every step,
 ``switch_t`` the switch instants and ``sample_switch`` marks the solves made for a switch.
 **ILOS** is ``guidance.mode: ilos`` (:class:`~.guidance.GuidanceParams`); ``SimResult.y_int``
-is its integral state. Without a route and in LOS mode every existing field is what it was.
+is its integral state, and the violations at samples and steps are counted at the error the LOS
+law acts on, ``e = y + sigma y_int`` (:func:`~.guidance.los_error`; y in LOS mode). Without a route and in LOS mode every existing field is what it was.
 
 Time is simulated; the MPC runs without a wall-clock budget unless one is given, so a run is
 reproducible to the bit on one machine.
@@ -38,7 +39,7 @@ from ..errors import ParameterError
 from . import timebase
 from .controller import ControllerSettings, GuidanceController
 from .frames import NedState, odometry_fields
-from .guidance import GuidanceParams, StraightPath
+from .guidance import GuidanceParams, StraightPath, los_error
 from .integrators import STEPPERS
 from .metrics import run_metrics
 from .model import VesselModel, VesselParams
@@ -245,7 +246,7 @@ def simulate(config: SimConfig | None = None, progress: Progress | None = None,
             mpc.reset()
         anytime = AnytimeMpc(mpc)
         planner = Planner(mpc.stability, cfg.route if cfg.route is not None else cfg.path,
-                          cfg.mpc.sample_time, cfg.mpc.horizon)
+                          cfg.mpc.sample_time, cfg.mpc.horizon, guidance=cfg.guidance)
     h = cfg.control_period
     ctl = GuidanceController(
         nominal, cfg.guidance, mpc.stability if mpc is not None else None,
@@ -301,8 +302,9 @@ def simulate(config: SimConfig | None = None, progress: Progress | None = None,
             solve_ms.append(res.solve_time_s * 1e3)
             results.append(res)
             assert snap is not None
-            if not mpc.stability.check_mu(snap.cross_track, snap.delta, res.mu,
-                                          cfg.mpc.sample_time):
+            # (11)-(12) at the error the LOS law acts on (y; y + sigma y_int in ILOS mode)
+            if not mpc.stability.check_mu(los_error(snap.cross_track, snap.y_int, cfg.guidance),
+                                          snap.delta, res.mu, cfg.mpc.sample_time):
                 viol_samples += 1
         out = ctl.control(t)
         rec[k] = (t, xv[0], xv[1], xv[2], xv[3], xv[4], xv[5], out.cross_track, out.delta,
