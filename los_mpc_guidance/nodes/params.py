@@ -35,6 +35,7 @@ from ..core.guidance import GuidanceParams
 from ..core.model import VesselModel, VesselParams
 from ..core.mpc import MpcParams
 from ..core.plausibility import PlausibilityParams
+from ..core.route import RouteParams
 from ..core.stability import StabilityParams, StabilitySet
 from ..errors import ParameterError
 
@@ -91,6 +92,10 @@ GUIDANCE = Group('guidance', GuidanceParams, {
     'k_u': _M('surge gain k_u of (4), 1/s (> 0)', 0.0, 1000.0),
     'k_psi': _M('heading gain k_psi of (5), 1/s^2 (> 0)', 0.0, 1000.0),
     'k_r': _M('yaw-rate gain k_r of (5), 1/s (> 0)', 0.0, 1000.0),
+    'mode': _M("guidance law: 'los' (the paper's (6)) or 'ilos' (integral LOS against a "
+               'constant current, Borhaug et al. 2008; core only for now)', read_only=True),
+    'ilos_gain': _M('ILOS integral gain sigma, m/s (> 0; critically damped near the path at '
+                    'u_d / 4)', 0.0, 100.0),
 })
 STABILITY = Group('stability', StabilityParams, {
     'delta1': _M('Delta1, lower bound on the lookahead Delta (11), m; Theorem 1: '
@@ -128,6 +133,15 @@ PLAUSIBILITY = Group('plausibility', PlausibilityParams, {
     'jump_tolerance': _M('allowed on top of max_speed * dt between two fixes, m', 0.0, 1e150),
     'jump_reset': _M('after this long without an accepted fix the next one in bounds becomes '
                      'the new jump reference, s', 0.0, 1e9),
+})
+#: the route's scalar parameters (``route.waypoints``, a double array, is declared by the node
+#: that follows routes; core/route.py). Not yet declared by any node (issue 11: the wiring).
+ROUTE = Group('route', RouteParams, {
+    'switch_distance': _M('the next leg becomes active when the along-track distance to the '
+                          "active leg's end is below this, m (> 0; every leg must be longer)",
+                          0.0, 1e6),
+    'end_of_route': _M("at the last waypoint: 'hold_course' (follow the last leg's line on) or "
+                       "'stop' (zero thrust commands)"),
 })
 PATH = Group('path', EnuPath, {
     'x0': _M('a point of the straight path, odom x (east), m'),
@@ -211,7 +225,17 @@ def build_group(group: Group, values: Mapping[str, Any]) -> Any:
 def check_theorem1(vessel: VesselParams, guidance: GuidanceParams,
                    stability: StabilityParams) -> StabilitySet:
     """Assumption 1 (X(u_d) < 0, Y(u_d) < 0) and Theorem 1's conditions on Delta1, Delta2,
-    Delta_bar, alpha, as the core states them; returns the validated set."""
+    Delta_bar, alpha, as the core states them; returns the validated set.
+
+    Also refuses ``guidance.mode: ilos`` on the nodes for now: the core runs it (headless),
+    but the planner needs the autopilot's integral state (``guidance/state`` does not carry it
+    yet), so a stack in ILOS mode would predict from the wrong error (issue 11, the wiring).
+    """
+    if guidance.mode != 'los':
+        raise ParameterError(
+            f"guidance.mode = {guidance.mode!r}: only 'los' runs on the nodes so far (ILOS "
+            'runs in the headless core; the nodes do not pass its integral state to the '
+            'planner yet)')
     return StabilitySet(VesselModel(vessel), guidance.u_d, stability)
 
 
