@@ -8,18 +8,27 @@ constant Delta = 6 m. Writes to ``--out``:
 - ``metrics.json``: ``{"runs": {"mpc": M, "constant_3": M, "constant_6": M}}`` with the keys of
   :data:`los_mpc_guidance.core.metrics.METRIC_KEYS`;
 - ``traces.csv``: t, y and Delta of each run at 0.1-s intervals.
+
+``--route FILE`` (a route file, ``config/routes/*.yaml``) runs the three configurations on that
+route instead of the paper's line, from 4 m to starboard of its first waypoint (the paper's
+y(0)), for the route's length at u_d plus a minute unless ``--duration`` says otherwise; it
+also writes ``track.png`` (the tracks in ``odom``) and the leg switches in ``metrics.json``.
+``--guidance-mode ilos`` runs integral LOS, ``--current X Y`` a constant current (odom, m/s).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import sys
 from pathlib import Path
 from typing import Callable, Sequence
 
+from ..core import frames
 from ..core.mpc import MpcParams
+from ..core.route import Route, load_route
 from ..core.simulation import SimConfig, SimResult, simulate, status_counts
 from ..errors import GuidanceError
 
@@ -28,21 +37,40 @@ RUN_LABELS = {'mpc': 'MPC Delta(t)', 'constant_3': 'Delta = 3 m', 'constant_6': 
 
 
 def paper_configs(duration: float = 100.0, paper_discretisation: bool = False,
-                  faithful: bool = False, stack_twin: bool = False) -> dict[str, SimConfig]:
+                  faithful: bool = False, stack_twin: bool = False, route: Route | None = None,
+                  guidance_mode: str = 'los',
+                  current_enu: tuple[float, float] | None = None) -> dict[str, SimConfig]:
     """The three runs of the experiment (and, with ``stack_twin``, the headless twin of
-    ``scripts/run_stack.sh``: config/guidance.yaml, 50-Hz control, the wire's frames)."""
+    ``scripts/run_stack.sh``: config/guidance.yaml, 50-Hz control, the wire's frames).
+
+    ``route``: on that route instead of the paper's line (the start relative to its first
+    leg); ``guidance_mode``: 'los' or 'ilos'; ``current_enu``: a constant current (odom, m/s).
+    """
     mpc = MpcParams.paper() if paper_discretisation else MpcParams()
     extra: dict[str, SimConfig] = {}
     if stack_twin:
         from .stack_bench import default_config
         from .twin import twin_config
         extra['stack_twin'] = twin_config([default_config()], duration)
-    return extra | {
+    configs = extra | {
         'mpc': SimConfig(duration=duration, delta_mode='mpc', delta0=6.0, mpc=mpc,
                          clamp_per_step=not faithful),
         'constant_3': SimConfig(duration=duration, delta_mode='constant', delta0=3.0),
         'constant_6': SimConfig(duration=duration, delta_mode='constant', delta0=6.0),
     }
+    if route is None and guidance_mode == 'los' and current_enu is None:
+        return configs
+    current = (None if current_enu is None or current_enu == (0.0, 0.0)
+               else frames.enu_to_ned_position(*current_enu))
+    out = {}
+    for name, cfg in configs.items():
+        changes: dict[str, object] = {
+            'guidance': dataclasses.replace(cfg.guidance, mode=guidance_mode),
+            'current_ned': current}
+        if route is not None:  # the start relative to the route's first leg, not the line's
+            changes.update(route=route, initial_ned=None)
+        out[name] = dataclasses.replace(cfg, **changes)  # type: ignore[arg-type]
+    return out
 
 
 def _progress(name: str) -> Callable[[float, float], None]:
@@ -143,6 +171,55 @@ def write_plots(results: dict[str, SimResult], out: Path) -> list[Path]:
     return paths
 
 
+def write_track(results: dict[str, SimResult], out: Path) -> Path:
+    """track.png: each run's track and the route's waypoints, in ``odom`` (ENU, m)."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    route = results['mpc'].config.route
+    assert route is not None
+    fig, ax = plt.subplots(figsize=(8, 6))
+    e, n = zip(*[(w[1], w[0]) for w in route.waypoints])
+    ax.plot(e, n, 'k--', lw=0.8, label='route')
+    ax.plot(e, n, 'ks', ms=4)
+    for name, res in results.items():
+        ax.plot(res.y_ned, res.x, lw=1.0, label=RUN_LABELS.get(name, name))
+    ax.set_aspect('equal')
+    ax.set_xlabel('odom x (east) [m]')
+    ax.set_ylabel('odom y (north) [m]')
+    ax.set_title(f'Tracks on the route ({route.n_legs} legs, switch distance '
+                 f'{route.params.switch_distance} m)')
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    path = out / 'track.png'
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def route_summary(res: SimResult) -> dict[str, object]:
+    """A route run's leg switches and, per leg, |y| at its end (m; the last leg: at the end of
+    the route or of the run)."""
+    route = res.config.route
+    assert route is not None
+    ends = []
+    for leg in range(route.n_legs):
+        on = (res.leg == leg).nonzero()[0]
+        if len(on) == 0:
+            ends.append(None)
+            continue
+        k = int(on[-1])
+        if leg == route.n_legs - 1 and res.route_end_t == res.route_end_t:  # not NaN
+            k = int(round(res.route_end_t / res.config.control_period))
+        ends.append(float(abs(res.cross_track[k])))
+    return {'legs': route.n_legs, 'switch_t_s': [float(t) for t in res.switch_t],
+            'switch_solves': int(res.sample_switch.sum()),
+            'route_end_t_s': None if res.route_end_t != res.route_end_t else res.route_end_t,
+            'abs_y_at_leg_end_m': ends}
+
+
 def write_traces(results: dict[str, SimResult], out: Path, every_s: float = 0.1) -> Path:
     path = out / 'traces.csv'
     ref = results['mpc']
@@ -182,17 +259,23 @@ def format_summary(metrics: dict[str, dict[str, object]]) -> str:
 
 def run_experiment(out: Path, duration: float = 100.0, paper_discretisation: bool = False,
                    faithful: bool = False, progress: bool = True,
-                   stack_twin: bool = False) -> dict[str, object]:
+                   stack_twin: bool = False, route: Route | None = None,
+                   guidance_mode: str = 'los',
+                   current_enu: tuple[float, float] | None = None) -> dict[str, object]:
     """Run the three configurations, write everything to ``out``, return the metrics document."""
     out.mkdir(parents=True, exist_ok=True)
     results: dict[str, SimResult] = {}
     for name, cfg in paper_configs(duration, paper_discretisation, faithful,
-                                   stack_twin).items():
+                                   stack_twin, route, guidance_mode, current_enu).items():
         results[name] = simulate(cfg, progress=_progress(name) if progress else None)
     doc: dict[str, object] = {'runs': {name: res.metrics() for name, res in results.items()}}
+    if route is not None:
+        doc['route'] = {name: route_summary(res) for name, res in results.items()}
     (out / 'metrics.json').write_text(json.dumps(doc, indent=2) + '\n')
     write_plots(results, out)
     write_traces(results, out)
+    if route is not None:
+        write_track(results, out)
     counts = status_counts(results['mpc'])
     doc['_mpc_status_counts'] = counts
     return doc
@@ -204,20 +287,35 @@ def main(argv: Sequence[str] | None = None) -> int:
         description="Reproduce the paper's experiment headless (y(0) = 4 m, MPC against "
                     'constant Delta = 3 and 6 m) and write plots and metrics.json.')
     parser.add_argument('--out', type=Path, required=True, help='output folder (created)')
-    parser.add_argument('--duration', type=float, default=100.0, help='simulated seconds')
+    parser.add_argument('--duration', type=float, default=None,
+                        help='simulated seconds (default 100; with --route: its length at u_d '
+                             'plus 60 s)')
     parser.add_argument('--paper-discretisation', action='store_true',
                         help="predict with the paper's Euler 0.005-s steps (default: exp. RK4 0.5 s)")
     parser.add_argument('--faithful', action='store_true',
                         help='check mu at the 1-Hz samples only, as the paper (default: clamp '
                              'mu to the admissible interval at every control step)')
+    parser.add_argument('--route', type=Path, default=None, metavar='FILE',
+                        help='a route file (config/routes/*.yaml): run on its legs, from 4 m '
+                             'to starboard of its first waypoint')
+    parser.add_argument('--guidance-mode', choices=('los', 'ilos'), default='los',
+                        help="'ilos': integral LOS against a current (default: the paper's LOS)")
+    parser.add_argument('--current', type=float, nargs=2, default=None, metavar=('X', 'Y'),
+                        help='a constant current in odom (ENU), m/s')
     parser.add_argument('--quiet', action='store_true', help='no progress bars')
     parser.add_argument('--stack-twin', action='store_true',
                         help="also run the headless twin of scripts/run_stack.sh (what a lockstep "
                              'run over DDS equals), side by side with the 200-Hz paper run')
     args = parser.parse_args(argv)
     try:
-        doc = run_experiment(args.out, args.duration, args.paper_discretisation, args.faithful,
-                             progress=not args.quiet, stack_twin=args.stack_twin)
+        route = load_route(args.route) if args.route is not None else None
+        duration = args.duration
+        if duration is None:
+            duration = 100.0 if route is None else round(sum(route.lengths) / 0.2 + 60.0)
+        doc = run_experiment(args.out, duration, args.paper_discretisation, args.faithful,
+                             progress=not args.quiet, stack_twin=args.stack_twin, route=route,
+                             guidance_mode=args.guidance_mode,
+                             current_enu=tuple(args.current) if args.current else None)
     except (GuidanceError, OSError) as err:
         print(f'los_mpc_paper: {err}', file=sys.stderr)
         return 2
@@ -225,7 +323,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     assert isinstance(runs, dict)
     print(format_summary(runs))
     print(f"MPC samples by status: {doc['_mpc_status_counts']}")
-    print(f'wrote {args.out}/y.png, delta.png, mu.png, metrics.json, traces.csv')
+    if 'route' in doc:
+        info = doc['route']
+        assert isinstance(info, dict)
+        print('(on a route, settle, overshoot and IAE count the jumps of y at the switches)')
+        for name, r in info.items():
+            ends = ', '.join('-' if v is None else f'{v:.3f}' for v in r['abs_y_at_leg_end_m'])
+            print(f"{name}: {len(r['switch_t_s'])} switches ({r['switch_solves']} planner "
+                  f"solves at them), route end at {r['route_end_t_s']} s; |y| at each leg's "
+                  f'end [m]: {ends}')
+    print(f'wrote {args.out}/y.png, delta.png, mu.png, metrics.json, traces.csv'
+          + (', track.png' if 'route' in doc else ''))
     return 0
 
 

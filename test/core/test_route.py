@@ -271,3 +271,26 @@ def test_a_straight_path_reconfigure_and_set_route() -> None:
     assert snap is not None and snap.switched and snap.leg == 0
     ctl.set_route(StraightPath(course=1.0))
     assert ctl.tracker is None and ctl.path.course == 1.0 and ctl.leg == 0
+
+
+def test_the_headless_runner_takes_a_route_file(tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from los_mpc_guidance.tools.paper_experiment import main
+    f = tmp_path / 'short.yaml'
+    f.write_text('route: {waypoints: [0.0, 0.0, 4.0, 0.0, 4.0, 12.0], switch_distance: 2.0}\n')
+    out = tmp_path / 'out'
+    assert main(['--out', str(out), '--route', str(f), '--duration', '40', '--quiet',
+                 '--guidance-mode', 'ilos', '--current', '0.0', '0.01']) == 0
+    doc = json.loads((out / 'metrics.json').read_text())
+    assert (out / 'track.png').is_file() and set(doc['route']) == {'mpc', 'constant_3',
+                                                                   'constant_6'}
+    mpc = doc['route']['mpc']
+    assert mpc['legs'] == 2 and len(mpc['switch_t_s']) == 1 and mpc['switch_solves'] == 1
+    assert doc['runs']['mpc']['constraint_violations_at_steps'] == 0
+    assert 'planner solves at them' in capsys.readouterr().out
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('route: {waypoints: [0.0, 0.0, 1.0, 0.0]}\n')
+    assert main(['--out', str(out), '--route', str(bad), '--quiet']) == 2
+    assert 'bad.yaml: route.waypoints: leg 0' in capsys.readouterr().err
