@@ -109,7 +109,8 @@ class GuidanceSnapshot:
 class ControlOutput:
     """One control instant's result. ``commanded`` is False when there was no fresh odometry,
     or the control law could not use it (a state beyond the float range; counted in
-    ``nonfinite_commands``): then the thrusts are 0 and Delta is held. Every field but
+    ``nonfinite_commands``), or the route has ended with ``end_of_route: stop`` (``stopped``):
+    then the thrusts are 0 and Delta is held. Every field but
     ``cross_track`` and ``odom_stamp`` (NaN without odometry) is finite."""
 
     stamp: float
