@@ -135,7 +135,7 @@ def _golden_band(bags: list[Bag], names: list[str], tolerances: list[str],
 
 def cmd_replay(args: argparse.Namespace) -> int:
     """``replay``: publish the messages with their original timing (like ros2 bag play)."""
-    from los_mpc_guidance.tools.bag_replay import init_and_replay
+    from los_mpc_guidance.tools.bag_replay import ACK_WAIT_S, init_and_replay
     bag = _open(args.bag)
     topics = None
     if args.topics:
@@ -149,6 +149,10 @@ def cmd_replay(args: argparse.Namespace) -> int:
                             progress=show)
     print(f'replayed {stats.messages} messages ({stats.loops} loops, {stats.clock_ticks} '
           f'/clock ticks) in {stats.wall_s:.2f} s')
+    if stats.acknowledged is False:
+        print(f'replay: a reliable reader did not acknowledge every message within '
+              f'{ACK_WAIT_S:.0f} s of the end (the last messages may not have reached it)',
+              file=sys.stderr)
     return _finish(bag)
 
 

@@ -25,6 +25,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from los_mpc_guidance.bag.reader import Bag, RawMessage, TopicInfo
 from los_mpc_guidance.errors import BagError
+from los_mpc_guidance.nodes.common import wait_for_acks
 from los_mpc_guidance.nodes.mcap_recorder import message_class
 
 
@@ -53,6 +54,9 @@ class ReplayStats:
     loops: int = 0
     clock_ticks: int = 0
     wall_s: float = 0.0
+    #: every reliable reader acknowledged every message before the replay's publishers were
+    #: destroyed (None: not waited for, the replay was stopped)
+    acknowledged: bool | None = None
 
 
 def publisher_qos(info: TopicInfo, depth: int = 100) -> QoSProfile:
@@ -68,6 +72,9 @@ def publisher_qos(info: TopicInfo, depth: int = 100) -> QoSProfile:
 
 #: seconds to wait after every publisher has a subscriber, before the first message
 MATCH_SETTLE_S = 0.3
+#: wall s, at most, to wait at the end for the reliable readers' acknowledgements: a writer
+#: destroyed at once loses the samples still in flight (the last messages of a topic)
+ACK_WAIT_S = 10.0
 
 
 def replay(bag: Bag, *, rate: float = 1.0, topics: Sequence[str] | None = None,
@@ -155,6 +162,8 @@ def replay(bag: Bag, *, rate: float = 1.0, topics: Sequence[str] | None = None,
             stats.loops += 1
             if not loop or stop():
                 break
+        if not stop():
+            stats.acknowledged = wait_for_acks(list(pubs.values()), ACK_WAIT_S)
         return stats
     finally:
         stats.wall_s = time.monotonic() - wall0
