@@ -2,10 +2,21 @@
 # The README's test command: set up from a fresh clone if needed, then run the whole suite.
 # Extra arguments go to pytest (e.g. scripts/test.sh -k mpc). Exit code 5 (no tests ran) fails.
 #
+# The suite runs as two pytest processes at once: the tests marked `dds` (nodes in processes of
+# their own over DDS: mostly waiting on messages and simulated time) in the foreground, and the
+# others (ROS-free core, in-process nodes, bag files, campaigns: mostly CPU) alongside, in a
+# session of their own, their output shown when both have ended. Each test leases its own ROS
+# domain, so the two never meet. The exit code is the first failure's; no test in either half
+# is fine, no test at all fails.
+#
+#   scripts/test.sh --serial [pytest args]
+# runs one pytest process for the whole suite instead (also chosen when the pytest args select
+# by marker, -m).
+#
 #   scripts/test.sh --under-load N [pytest args]
 # runs the same suite beside N busy loops (`sh -c 'while :; do :; done'`, each in its own process
-# group), the loaded-machine check of the README's "Tests". The loops are killed on every exit
-# path: normal end, failure, Ctrl-C (SIGINT), SIGTERM and SIGHUP.
+# group), the loaded-machine check of the README's "Tests". The loops (and the other half of the
+# suite) are stopped on every exit path: normal end, failure, Ctrl-C (SIGINT), SIGTERM and SIGHUP.
 set -euo pipefail
 # A shell started in the background by a non-interactive shell (`cmd &` in a script, nohup, CI
 # runners) inherits SIGINT ignored, and bash can neither trap nor reset a signal ignored on
@@ -19,13 +30,22 @@ unset LMG_SIGNALS_RESET
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 
 load=0
-case "${1:-}" in
-  --under-load)
-    [ $# -ge 2 ] || { echo "scripts/test.sh: --under-load needs a number of busy loops" >&2; exit 2; }
-    load=$2; shift 2 ;;
-  --under-load=*)
-    load=${1#--under-load=}; shift ;;
-esac
+serial=0
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --under-load)
+      [ $# -ge 2 ] || { echo "scripts/test.sh: --under-load needs a number of busy loops" >&2; exit 2; }
+      load=$2; shift 2 ;;
+    --under-load=*)
+      load=${1#--under-load=}; shift ;;
+    --serial)
+      serial=1; shift ;;
+    *) break ;;
+  esac
+done
+for a in "$@"; do
+  case "$a" in -m|-m*|--markexpr|--markexpr=*) serial=1 ;; esac
+done
 case "$load" in
   ''|*[!0-9]*) echo "scripts/test.sh: --under-load N: N must be a whole number, got '$load'" >&2; exit 2 ;;
 esac
@@ -39,6 +59,21 @@ set -u
 export ROS_HOME="${ROS_HOME:-$(mktemp -d -t lmg-ros-home.XXXXXX)}"
 
 busy_pgids=()
+other_pg=""
+stop_other() {
+  # the other half of the suite, interrupted: SIGINT (pytest tears its fixtures down), then
+  # SIGKILL after a bounded wait
+  [ -n "$other_pg" ] || return 0
+  kill -INT -- -"$other_pg" 2>/dev/null || true
+  local _
+  for _ in $(seq 60); do
+    kill -0 -- -"$other_pg" 2>/dev/null || break
+    sleep 0.5
+  done
+  kill -KILL -- -"$other_pg" 2>/dev/null || true
+  wait "$other_pg" 2>/dev/null || true
+  other_pg=""
+}
 stop_load() {
   local pg
   for pg in "${busy_pgids[@]}"; do
@@ -49,10 +84,10 @@ stop_load() {
   done
   busy_pgids=()
 }
-trap stop_load EXIT
-trap 'stop_load; trap - INT; kill -INT $$' INT
-trap 'stop_load; exit 143' TERM
-trap 'stop_load; exit 129' HUP
+trap 'stop_other; stop_load' EXIT
+trap 'stop_other; stop_load; trap - INT; kill -INT $$' INT
+trap 'stop_other; stop_load; exit 143' TERM
+trap 'stop_other; stop_load; exit 129' HUP
 if [ "$load" -gt 0 ]; then
   # The loops run in one session of their own, as if started from another terminal. With the
   # kernel's autogroup scheduling (Linux's default: /proc/sys/kernel/sched_autogroup_enabled),
@@ -67,13 +102,49 @@ if [ "$load" -gt 0 ]; then
        "${busy_pgids[*]}" >&2
 fi
 
+if [ "$serial" -eq 1 ]; then
+  set +e
+  python -m pytest "$@"
+  rc=$?
+  set -e
+  stop_load
+  if [ "$rc" -eq 5 ]; then
+    echo "scripts/test.sh: pytest collected no tests: failing" >&2
+    exit 1
+  fi
+  exit "$rc"
+fi
+
+t0=$(date +%s)
+other_log=$(mktemp -t lmg-test-other.XXXXXX)
+# its own session (setsid in the background job does not fork: $! is the session, its process
+# group and the pytest process), without pytest's cache (two pytest processes, one cache)
+setsid python -m pytest -m 'not dds' -p no:cacheprovider "$@" \
+  > "$other_log" 2>&1 < /dev/null &
+other_pg=$!
+echo "scripts/test.sh: the tests not marked dds run alongside (pid $other_pg, output at the" \
+     "end; meanwhile in $other_log)" >&2
 set +e
-python -m pytest "$@"
-rc=$?
+python -m pytest -m dds "$@"
+rc_dds=$?
+wait "$other_pg"
+rc_other=$?
 set -e
+other_pg=""
 stop_load
-if [ "$rc" -eq 5 ]; then
+echo
+echo "================ the tests not marked dds (ran alongside) ================"
+cat "$other_log"
+rm -f "$other_log"
+echo "scripts/test.sh: dds tests exit $rc_dds, the others exit $rc_other;" \
+     "$(( $(date +%s) - t0 )) s of wall time for both" >&2
+if [ "$rc_dds" -eq 5 ] && [ "$rc_other" -eq 5 ]; then
   echo "scripts/test.sh: pytest collected no tests: failing" >&2
   exit 1
 fi
-exit "$rc"
+for rc in "$rc_dds" "$rc_other"; do
+  if [ "$rc" -ne 0 ] && [ "$rc" -ne 5 ]; then
+    exit "$rc"
+  fi
+done
+exit 0

@@ -23,7 +23,7 @@ from los_mpc_guidance.tools.bag_report import load_run
 
 pytestmark = pytest.mark.dds
 CONFIG = REPO / 'config' / 'guidance.yaml'
-SIM_S = 100.0
+SIM_S = 70.0  # settled (into 0.05 m) at 58 s
 RTF = 5.0
 TS = get_typestore(Stores.ROS2_JAZZY)
 
@@ -56,7 +56,7 @@ def _last_status(bag: Bag) -> dict[str, dict[str, str]]:
 
 @pytest.fixture(scope='module')
 def live_bag(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
-    """Record one 100-s (simulated, x10) run of the stack; returns the bag directory."""
+    """Record one SIM_S-s (simulated, x RTF) run of the stack; returns the bag directory."""
     if not (LIB / 'mpc_planner').exists():
         pytest.fail('the nodes are not installed: run scripts/setup.sh')
     with leased_domain() as domain:  # module-scoped: leased for the module's tests

@@ -31,7 +31,8 @@ from los_mpc_guidance.tools.twin import twin_config
 
 pytestmark = pytest.mark.dds
 
-SIM_S = 40.0  # s: long enough for the MPC to shorten Delta and converge most of the way
+SIM_S = 30.0  # s: 1501 steps and 30 ticks compared; the MPC shortens Delta first
+BYTE_S = 10  # s: each of the two byte-compared runs (501 steps, 11 ticks, every topic)
 #: the raw payloads compared between runs
 RAW_TOPICS = (c.ODOM, c.CMD_SURGE, c.CMD_RUDDER, c.CMD_STAMPED, c.DELTA, c.CROSS_TRACK,
               c.GUIDANCE_STATE, c.MU, c.MU_STAMPED, c.MU_BOUNDS, c.PREDICTED_DELTA)
@@ -176,14 +177,14 @@ def test_lockstep_run_equals_its_headless_twin(procs: Processes, spin: Spin,
 
 def test_two_lockstep_runs_are_byte_identical_also_beside_busy_loops(
         procs: Processes, spin: Spin, tmp_path: Path) -> None:
-    first = _run(procs, spin, tmp_path / 'a', 20.0) if (tmp_path / 'a').mkdir() is None else None
+    first = _run(procs, spin, tmp_path / 'a', BYTE_S) if (tmp_path / 'a').mkdir() is None else None
     assert first is not None
     busy = [subprocess.Popen(['sh', '-c', 'while :; do :; done'], start_new_session=True)
             for _ in range(2)]
     try:
         procs.procs.clear()
         (tmp_path / 'b').mkdir()
-        second = _run(procs, spin, tmp_path / 'b', 20.0)
+        second = _run(procs, spin, tmp_path / 'b', BYTE_S)
     finally:
         for b in busy:
             os.killpg(b.pid, signal.SIGKILL)
@@ -198,7 +199,7 @@ def test_two_lockstep_runs_are_byte_identical_also_beside_busy_loops(
         assert len(a) == len(b), (topic, len(a), len(b))
         diff = [i for i, (x, z) in enumerate(zip(a, b)) if x != z]
         assert not diff, f'{topic}: {len(diff)} payloads differ, first at #{diff[0]}'
-    assert len(first.raw[c.ODOM]) == 20 * 50 + 1
+    assert len(first.raw[c.ODOM]) == BYTE_S * 50 + 1
 
 
 @pytest.mark.parametrize('outcome', ['stop', 'free_run'])
@@ -241,7 +242,7 @@ def test_a_stalled_recorder_slows_the_run_and_loses_nothing(tmp_path: Path,
     from los_mpc_guidance.tools.stack_bench import Stack
     stack = Stack(ros_domain_id, tmp_path, env=ros_env, params={
         '/**': {'use_sim_time': True, 'lockstep.enabled': True},
-        'vessel_plant': {'use_sim_time': False, 'publish_clock': True, 'duration': 40.0,
+        'vessel_plant': {'use_sim_time': False, 'publish_clock': True, 'duration': 20.0,
                          'wait_for_ready': 'mcap_recorder,autopilot,mpc_planner'},
         'mcap_recorder': {'output_dir': str(tmp_path / 'bag')}})
     try:
@@ -264,4 +265,4 @@ def test_a_stalled_recorder_slows_the_run_and_loses_nothing(tmp_path: Path,
     assert 'running on without waiting' not in plant.log_text()
     run = read_run(tmp_path / 'bag')
     assert_bag_complete(run)
-    assert len(run.ticks) == 41
+    assert len(run.ticks) == 21

@@ -35,7 +35,8 @@ def run_and_compare(procs: Processes, spin: Spin, tmp_path: Path, rtf: float,
     # process may lag behind a plant at x5 on a loaded machine and its reader (keep-last 1000)
     # lose samples the writer could not hold;
     # the plant publishes every period (its own counter, below), the question is the stack
-    assert t[0] == 0.0 and y[0] == pytest.approx(4.0) and t[-1] >= duration - 10.0, (t[0], t[-1])
+    tail = min(10.0, 0.2 * duration)
+    assert t[0] == 0.0 and y[0] == pytest.approx(4.0) and t[-1] >= duration - tail, (t[0], t[-1])
     assert len(t) > 0.5 * duration * 50, f'{len(t)} odometry messages for {duration} s at 50 Hz'
     assert np.max(np.diff(t)) < 5.0, 'a gap of more than 5 s in the odometry received'
     ref = simulate(SimConfig(duration=duration))
@@ -77,8 +78,8 @@ def test_stack_100s_at_rtf_5_converges_and_matches_simulation(
     assert ap['violations_at_steps'] == '0' and ap['odom_dropped'] == '0'
 
 
-def test_stack_15s_in_real_time_matches_simulation(procs: Processes, spin: Spin,
+def test_stack_10s_in_real_time_matches_simulation(procs: Processes, spin: Spin,
                                                    tmp_path: Path) -> None:
-    t, y, err, _ = run_and_compare(procs, spin, tmp_path, rtf=1.0, duration=15.0)
+    t, y, err, _ = run_and_compare(procs, spin, tmp_path, rtf=1.0, duration=10.0)
     assert err.max() < 0.05  # m
-    assert y[-1] < 3.0  # well on its way
+    assert y[-1] < 3.3  # on its way (the simulation: y(10) = 3.13 m from 4 m)

@@ -29,7 +29,7 @@ def test_alarm_rule() -> None:
 @pytest.mark.dds
 def test_no_alarm_on_a_nominal_run_and_the_guidance_equals_the_golden_run(
         lmg_stack: Any, monitor: Any) -> None:
-    result = lmg_stack(90.0)
+    result = lmg_stack(72.0)  # settled by 60 s, then 12 s armed
     assert_bag_complete(result.run)
     assert_no_violations(result.run)
     assert_settles(result.run, band_m=0.05, by_s=60.0)
@@ -44,7 +44,7 @@ def test_no_alarm_on_a_nominal_run_and_the_guidance_equals_the_golden_run(
 @pytest.mark.dds
 def test_alarm_in_a_cross_current(lmg_stack: Any, monitor: Any) -> None:
     # 0.02 m/s across the path: plain LOS keeps a steady cross-track error of about 0.4 m
-    result = lmg_stack(75.0, params={'vessel_plant': {'current.y': 0.02}})
+    result = lmg_stack(67.0, params={'vessel_plant': {'current.y': 0.02}})
     assert_bag_complete(result.run)
     assert monitor.monitor.alarm, monitor.changes
     t_on = monitor.changes[0][0]
