@@ -117,11 +117,20 @@ fi
 
 t0=$(date +%s)
 other_log=$(mktemp -t lmg-test-other.XXXXXX)
+# the tests marked realtime (free-running stacks whose pace is checked) run last in the dds half
+# and wait for this lock, which the other half holds (flock -x) until it ends (test/conftest.py)
+LMG_CPU_HALF_LOCK=$(mktemp -t lmg-test-cpu-half.XXXXXX)
+export LMG_CPU_HALF_LOCK
 # its own session (setsid in the background job does not fork: $! is the session, its process
-# group and the pytest process), without pytest's cache (two pytest processes, one cache)
-setsid python -m pytest -m 'not dds' -p no:cacheprovider "$@" \
+# group and flock, whose child is the pytest process), without pytest's cache (two pytest
+# processes, one cache)
+setsid flock -x "$LMG_CPU_HALF_LOCK" python -m pytest -m 'not dds' -p no:cacheprovider "$@" \
   > "$other_log" 2>&1 < /dev/null &
 other_pg=$!
+for _ in $(seq 100); do  # the lock taken before any dds test can look at it (bounded: 10 s)
+  flock -n -s "$LMG_CPU_HALF_LOCK" true 2>/dev/null || break
+  sleep 0.1
+done
 echo "scripts/test.sh: the tests not marked dds run alongside (pid $other_pg, output at the" \
      "end; meanwhile in $other_log)" >&2
 set +e
@@ -135,7 +144,7 @@ stop_load
 echo
 echo "================ the tests not marked dds (ran alongside) ================"
 cat "$other_log"
-rm -f "$other_log"
+rm -f "$other_log" "$LMG_CPU_HALF_LOCK"
 echo "scripts/test.sh: dds tests exit $rc_dds, the others exit $rc_other;" \
      "$(( $(date +%s) - t0 )) s of wall time for both" >&2
 if [ "$rc_dds" -eq 5 ] && [ "$rc_other" -eq 5 ]; then

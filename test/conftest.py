@@ -6,7 +6,9 @@ test/nodes (in-process rclpy), test/dds (separate processes over real DDS), test
 
 from __future__ import annotations
 
+import fcntl
 import os
+import time
 from pathlib import Path
 from typing import Iterator
 
@@ -20,6 +22,38 @@ os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 REPO = Path(__file__).resolve().parents[1]
 INSTALL_LIB = REPO / 'install' / 'los_mpc_guidance' / 'lib' / 'los_mpc_guidance'
 CONFIG_DIR = REPO / 'config'
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The ``realtime`` tests last (in their collected order): in ``scripts/test.sh`` they then
+    start when the other half of the suite is done or nearly so."""
+    items[:] = ([i for i in items if i.get_closest_marker('realtime') is None]
+                + [i for i in items if i.get_closest_marker('realtime') is not None])
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    """A ``realtime`` test (a free-running stack whose pace in wall time is part of what it
+    checks) waits, before any of its fixtures start a stack, until the other half of the suite
+    has ended: ``scripts/test.sh`` runs that half (the CPU-bound tests) alongside under an
+    exclusive ``flock`` on ``$LMG_CPU_HALF_LOCK``. A run beside busy loops is still a run beside
+    busy loops; what is not measured is this suite starving its own stacks."""
+    lock = os.environ.get('LMG_CPU_HALF_LOCK')
+    if not lock or item.get_closest_marker('realtime') is None:
+        return
+    t0 = time.monotonic()
+    try:
+        f = open(lock)  # noqa: SIM115
+    except OSError:
+        return  # no such lock: nothing runs alongside
+    with f:
+        fcntl.flock(f, fcntl.LOCK_SH)  # the other half holds LOCK_EX until it exits
+    waited = time.monotonic() - t0
+    item.user_properties.append(('waited_for_cpu_half_s', round(waited, 1)))
+    tr = item.config.pluginmanager.get_plugin('terminalreporter')
+    if waited > 1.0 and tr is not None:
+        tr.write_line(f'\n[{item.nodeid}: waited {waited:.0f} s for the other half of the '
+                      'suite]')
+
 
 @pytest.fixture
 def ros_domain_id() -> Iterator[int]:

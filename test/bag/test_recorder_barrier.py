@@ -65,10 +65,11 @@ def test_barrier_waits_for_a_late_publisher_and_every_reader_agrees(
     _finish(procs, fake)
     published = _counts(counts)
     assert published['/late/topic'] > 50, published        # fake_late did get to publish
-    # every message on disk before stopping the recorder (reliable delivery, 0.3-s chunks)
+    # every message on disk before stopping the recorder (reliable delivery, 0.3-s chunks; a
+    # bound against a hang only: a recorder starved beside busy loops once took over 20 s)
     wait_for(lambda: open_bag(bag / 'bag_0.mcap').topics.get('/late/topic') is not None
              and open_bag(bag / 'bag_0.mcap').topics['/late/topic'].count
-             >= published['/late/topic'], 20, 'every late/topic message on disk')
+             >= published['/late/topic'], 90, 'every late/topic message on disk')
     assert procs.stop(rec, signal.SIGINT) == 0
     log = procs.log(rec)
     assert 'ready: every publisher of' in log and 'fake_late' in log

@@ -35,7 +35,8 @@ from fault_helpers import StackFactory, config_value, wait_or_fail, wait_running
 
 from los_mpc_guidance.tools.stack_bench import NodeProcess, Observer, period_jitter
 
-pytestmark = pytest.mark.dds
+# realtime: a 1-kHz flood in real time (conftest: run last, not beside the CPU-bound half)
+pytestmark = [pytest.mark.dds, pytest.mark.realtime]
 
 FLOOD_HZ = 1000.0
 FLOOD_S = 10.0
