@@ -172,12 +172,17 @@ def test_plant_restarted_autopilot_and_planner_recover_on_their_own(
     t_kill = obs.sim_now()  # the last odometry the plant sent (received by now)
 
     restarted = time.monotonic()
+    wall_restart = time.time()  # sent after this: by DDS source timestamps (below)
     stack.start('vessel_plant')  # a fresh process: time from 0, the initial state again
-    wait_or_fail(lambda: obs.count('guidance/cross_track_error', restarted) >= 50, START_S,
+    # what was sent after the restart, by source timestamp: a loaded observer can still take a
+    # sample computed before the kill after this point (once: y = 1.60 m, the old state)
+    def since_restart(topic: str) -> list:
+        return [s for s in obs.samples(topic, restarted) if s.src > wall_restart]
+    wait_or_fail(lambda: len(since_restart('guidance/cross_track_error')) >= 50, START_S,
                  'commands computed from the restarted plant', stack)
-    new_odom = obs.samples('odom', restarted)
+    new_odom = since_restart('odom')
     assert new_odom[0].value[3] < t_kill, 'the restarted plant did not start a new time base'
-    y_new = obs.samples('guidance/cross_track_error', restarted)
+    y_new = since_restart('guidance/cross_track_error')
     # the autopilot steers from the new plant's state (initial y), not from the old one
     assert abs(y_new[0].value - y0) < 0.05, (y_new[0].value, y0)
     wait_or_fail(lambda: diag_where(obs, 'vessel_plant', lambda d: d.message == 'running'
