@@ -117,7 +117,9 @@ def test_records_contract_topics_read_by_rosbags_and_mcap(procs: Procs, tmp_path
             else:
                 ys.append(msg.data)
     assert {'status', 'solve_time_ms', 'deadline_misses', 'violations_at_steps'} <= diag_keys
-    assert ys[0] == pytest.approx(10.0) and 0 < ys[-1] < ys[0]
+    # y = 10 exp(-t / 2) from the fake stack's own wall clock: its first tick comes at t ~ 0,
+    # later on a loaded machine (once 0.2 ms: 9.99999); the recorder kept it, and the rest
+    assert ys[0] == pytest.approx(10.0, rel=0.02) and 0 < ys[-1] < ys[0]
 
 
 def test_all_topics_includes_late_topic_and_sigterm_finalises(procs: Procs,

@@ -14,7 +14,7 @@ import pytest
 
 from fault_helpers import StackFactory
 
-from los_mpc_guidance.tools.stack_bench import Observer, Stack
+from los_mpc_guidance.tools.stack_bench import FLOAT_TOPICS, Observer, Stack
 
 
 @pytest.fixture
@@ -37,6 +37,7 @@ def make_stack(ros_env: dict[str, str], ros_domain_id: int,
 @pytest.fixture
 def observer(ros_domain_id: int) -> Iterator[Observer]:
     """An :class:`Observer` of the test's domain, closed (thread joined) at teardown."""
-    obs = Observer(ros_domain_id)
+    # stack/recorded too: what the recorder says it has taken (the recorder-kill test's bound)
+    obs = Observer(ros_domain_id, topics=(*FLOAT_TOPICS, 'stack/recorded'))
     yield obs
     obs.close()
