@@ -21,7 +21,8 @@ from los_mpc_guidance.bag.reader import Bag, open_bag
 from los_mpc_guidance.testing.domains import leased_domain
 from los_mpc_guidance.tools.bag_report import load_run
 
-# realtime: a free-running x5 run recorded: counts and convergence (conftest: run last, not beside the CPU-bound half)
+# realtime: a free-running x5 run recorded: counts and convergence (conftest: run last, not
+# beside the CPU-bound half)
 pytestmark = [pytest.mark.dds, pytest.mark.realtime]
 CONFIG = REPO / 'config' / 'guidance.yaml'
 SIM_S = 85.0  # settled (into 0.05 m) at 58 s headless; fallbacks on a loaded machine slow it

@@ -13,7 +13,8 @@ from dds_helpers import Observer, Processes, Spin, cross_track, start_stack, wai
 from los_mpc_guidance import contract as c
 from los_mpc_guidance.core.simulation import SimConfig, simulate
 
-# realtime: the stack free-running at x5 and x1 against the simulation (conftest: run last, not beside the CPU-bound half)
+# realtime: the stack free-running at x5 and x1 against the simulation (conftest: run last,
+# not beside the CPU-bound half)
 pytestmark = [pytest.mark.dds, pytest.mark.realtime]
 
 
