@@ -60,6 +60,7 @@ export ROS_HOME="${ROS_HOME:-$(mktemp -d -t lmg-ros-home.XXXXXX)}"
 
 busy_pgids=()
 other_pg=""
+tmp_files=()  # the other half's log and the lock: removed on every way out
 stop_other() {
   # the other half of the suite, interrupted: SIGINT (pytest tears its fixtures down), then
   # SIGKILL after a bounded wait
@@ -84,7 +85,7 @@ stop_load() {
   done
   busy_pgids=()
 }
-trap 'stop_other; stop_load' EXIT
+trap 'stop_other; stop_load; rm -f "${tmp_files[@]}"' EXIT
 trap 'stop_other; stop_load; trap - INT; kill -INT $$' INT
 trap 'stop_other; stop_load; exit 143' TERM
 trap 'stop_other; stop_load; exit 129' HUP
@@ -121,6 +122,7 @@ other_log=$(mktemp -t lmg-test-other.XXXXXX)
 # and wait for this lock, which the other half holds (flock -x) until it ends (test/conftest.py)
 LMG_CPU_HALF_LOCK=$(mktemp -t lmg-test-cpu-half.XXXXXX)
 export LMG_CPU_HALF_LOCK
+tmp_files+=("$other_log" "$LMG_CPU_HALF_LOCK")
 # its own session (setsid in the background job does not fork: $! is the session, its process
 # group and flock, whose child is the pytest process), without pytest's cache (two pytest
 # processes, one cache)
@@ -144,7 +146,6 @@ stop_load
 echo
 echo "================ the tests not marked dds (ran alongside) ================"
 cat "$other_log"
-rm -f "$other_log" "$LMG_CPU_HALF_LOCK"
 echo "scripts/test.sh: dds tests exit $rc_dds, the others exit $rc_other;" \
      "$(( $(date +%s) - t0 )) s of wall time for both" >&2
 if [ "$rc_dds" -eq 5 ] && [ "$rc_other" -eq 5 ]; then
