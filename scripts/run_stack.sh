@@ -82,10 +82,10 @@ stop_pid() {  # SIGINT, then SIGTERM after 5 s, then SIGKILL after 3 s more
   local pid=$1 name=$2 i
   alive "$pid" || return 0
   kill -INT -- "-$pid" 2>/dev/null || kill -INT "$pid" 2>/dev/null || true
-  for i in $(seq 50); do alive "$pid" || return 0; sleep 0.1; done
+  for ((i = 0; i < 50; i++)); do alive "$pid" || return 0; sleep 0.1; done
   echo "[run_stack] $name did not stop on SIGINT: SIGTERM" >&2
   kill -TERM -- "-$pid" 2>/dev/null || kill -TERM "$pid" 2>/dev/null || true
-  for i in $(seq 30); do alive "$pid" || return 0; sleep 0.1; done
+  for ((i = 0; i < 30; i++)); do alive "$pid" || return 0; sleep 0.1; done
   echo "[run_stack] $name did not stop on SIGTERM: SIGKILL" >&2
   kill -KILL -- "-$pid" 2>/dev/null || kill -KILL "$pid" 2>/dev/null || true
 }
@@ -148,8 +148,10 @@ else
   [ -x "$LMG_LIB/los_mpc_bag" ] && bag_tool="$LMG_LIB/los_mpc_bag"
   [ -z "$bag_tool" ] && bag_tool=$(command -v los_mpc_bag || true)
 fi
-exe() {  # the command line that runs node $1
-  if [ ${#launcher[@]} -gt 0 ]; then echo "${launcher[@]} $1"; else echo "$LMG_LIB/$1"; fi
+exe() {  # exe NODE: sets node_cmd to the command line that runs NODE (an array, and no
+  # $(...): see the wait loop below on traps that land in a command substitution)
+  if [ ${#launcher[@]} -gt 0 ]; then node_cmd=("${launcher[@]}" "$1")
+  else node_cmd=("$LMG_LIB/$1"); fi
 }
 have_exe() {
   # (awk reads all of ros2's output: grep -q would close the pipe early, and pipefail fail)
@@ -206,7 +208,9 @@ export ROS_LOG_DIR="${ROS_LOG_DIR:-$out/logs/ros}"
 # a --params-file wins over the same parameter given with -p.
 sim_args=(-p use_sim_time:=true)
 wait_nodes="autopilot,mpc_planner"
-if [ "$record" = 1 ] && have_exe mcap_recorder; then wait_nodes="mcap_recorder,$wait_nodes"; fi
+have_recorder=0
+if [ "$record" = 1 ] && have_exe mcap_recorder; then have_recorder=1; fi
+[ "$have_recorder" = 1 ] && wait_nodes="mcap_recorder,$wait_nodes"
 overlay="$out/run_params.yaml"
 {
   echo "# written by scripts/run_stack.sh, applied on top of $config"
@@ -232,17 +236,32 @@ plant_args=(--params-file "$overlay")
 sim_args+=(--params-file "$overlay")
 
 
+# the run's wall-time bound: 3 x the expected wall time + 60 s
+if [ "$lockstep" = 1 ]; then
+  wall=$(awk "BEGIN{printf \"%.1f\", $duration / 8}")  # lockstep runs at about x12 here
+  running="in lockstep (every node answers every step)"
+else
+  wall=$(awk "BEGIN{printf \"%.1f\", $duration / $rtf}")
+  running="free-running at x${rtf} (about ${wall} s of wall time)"
+fi
+bound_s=$(awk "BEGIN{printf \"%d\", 3 * $wall + 60}")
+
+# No command substitution from the first node's start to the end of the wait loop, nor in
+# stop_pid: bash 5.2 runs a trap that lands while it parses a $(...) with the parser's state and
+# then fails ("interrupt trap: line 2: unexpected EOF while looking for matching `)'", exit 2
+# with the nodes left to the EXIT trap), or the $(...) expands to nothing. The loop reads bash's
+# own clock ($SECONDS) instead of $(date +%s). (test_run_stack_signals.py found it.)
 start() {  # start NAME ARGS...: one node, its own process group, log in $out/logs/NAME.log
-  local name=$1; shift
-  # shellcheck disable=SC2046
-  setsid $(exe "$name") --ros-args --params-file "$config" "$@" >"$out/logs/$name.log" 2>&1 &
+  local name=$1 node_cmd; shift
+  exe "$name"
+  setsid "${node_cmd[@]}" --ros-args --params-file "$config" "$@" >"$out/logs/$name.log" 2>&1 &
   pids+=("$!")
   names+=("$name")
   echo "[run_stack] started $name (pid $!)"
 }
 recording=0
 audit_line=""
-if [ "$record" = 1 ] && have_exe mcap_recorder; then
+if [ "$have_recorder" = 1 ]; then
   start mcap_recorder "${sim_args[@]}" -p "output_dir:=$out/bag"
   recording=1
 elif [ "$record" = 1 ]; then
@@ -253,17 +272,11 @@ start autopilot "${sim_args[@]}"
 start mpc_planner "${sim_args[@]}"
 
 # run until the plant has simulated --duration seconds (it exits then), a node exits early, or
-# Ctrl-C; bounded by 3 x the expected wall time + 60 s
-if [ "$lockstep" = 1 ]; then
-  wall=$(awk "BEGIN{printf \"%.1f\", $duration / 8}")  # lockstep runs at about x12 here
-  echo "[run_stack] running ${duration} s of simulated time in lockstep (every node answers every step); Ctrl-C stops"
-else
-  wall=$(awk "BEGIN{printf \"%.1f\", $duration / $rtf}")
-  echo "[run_stack] running ${duration} s of simulated time free-running at x${rtf} (about ${wall} s of wall time); Ctrl-C stops"
-fi
-end=$(awk "BEGIN{printf \"%d\", $(date +%s) + 3 * $wall + 60}")
+# Ctrl-C
+echo "[run_stack] running ${duration} s of simulated time $running; Ctrl-C stops"
+end=$((SECONDS + bound_s))
 plant_pid=${pids[$((${#pids[@]}-3))]}
-while [ "$(date +%s)" -lt "$end" ]; do
+while [ "$SECONDS" -lt "$end" ]; do
   if [ "$interrupted" = 1 ]; then
     echo "[run_stack] interrupted: stopping the nodes"
     break

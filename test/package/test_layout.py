@@ -71,3 +71,23 @@ def test_test_modules_have_unique_names() -> None:
     names = collections.Counter(p.name for d in ('test', 'examples')
                                 for p in (root / d).rglob('test_*.py'))
     assert [n for n, k in names.items() if k > 1] == []
+
+
+def test_run_stack_has_no_command_substitution_while_its_signal_trap_can_fire() -> None:
+    """bash 5.2 runs a trap that lands while it parses a `$(...)` with the parser's state: the
+    trap then fails ("interrupt trap: line 2: unexpected EOF while looking for matching `)'")
+    and run_stack.sh exited 2 instead of 130, or the `$(...)` expanded to nothing (a loaded run
+    of test_run_stack_signals.py found it; a 60-signal loop over `[ "$(date +%s)" -lt .. ]`
+    ended the loop twice). From the first node's start to the end of the wait loop, and in
+    stop_pid, the script uses no command substitution."""
+    text = (REPO / 'scripts' / 'run_stack.sh').read_text()
+    code = '\n'.join(line.split(' #')[0] for line in text.splitlines()
+                     if not line.lstrip().startswith('#'))
+    start = code.index('start() {')
+    loop_end = code.index('\nstop_all\n', start)
+    stop_pid = code[code.index('stop_pid() {'):code.index('\n}\n', code.index('stop_pid() {'))]
+    for name, region in (('start to the end of the wait loop', code[start:loop_end]),
+                         ('stop_pid', stop_pid)):
+        found = [ln for ln in region.splitlines()
+                 if '`' in ln or '$(' in ln.replace('$((', '')]
+        assert not found, (name, found)
