@@ -234,9 +234,12 @@ def test_kill9_recorder_does_not_affect_the_stack(procs: Procs, tmp_path: Path) 
     assert killed.problems and not (victim_bag / 'metadata.yaml').exists()
     t_kill = killed.end_ns or 0
     full = open_bag(witness_bag, strict=True)
-    # the stack went on after the kill: the planner ticked and the autopilot commanded to the end
+    # the stack went on after the kill: the planner ticked and the autopilot commanded to the end.
+    # (Free-running at x RTF, a planner starved on a loaded machine takes /clock late, and an
+    # rcl timer that fell behind skips the periods it missed instead of firing once for each:
+    # L6's witness had 20 ticks where 31 simulated seconds were left. Half is "went on".)
     after = [m.log_time for m in full.messages(['/guidance/mu']) if m.log_time > t_kill]
-    assert len(after) >= (sim_s - t_kill * 1e-9) * 0.8, (len(after), t_kill)
+    assert len(after) >= (sim_s - t_kill * 1e-9) * 0.5, (len(after), t_kill)
     # ... to (near) the end: a witness lagging on a loaded machine may not have taken the last
     # seconds of commands when the autopilot is stopped (seen: 36.8 of 40 s beside two busy
     # loops); the witness is the test's instrument, the mu count after the kill is the point

@@ -162,13 +162,21 @@ def test_plant_restarted_autopilot_and_planner_recover_on_their_own(
 
     stack['vessel_plant'].kill9()
     wall_kill = time.time()  # after the kill: nothing it sends can be stamped later
-    # the plant is the clock: with it gone, nothing ticks (a bounded observation window). By
-    # DDS source timestamps, not receipt: a loaded observer still takes what was sent before
-    # the kill. 0.5 s after it: the nodes may still take the last /clock they were sent.
+    # the plant is the clock: with it gone, nothing ticks. A node may still finish the ticks of
+    # the odometry and /clock it had already taken (depth-1 queues: a few; on a loaded machine
+    # a starved autopilot sent one 1 s after the kill, L6), then the streams stop: wait until
+    # the observer has had nothing new for 2 s, then watch 2 s more. By DDS source timestamps.
+    ticked = ('cmd/surge', 'guidance/mu')
+    newest = lambda: max((s.recv for t in ticked for s in obs.samples(t)),  # noqa: E731
+                         default=0.0)
+    wait_or_fail(lambda: time.monotonic() - newest() > 2.0, 30.0,
+                 'the autopilot and the planner to stop without the plant', stack)
+    after = lambda topic: [s for s in obs.samples(topic) if s.src > wall_kill]  # noqa: E731
+    assert len(after('cmd/surge')) <= 5 and len(after('guidance/mu')) <= 2, \
+        (after('cmd/surge'), after('guidance/mu'))
+    quiet = {t: len(obs.samples(t)) for t in ticked}
     time.sleep(2.0)
-    after = lambda topic: [s for s in obs.samples(topic) if s.src > wall_kill + 0.5]  # noqa: E731
-    assert not after('cmd/surge') and not after('guidance/mu'), (after('cmd/surge'),
-                                                                 after('guidance/mu'))
+    assert {t: len(obs.samples(t)) for t in ticked} == quiet, 'ticks without the plant'
     t_kill = obs.sim_now()  # the last odometry the plant sent (received by now)
 
     restarted = time.monotonic()

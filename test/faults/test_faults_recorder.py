@@ -121,7 +121,8 @@ def test_recorder_killed_nothing_else_affected_bag_readable_to_last_chunk(
           f'taken {max(taken, default=math.nan):.2f} s a chunk before it')
     assert taken, 'no stack/recorded report a chunk before the kill'
     assert stamps[-1] >= max(taken) - 0.021, (stamps[-1], max(taken), t_kill)
-    assert max(taken) >= t_kill - 30.0, (max(taken), t_kill)  # it was recording
+    # it was recording: a second or more of simulated time taken (the kill came at t >= 8 s)
+    assert max(taken) >= 1.0, (max(taken), t_kill)
     assert stamps[-1] <= t_kill + 0.5, (stamps[-1], t_kill)
     # and holds (nearly) every odometry message up to there (from 0.5 s: before simulated time
     # starts the plant repeats its t = 0 odometry while the subscribers join)
