@@ -5,9 +5,11 @@
 # The suite runs as two pytest processes at once: the tests marked `dds` (nodes in processes of
 # their own over DDS: mostly waiting on messages and simulated time) in the foreground, and the
 # others (ROS-free core, in-process nodes, bag files, campaigns: mostly CPU) alongside, in a
-# session of their own, their output shown when both have ended. Each test leases its own ROS
-# domain, so the two never meet. The exit code is the first failure's; no test in either half
-# is fine, no test at all fails.
+# session of their own, their output shown when both have ended. The `dds` tests also marked
+# `lockstep` (their stacks' results do not depend on the machine's pace) run in that second
+# half, which balances the two halves' wall times. Each test leases its own ROS domain, so the
+# two never meet. The exit code is the first failure's; no test in either half is fine, no test
+# at all fails.
 #
 #   scripts/test.sh --serial [pytest args]
 # runs one pytest process for the whole suite instead (also chosen when the pytest args select
@@ -126,7 +128,7 @@ tmp_files+=("$other_log" "$LMG_CPU_HALF_LOCK")
 # its own session (setsid in the background job does not fork: $! is the session, its process
 # group and flock, whose child is the pytest process), without pytest's cache (two pytest
 # processes, one cache)
-setsid flock -x "$LMG_CPU_HALF_LOCK" python -m pytest -m 'not dds' -p no:cacheprovider "$@" \
+setsid flock -x "$LMG_CPU_HALF_LOCK" python -m pytest -m 'not dds or lockstep' -p no:cacheprovider "$@" \
   > "$other_log" 2>&1 < /dev/null &
 other_pg=$!
 for _ in $(seq 100); do  # the lock taken before any dds test can look at it (bounded: 10 s)
@@ -136,7 +138,7 @@ done
 echo "scripts/test.sh: the tests not marked dds run alongside (pid $other_pg, output at the" \
      "end; meanwhile in $other_log)" >&2
 set +e
-python -m pytest -m dds "$@"
+python -m pytest -m 'dds and not lockstep' "$@"
 rc_dds=$?
 wait "$other_pg"
 rc_other=$?

@@ -29,7 +29,8 @@ from los_mpc_guidance.core import frames
 from los_mpc_guidance.core.simulation import simulate
 from los_mpc_guidance.tools.twin import twin_config
 
-pytestmark = pytest.mark.dds
+# lockstep: results do not depend on the machine's pace (scripts/test.sh: the CPU-bound half)
+pytestmark = [pytest.mark.dds, pytest.mark.lockstep]
 
 SIM_S = 30.0  # s: 1501 steps and 30 ticks compared; the MPC shortens Delta first
 BYTE_S = 10  # s: each of the two byte-compared runs (501 steps, 11 ticks, every topic)

@@ -39,6 +39,7 @@ def _leftovers(marker: str) -> list[str]:
     return out
 
 
+@pytest.mark.lockstep  # scripts/test.sh: the CPU-bound half
 def test_lmg_stack_runs_a_complete_lockstep_run(lmg_stack, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     result = lmg_stack(70.0)
     run = result.run
