@@ -16,10 +16,12 @@ from conftest import LIB, REPO, Procs, recorder_argv, wait_for
 from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import Stores, get_typestore
 
+from los_mpc_guidance import contract
 from los_mpc_guidance.bag.audit import audit_bag
 from los_mpc_guidance.bag.reader import Bag, open_bag
 from los_mpc_guidance.testing.domains import leased_domain
 from los_mpc_guidance.tools.bag_report import load_run
+from los_mpc_guidance.tools.stack_bench import Observer
 
 # realtime: a free-running x5 run recorded: counts and convergence (conftest: run last, not
 # beside the CPU-bound half)
@@ -191,7 +193,8 @@ def test_replayed_stream_reproduces_mu(live_bag: Path, procs: Procs, tmp_path: P
     assert float(np.max(err)) <= scale, (float(np.max(err)), scale)
 
 
-def test_kill9_recorder_does_not_affect_the_stack(procs: Procs, tmp_path: Path) -> None:
+def test_kill9_recorder_does_not_affect_the_stack(procs: Procs, tmp_path: Path,
+                                                 request: pytest.FixtureRequest) -> None:
     """kill -9 one of two recorders mid-run: the stack runs on (seen by the other recorder),
     the killed bag is readable up to its last chunk and ``recover`` makes it whole."""
     sim_s = 40.0
@@ -200,6 +203,10 @@ def test_kill9_recorder_does_not_affect_the_stack(procs: Procs, tmp_path: Path) 
                        f'    real_time_factor: {RTF}\n    wait_for_subscribers: 4\n'
                        f'    duration: {sim_s}\n')
     victim_bag, witness_bag = tmp_path / 'victim', tmp_path / 'witness'
+    # what the recorders say they have taken (stack/recorded): the witness is the test's
+    # instrument, and it is stopped only once it has caught up (below)
+    progress = Observer(int(procs.env['ROS_DOMAIN_ID']), topics=(contract.RECORDED_UP_TO,))
+    request.addfinalizer(progress.close)
     victim = procs.start('victim', recorder_argv(victim_bag, 'use_sim_time:=true',
                                                  'chunk_interval_s:=0.25'))
     witness = procs.start('witness', recorder_argv(witness_bag, 'use_sim_time:=true'))
@@ -226,6 +233,12 @@ def test_kill9_recorder_does_not_affect_the_stack(procs: Procs, tmp_path: Path) 
     except subprocess.TimeoutExpired:
         pytest.fail('the plant did not finish after the recorder was killed:\n'
                     + procs.log(plant)[-3000:])
+    # a witness starved on a loaded machine lags the stack (L8: 14 simulated s at x4), and what
+    # the autopilot had not yet delivered when it stops is lost to it: wait (bounded) until the
+    # witness says it has taken the run to its last seconds, then stop the nodes
+    wait_for(lambda: any(s.value >= sim_s - 1.0
+                         for s in progress.samples(contract.RECORDED_UP_TO)),
+             120, 'the witness recorder to catch up with the end of the run')
     for p in (ap, mpc):
         assert p.poll() is None, procs.log(p)[-2000:]    # still running
         procs.stop(p, signal.SIGINT, timeout=15)
@@ -240,10 +253,9 @@ def test_kill9_recorder_does_not_affect_the_stack(procs: Procs, tmp_path: Path) 
     # L6's witness had 20 ticks where 31 simulated seconds were left. Half is "went on".)
     after = [m.log_time for m in full.messages(['/guidance/mu']) if m.log_time > t_kill]
     assert len(after) >= (sim_s - t_kill * 1e-9) * 0.5, (len(after), t_kill)
-    # ... to (near) the end: a witness lagging on a loaded machine may not have taken the last
-    # seconds of commands when the autopilot is stopped (seen: 36.8 of 40 s beside two busy
-    # loops); the witness is the test's instrument, the mu count after the kill is the point
-    assert (full.topics['/cmd/surge'].last_ns or 0) >= (sim_s - 5.0) * 1e9
+    # ... to the end (the witness has caught up, above, by /clock, cmd/stamped, guidance/state;
+    # cmd/surge comes in on a queue of its own: a second of slack)
+    assert (full.topics['/cmd/surge'].last_ns or 0) >= (sim_s - 2.0) * 1e9
     # everything the victim has is also in the witness' bag (same stream, up to the kill)
     # the same DDS samples (source timestamp + bytes) in both bags, up to the kill; only the
     # first ticks may be missing in one of them (its subscription matched a bit later)
