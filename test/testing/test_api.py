@@ -39,19 +39,20 @@ def _leftovers(marker: str) -> list[str]:
     return out
 
 
-@pytest.mark.lockstep  # scripts/test.sh: the CPU-bound half
 def test_lmg_stack_runs_a_complete_lockstep_run(lmg_stack, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    result = lmg_stack(70.0)
+    # 30 s: the API, not the convergence (settled at 57.92 s: the twin and engine tests, and
+    # the example's monitor test, which runs 72 s through this same fixture)
+    result = lmg_stack(30.0)
     run = result.run
     assert run is not None and result.plant_exit == 0
     assert_bag_complete(run)
     assert_no_violations(run)
-    assert_settles(run, band_m=0.05, by_s=60.0)
-    assert len(run.ticks) == 71 and run.ticks.t[0] == 0.0
-    assert run.metrics['settling_time_0.05_s'] == pytest.approx(57.92, abs=0.01)
-    with pytest.raises(AssertionError, match=r'not inside 0\.05 m from 30\.0 s on: last outside '
-                                             r'at t = 57\.9\d s'):
-        assert_settles(run, band_m=0.05, by_s=30.0)
+    assert len(run.ticks) == 31 and run.ticks.t[0] == 0.0
+    assert run.metrics['settling_time_0.05_s'] is None  # still on its way at 30 s
+    assert_settles(run, band_m=5.0, by_s=0.0)  # |y(0)| = 4 m: inside 5 m throughout
+    with pytest.raises(AssertionError, match=r'not inside 0\.05 m from 10\.0 s on: it leaves '
+                                             r'the band at the end'):
+        assert_settles(run, band_m=0.05, by_s=10.0)
     assert_close_to(run, run)  # a run is inside its own band
     assert not _leftovers(str(result.workdir))
 
