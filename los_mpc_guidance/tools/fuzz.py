@@ -41,6 +41,7 @@ whether the vessel still settled (abs(y) over the last 10 simulated seconds rece
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import random
 import sys
@@ -49,7 +50,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 from .. import contract as c
 
@@ -150,7 +151,7 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
     rng = random.Random(args.seed)
     rep = Report()
     state: dict[str, Any] = {'t': 0.0, 'phase': '', 'done': False, 'mu_paused': False,
-                             't_odom': -math.inf}
+                             't_odom': -math.inf, 'spin_errors': []}
     lock = threading.Lock()
 
     ctx = Context()
@@ -295,7 +296,13 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
             return array_msg(topic)
         return Float64(data=wild(rng))
 
-    spin = threading.Thread(target=lambda: _spin(ex, ctx, state), daemon=True)
+    # the publishers of each phase are created and destroyed (with their event handlers, which
+    # are in the executor's wait set) only while the spin thread is paused: destroying a
+    # handle that a concurrent spin_once waits on raised in the spin thread, which then died
+    # silently, and with it every check (2026-12-17, beside two busy loops: the run went on to
+    # t = 1600 s while the fuzzer waited for odometry it no longer took)
+    gate = _SpinGate()
+    spin = threading.Thread(target=lambda: _spin(ex, ctx, state, gate), daemon=True)
     spin.start()
     code = 1
     t_wall0 = time.monotonic()
@@ -308,7 +315,8 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
             state['phase'] = phase
             if phase == 'mu':
                 state['mu_paused'] = True
-            pubs = {t: publisher(t) for t in topics}
+            with gate.paused():
+                pubs = {t: publisher(t) for t in topics}
             _wait(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 10.0)
             time.sleep(1.0)  # (the other side of each match)
             for i in range(args.messages):
@@ -326,8 +334,9 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
                 pubs[c.MU].wait_for_all_acked(Duration(seconds=5.0))
                 _wait(lambda: not state['mu_paused'] or not plant.alive(), 60.0)
                 state['mu_paused'] = False
-            for p in pubs.values():
-                node.destroy_publisher(p)
+            with gate.paused():
+                for p in pubs.values():
+                    node.destroy_publisher(p)
         state['phase'] = ''
         # the run's end: --duration, and --after simulated s of odometry *received* after the
         # fuzz (so the settle check has its data however far this process lags behind)
@@ -343,6 +352,9 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
                           for n in ('/autopilot', '/mpc_planner', '/vessel_plant'))
               or not plant.alive(), 30.0)
         crashes = [n for n in NODE_NAMES if not stack[n].alive()]
+        if state['spin_errors']:  # this process's own checks failed: say so, do not hide it
+            crashes.append(f"the fuzzer's executor raised {len(state['spin_errors'])} times "
+                           f"(first: {state['spin_errors'][0]})")
         reached = state['t_odom'] >= t_until
         if not reached:
             crashes.append(f'the run did not reach t = {t_until:.0f} s '
@@ -371,14 +383,38 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
     return code
 
 
-def _spin(ex: Any, ctx: Any, state: dict[str, Any]) -> None:
+class _SpinGate:
+    """Lets the main thread pause the spin thread between two ``spin_once`` calls (to create or
+    destroy handles that the executor waits on)."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.wanted = threading.Event()
+
+    @contextlib.contextmanager
+    def paused(self) -> Iterator[None]:
+        self.wanted.set()  # the spin thread yields the lock at its next turn
+        with self.lock:
+            self.wanted.clear()
+            yield
+
+
+def _spin(ex: Any, ctx: Any, state: dict[str, Any], gate: _SpinGate) -> None:
+    """Spin until done. An exception out of ``spin_once`` (a check's own bug, a handle torn
+    down) is recorded in ``state['spin_errors']`` (reported as a crash of the fuzz) and the
+    spinning goes on, so that the run still ends when it should."""
     while not state['done'] and ctx.ok():
-        try:
-            ex.spin_once(timeout_sec=0.05)
-        except Exception:  # noqa: BLE001 - the executor torn down under a starved spin: done
-            if state['done'] or not ctx.ok():
-                return
-            raise
+        if gate.wanted.is_set():
+            time.sleep(0.001)
+            continue
+        with gate.lock:
+            try:
+                ex.spin_once(timeout_sec=0.05)
+            except Exception as err:  # noqa: BLE001 - recorded and reported, see above
+                if state['done'] or not ctx.ok():
+                    return  # the executor torn down at the end
+                if len(state['spin_errors']) < 100:
+                    state['spin_errors'].append(f'{type(err).__name__}: {err}')
 
 
 def _wait(cond: Callable[[], bool], timeout: float) -> None:
