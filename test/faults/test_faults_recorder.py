@@ -77,18 +77,19 @@ def test_recorder_killed_nothing_else_affected_bag_readable_to_last_chunk(
     t_kill = plant_time_at(obs, stack, wall_kill).value[3]  # the plant's own time at the kill
     wait_sim(obs, stack, t_kill + 7.0, 3.0 * 7.0 / RTF + 10.0)
     t_after = t_kill + 6.0  # + 1 s: the nodes' statuses up to there have been received
-    # the others go on: the autopilot still commands on the plant's odometry, at least every
-    # other step, and the plant never zeroed its commands (no cmd_timeout); the planner one mu
+    # the others go on: the autopilot still commands on the plant's odometry (see below for
+    # how often), and the plant never zeroed its commands (no cmd_timeout); the planner one mu
     # per simulated second (deadline misses are not counted here: at x4 its wall deadline is
     # 62 ms, which machine load alone can break). Not "as many commands as before": at x4 the
     # autopilot's 50-Hz timer skips a tick whenever its clock jumps by more than 20 ms of
     # simulated time (5 ms of wall time), so that ratio follows the machine's load from one
     # second to the next (0.92 before and 0.58 after the kill were seen beside two busy loops
-    # and other suites); a recorder kill that blocked the others would give ~0.
+    # and other suites; 0.53 and 0.43 in L12); a recorder kill that blocked the others would
+    # give ~0: so at least half the rate before the kill, and never below 0.2.
     before = _commands_per_odometry(obs, t_kill - 6.0, t_kill)
     after = _commands_per_odometry(obs, t_kill + 0.5, t_after)
     print(f'commands per odometry: {before:.2f} before the kill, {after:.2f} after')
-    assert after >= 0.5, (before, after)
+    assert after >= max(0.2, 0.5 * before), (before, after)
     assert _rate(obs, 'vessel_plant', 'cmd_timeouts', t_kill, t_after) == 0.0
     mu_per_s = _rate(obs, 'mpc_planner', 'published./guidance/mu', t_kill, t_after)
     assert mu_per_s >= 0.8, mu_per_s  # one mu per simulated second (ticks at 1 Hz)
