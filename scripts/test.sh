@@ -135,8 +135,8 @@ for _ in $(seq 100); do  # the lock taken before any dds test can look at it (bo
   flock -n -s "$LMG_CPU_HALF_LOCK" true 2>/dev/null || break
   sleep 0.1
 done
-echo "scripts/test.sh: the tests not marked dds run alongside (pid $other_pg, output at the" \
-     "end; meanwhile in $other_log)" >&2
+echo "scripts/test.sh: the tests not marked dds, and the lockstep ones, run alongside" \
+     "(pid $other_pg, output at the end; meanwhile in $other_log)" >&2
 set +e
 python -m pytest -m 'dds and not lockstep' "$@"
 rc_dds=$?
