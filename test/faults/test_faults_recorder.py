@@ -68,6 +68,11 @@ def test_recorder_killed_nothing_else_affected_bag_readable_to_last_chunk(
     wait_or_fail(lambda: all(len(obs.diag(n)) >= 5 for n in ('autopilot', 'vessel_plant')),
                  60.0, 'five statuses of the autopilot and of the plant at the observer', stack)
     chunk_s = CHUNK_S
+    # ... and a stack/recorded report sent a chunk interval (+ 0.5 s) before the kill, which
+    # the bag bound below needs (an idle run once matched the recorder's progress late: none)
+    wait_or_fail(lambda: any(r.src <= time.time() - chunk_s - 0.5
+                             for r in obs.samples('stack/recorded')),
+                 60.0, 'a stack/recorded report at the observer', stack)
     others = ('vessel_plant', 'autopilot', 'mpc_planner')
     pids = {n: stack[n].pid for n in others}
 
