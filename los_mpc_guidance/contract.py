@@ -13,14 +13,22 @@ The plain ``Float64`` topics stay as they are for other stacks.
 
 =====================  ===================================================================
 ``guidance/state``     autopilot, on every odometry step: ``[stamp_s, delta_m, mu_prev_mps,
-                       cross_track_m]`` - Delta at the odometry's stamp (before this step's
-                       mu) and the mu applied over the interval that ended there: what the
-                       planner solves from.
+                       cross_track_m, leg, switched, y_int_s, leg_north_m, leg_east_m,
+                       leg_course_rad]`` - Delta at the odometry's stamp (before this step's
+                       mu) and the mu applied over the interval that ended there, the
+                       active route leg (0 on a single line), 1.0 if it became active at this
+                       instant (else 0.0), the ILOS integral state (0 in LOS mode) and the
+                       active leg's line (NED: a point north/east, m, and its course, rad):
+                       what the planner solves from. Readers of the first four elements (the
+                       layout before routes) keep working; the planner takes a 4-element
+                       record as one on its own ``path.*`` line.
 ``cmd/stamped``        autopilot, every step: ``[stamp_s, thrust_surge_n, thrust_rudder_nm,
                        mu_applied_mps, delta_m]`` - the commands computed from the odometry
                        stamped ``stamp_s``: what the plant integrates in lockstep.
-``guidance/mu_stamped`` planner, every tick: ``[stamp_s, mu_mps, low_mps, high_mps]`` - the
-                       tick's mu and the admissible interval it was checked against.
+``guidance/mu_stamped`` planner, every tick: ``[stamp_s, mu_mps, low_mps, high_mps, leg]`` -
+                       the tick's mu, the admissible interval it was checked against and the
+                       route leg it was computed for (the autopilot drops a mu for another
+                       leg; a 4-element record is for the active leg).
 =====================  ===================================================================
 
 Readiness
@@ -55,6 +63,19 @@ MU = 'guidance/mu'
 MU_STAMPED = 'guidance/mu_stamped'
 MU_BOUNDS = 'guidance/mu_bounds'
 PREDICTED_DELTA = 'guidance/predicted_delta'
+#: a route for the autopilot (``nav_msgs/Path`` in ``odom``; reliable, transient local)
+ROUTE = 'guidance/route'
+#: the route the autopilot follows (``nav_msgs/Path``, latched: reliable, transient local)
+ROUTE_ACTIVE = 'guidance/route_active'
+#: the MPC's predicted trajectory of each tick (``nav_msgs/Path`` in ``odom``)
+PREDICTED_PATH = 'guidance/predicted_path'
+#: the LOS point, Delta ahead of the vessel's projection on the active leg (``PointStamped``)
+LOS_POINT = 'guidance/los_point'
+#: setpoints for another heading/speed controller (``Float64``): the LOS heading (ENU yaw,
+#: rad), its rate (rad/s, ENU/FLU: positive counter-clockwise) and u_d (m/s)
+HEADING_SETPOINT = 'guidance/heading_setpoint'
+YAW_RATE_SETPOINT = 'guidance/yaw_rate_setpoint'
+SPEED_SETPOINT = 'guidance/speed_setpoint'
 READY = 'stack/ready'
 #: the recorder: simulated time (s) up to which it has written /clock, cmd/stamped and
 #: guidance/state, published each whole second; the lockstep plant waits on it (back-pressure)
@@ -77,6 +98,13 @@ TYPES: dict[str, str] = {
     MU_STAMPED: 'std_msgs/msg/Float64MultiArray',
     MU_BOUNDS: 'std_msgs/msg/Float64MultiArray',
     PREDICTED_DELTA: 'std_msgs/msg/Float64MultiArray',
+    ROUTE: 'nav_msgs/msg/Path',
+    ROUTE_ACTIVE: 'nav_msgs/msg/Path',
+    PREDICTED_PATH: 'nav_msgs/msg/Path',
+    LOS_POINT: 'geometry_msgs/msg/PointStamped',
+    HEADING_SETPOINT: 'std_msgs/msg/Float64',
+    YAW_RATE_SETPOINT: 'std_msgs/msg/Float64',
+    SPEED_SETPOINT: 'std_msgs/msg/Float64',
     READY: 'std_msgs/msg/String',
     RECORDED_UP_TO: 'std_msgs/msg/Float64',
 }
@@ -84,13 +112,15 @@ TYPES: dict[str, str] = {
 #: what the recorder records by default (the readiness topic is not part of a run)
 RECORDED: tuple[str, ...] = (
     ODOM, CMD_SURGE, CMD_RUDDER, CMD_STAMPED, MU, MU_STAMPED, DELTA, CROSS_TRACK,
-    GUIDANCE_STATE, PREDICTED_DELTA, MU_BOUNDS, DIAGNOSTICS, CLOCK)
+    GUIDANCE_STATE, PREDICTED_DELTA, MU_BOUNDS, DIAGNOSTICS, CLOCK, ROUTE_ACTIVE,
+    PREDICTED_PATH, LOS_POINT)
 
 #: element labels of the stamped records (``layout.dim[0].label``, space-separated)
 LAYOUTS: dict[str, tuple[str, ...]] = {
-    GUIDANCE_STATE: ('stamp_s', 'delta_m', 'mu_prev_mps', 'cross_track_m'),
+    GUIDANCE_STATE: ('stamp_s', 'delta_m', 'mu_prev_mps', 'cross_track_m', 'leg', 'switched',
+                     'y_int_s', 'leg_north_m', 'leg_east_m', 'leg_course_rad'),
     CMD_STAMPED: ('stamp_s', 'thrust_surge_n', 'thrust_rudder_nm', 'mu_applied_mps', 'delta_m'),
-    MU_STAMPED: ('stamp_s', 'mu_mps', 'low_mps', 'high_mps'),
+    MU_STAMPED: ('stamp_s', 'mu_mps', 'low_mps', 'high_mps', 'leg'),
 }
 
 #: prefix of the per-topic publish counters in every node's diagnostics

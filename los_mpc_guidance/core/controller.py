@@ -126,6 +126,10 @@ class ControlOutput:
     leg: int = 0  # the active leg of a route (0 on a single path)
     stopped: bool = False  # end of route with end_of_route 'stop': zero thrust, not commanded
     y_int: float = 0.0  # s, the ILOS integral state at this instant (0 in LOS mode)
+    #: the heading reference of (6) (ILOS: of its integral law), NED psi_d in rad, and its
+    #: rate psi_d_dot in rad/s (NaN when not commanded): the setpoints for another autopilot
+    psi_d: float = math.nan
+    psi_d_dot: float = math.nan
 
 
 @dataclass
@@ -470,7 +474,7 @@ class GuidanceController:
             st.events.append('actuator limits no longer bite')
         st.saturating = sat
         return ControlOutput(now, t_u, t_r, delta, mu, mu_cmd, y, True, stamp, sat, self.leg,
-                             y_int=self._y_int)
+                             y_int=self._y_int, psi_d=out.psi_d, psi_d_dot=out.psi_d_dot)
 
     def step(self, now: float) -> ControlOutput | None:
         """:meth:`advance` and :meth:`control` at ``now`` (None if time did not advance)."""

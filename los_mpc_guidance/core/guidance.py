@@ -45,6 +45,12 @@ class StraightPath:
         c, s = math.cos(self.course), math.sin(self.course)
         return dx * c + dy * s, -dx * s + dy * c
 
+    def point(self, along: float, cross: float = 0.0) -> tuple[float, float]:
+        """The point ``along`` m along the line from ``(x0, y0)`` and ``cross`` m to starboard
+        of it (NED north, east; the inverse of :meth:`errors`)."""
+        c, s = math.cos(self.course), math.sin(self.course)
+        return self.x0 + along * c - cross * s, self.y0 + along * s + cross * c
+
     def relative_heading(self, psi: float) -> float:
         """``psi - chi_p`` wrapped to [-pi, pi): the paper's ``psi`` for this path."""
         return wrap_angle(psi - self.course)

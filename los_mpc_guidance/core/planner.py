@@ -100,9 +100,15 @@ class Planner:
         self.no_state_ticks = 0
 
     def request(self, now: float, odom: tuple[NedState, float] | None,
-                snapshot: GuidanceSnapshot | None) -> PlanRequest | MpcResult:
+                snapshot: GuidanceSnapshot | None,
+                leg_path: StraightPath | None = None) -> PlanRequest | MpcResult:
         """The tick at ``now`` (s): a request, or a ``fallback_zero`` result saying which input
-        is missing or older than its timeout."""
+        is missing or older than its timeout.
+
+        ``leg_path``: the active leg's line as the guidance controller reports it (the
+        ``mpc_planner`` node reads it from ``guidance/state``, so that it follows the route the
+        autopilot follows, however that route was given); it replaces ``self.path`` for this
+        tick and the request carries ``snapshot.leg``."""
         self.ticks += 1
         to = self.timeouts
         why = ''
@@ -112,7 +118,8 @@ class Planner:
             why = 'no fresh guidance state (Delta)'
         elif not self.stability.delta_in_bounds(snapshot.delta, 1e-9):
             why = f'Delta = {snapshot.delta} outside [Delta1, Delta2]'
-        elif isinstance(self.path, Route) and not 0 <= snapshot.leg < self.path.n_legs:
+        elif leg_path is None and isinstance(self.path, Route) and \
+                not 0 <= snapshot.leg < self.path.n_legs:
             why = f'leg {snapshot.leg} is not a leg of the route ({self.path.n_legs} legs)'
         if why:
             self.no_state_ticks += 1
@@ -120,15 +127,19 @@ class Planner:
             return zero_result(delta, self.horizon, why)
         assert odom is not None and snapshot is not None
         st = odom[0]
-        path = self.path.legs[snapshot.leg] if isinstance(self.path, Route) else self.path
+        if leg_path is not None:
+            path = leg_path
+        else:
+            path = self.path.legs[snapshot.leg] if isinstance(self.path, Route) else self.path
         _, y = path.errors(st.x, st.y)
         if self.guidance is not None:
             y = los_error(y, snapshot.y_int, self.guidance)  # e = y + sigma y_int in ILOS mode
         state = MpcState(cross_track=y, psi_rel=path.relative_heading(st.psi), u=st.u,
                          v=st.v, r=st.r, delta=snapshot.delta, mu_prev=snapshot.mu_prev)
         bounds = self.stability.admissible_mu(y, snapshot.delta, self.sample_time)
+        on_route = leg_path is not None or isinstance(self.path, Route)
         return PlanRequest(self.ticks, now, state, bounds, self.sample_time,
-                           snapshot.leg if isinstance(self.path, Route) else 0)
+                           snapshot.leg if on_route else 0)
 
 
 class AnytimeMpc:

@@ -7,7 +7,23 @@ node declares its parameters, converts messages (core/frames.py), calls it and p
 - ``cmd/surge`` (T_u, N), ``cmd/rudder`` (T_r, N m, positive turns the bow to starboard),
   ``guidance/delta`` (Delta after this step's mu is applied, m), ``guidance/cross_track_error``
   (the paper's y, m, positive to starboard of the path direction), as ``Float64``;
-- the stamped records ``guidance/state`` and ``cmd/stamped`` (``contract.py``).
+- the stamped records ``guidance/state`` (with the active leg, its line and the ILOS integral
+  state: the planner solves for the leg this node follows) and ``cmd/stamped`` (``contract.py``);
+- ``guidance/route_active`` (``nav_msgs/Path``, latched): the route followed (a single line as
+  its first :data:`LINE_SHOWN_M` m), ``guidance/los_point`` (``geometry_msgs/PointStamped``):
+  the LOS point Delta ahead of the vessel's projection on the active leg, at about
+  ``viz_rate``;
+- with ``output: setpoints`` (or ``both``) the LOS reference for another heading/speed
+  controller: ``guidance/heading_setpoint`` (ENU yaw, rad), ``guidance/yaw_rate_setpoint``
+  (rad/s, ENU/FLU) and ``guidance/speed_setpoint`` (u_d, m/s), as ``Float64``; ``setpoints``
+  publishes no ``cmd/*`` (same controller, same Delta integration and per-step clamp).
+
+Routes (core/route.py): ``route.waypoints`` (empty: the ``path.*`` line), or a ``nav_msgs/Path``
+on ``guidance/route`` (reliable, transient local; frame ``odom``) that replaces the route while
+the node runs. A bad route parameter refuses start-up naming the rule; a bad ``Path`` is
+rejected (counted in ``route_rejected``, its reason in ``/diagnostics``) and the route in force
+goes on. At a leg switch (and at a new route) in lockstep the step waits for the planner's mu
+of that instant, as at a planner instant, so a route run equals its headless twin.
 
 Triggers: ``timer`` (default, free-running: a step at ``control_rate`` on the node clock),
 ``odom`` (a step on each good odometry message, at its stamp) and lockstep
@@ -28,27 +44,34 @@ from dataclasses import dataclass
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped
 from nav_msgs.msg import Odometry
+from nav_msgs.msg import Path as NavPath
 from rclpy.node import Node
 from std_msgs.msg import Float64, Float64MultiArray
 
 from .. import contract as c
 from ..core.controller import ControllerSettings, ControlOutput, GuidanceController
-from ..core.frames import EnuPath
+from ..core.frames import EnuPath, ned_to_enu_position, psi_ned_to_yaw_enu
 from ..core.guidance import GuidanceParams, StraightPath
+from ..core.route import Route, RouteParams
 from ..core.model import VesselModel, VesselParams
 from ..core.plausibility import PlausibilityParams
 from ..core.stability import StabilityParams, StabilitySet
 from ..errors import InputError, ParameterError
-from .common import (ERROR, LATEST_QOS, LOCKSTEP_PUB_QOS, LOCKSTEP_QOS, OK, PUB_QOS,
-                     RELIABLE_QOS, WARN, DiagnosticsWatch,
+from .common import (ERROR, LATCHED_QOS, LATEST_QOS, LOCKSTEP_PUB_QOS, LOCKSTEP_QOS, OK,
+                     PUB_QOS, RELIABLE_QOS, WARN, DiagnosticsWatch,
                      OdomCheck, Outputs, Readiness, Trust, diagnostic_array, now_seconds,
-                     odometry_state, run_node, stamped_record)
-from .params import (GUIDANCE, LOCKSTEP, PATH, PLAUSIBILITY, STABILITY, TRUSTED, VESSEL, Group,
-                     LockstepParams, Meta, NodeParameters, TrustedParams, check_plausibility,
-                     check_theorem1, finite_positive)
+                     odometry_state, path_msg, path_points, run_node, stamped_record, time_msg)
+from .params import (GUIDANCE, LOCKSTEP, PATH, PLAUSIBILITY, ROUTE, STABILITY, TRUSTED, VESSEL,
+                     Group, LockstepParams, Meta, NodeParameters, TrustedParams,
+                     check_plausibility, check_theorem1, declare_route, finite_positive)
 
 NODE_NAME = 'autopilot'
+#: ``output`` values: what the node publishes for the vessel
+OUTPUTS = ('commands', 'setpoints', 'both')
+#: a single line (no route) is shown on ``guidance/route_active`` as its first this many m
+LINE_SHOWN_M = 100.0
 
 
 @dataclass(frozen=True)
@@ -66,15 +89,29 @@ class AutopilotSettings:
     child_frame_id: str = 'base_link'
     diagnostics_period: float = 1.0
     trigger: str = 'timer'
+    output: str = 'commands'
+    viz_rate: float = 10.0
 
     def __post_init__(self) -> None:
         for name in ('control_rate', 'delta0', 'mu_timeout', 'odom_timeout', 'odom_max_age',
-                     'odom_max_future', 'diagnostics_period'):
+                     'odom_max_future', 'diagnostics_period', 'viz_rate'):
             finite_positive(name, getattr(self, name))
         if not self.frame_id:
             raise ParameterError('frame_id must not be empty')
         if self.trigger not in ('timer', 'odom'):
             raise ParameterError(f"trigger = {self.trigger!r} must be 'timer' or 'odom'")
+        if self.output not in OUTPUTS:
+            raise ParameterError(f'output = {self.output!r} must be one of {list(OUTPUTS)}')
+
+    @property
+    def commands(self) -> bool:
+        """Whether cmd/surge, cmd/rudder and cmd/stamped are published."""
+        return self.output != 'setpoints'
+
+    @property
+    def setpoints(self) -> bool:
+        """Whether the heading, yaw-rate and speed setpoints are published."""
+        return self.output != 'commands'
 
 
 _M = Meta
@@ -99,6 +136,12 @@ AUTOPILOT = Group('', AutopilotSettings, {
     'trigger': _M("'timer': compute at control_rate on the node clock; 'odom': compute on each "
                   'good odometry message, stepping Delta by the stamps (lowest latency; the '
                   'timer then only watches for stale odometry)', read_only=True),
+    'output': _M("'commands': cmd/surge, cmd/rudder, cmd/stamped (the paper's autopilot (4)-(5)); "
+                 "'setpoints': instead guidance/heading_setpoint (ENU yaw, rad), "
+                 'guidance/yaw_rate_setpoint (rad/s) and guidance/speed_setpoint (m/s) for '
+                 "another controller (free-running only); 'both'", read_only=True),
+    'viz_rate': _M('about how often guidance/los_point is published, Hz (the control rate '
+                   'divided down)', 0.001, 1000.0, read_only=True),
 })
 
 
@@ -113,6 +156,7 @@ class AutopilotConfig:
     plausibility: PlausibilityParams
     stability_set: StabilitySet
     trusted: TrustedParams = TrustedParams()
+    route: RouteParams = RouteParams()
 
     @property
     def path_ned(self) -> StraightPath:
@@ -131,8 +175,13 @@ def _build(get: Any) -> AutopilotConfig:
     sset = check_theorem1(vessel, guidance, stability)
     plausibility = get(PLAUSIBILITY)
     check_plausibility(vessel, plausibility)
-    return AutopilotConfig(vessel, guidance, stability, get(PATH), settings, get(LOCKSTEP),
-                           plausibility, sset, get(TRUSTED))
+    lockstep = get(LOCKSTEP)
+    if lockstep.enabled and not settings.commands:
+        raise ParameterError(
+            f'output = {settings.output!r} with lockstep.enabled: lockstep steps the plant on '
+            "this node's cmd/stamped; use output 'commands' or 'both', or run free")
+    return AutopilotConfig(vessel, guidance, stability, get(PATH), settings, lockstep,
+                           plausibility, sset, get(TRUSTED), get(ROUTE))
 
 
 class AutopilotNode(Node):
@@ -141,9 +190,11 @@ class AutopilotNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._params = NodeParameters(self, [VESSEL, GUIDANCE, STABILITY, PATH, AUTOPILOT,
-                                             LOCKSTEP, PLAUSIBILITY, TRUSTED], _build,
+                                             LOCKSTEP, PLAUSIBILITY, TRUSTED, ROUTE], _build,
                                       live_check=self._live_check)
         cfg = self._cfg = self._params.config
+        #: the route followed (route.waypoints, then guidance/route); None: the path.* line
+        self._route: Route | None = declare_route(self, cfg.route)
         st = cfg.stability
         if not cfg.stability_set.delta_in_bounds(cfg.settings.delta0, 0.0):  # start-up only
             raise ParameterError(
@@ -151,7 +202,7 @@ class AutopilotNode(Node):
                 f'stability.delta2] = [{st.delta1}, {st.delta2}] (11)')
         self._generation = 0
         self._ctl = GuidanceController(VesselModel(cfg.vessel), cfg.guidance, cfg.stability_set,
-                                       cfg.path_ned, cfg.settings.delta0,
+                                       self._followed(cfg), cfg.settings.delta0,
                                        cfg.controller_settings(), cfg.plausibility)
         self._check = self._odom_check(cfg)
         self._lockstep = cfg.lockstep.enabled
@@ -160,13 +211,29 @@ class AutopilotNode(Node):
         self.odom_dropped = 0
         self._last_drop_reason = ''
         self._last_diag = -math.inf
+        self.route_accepted = 0
+        self.route_rejected = 0
+        self._last_route_rejection = ''
+        self._route_problem = ''  # the last rejection, until a route is accepted again
+        self._stamped_mu = False  # a guidance/mu_stamped has arrived: guidance/mu is ignored
+        self._commands_sent = 0
+        s = cfg.settings
+        self._viz_every = max(1, int(round(s.control_rate / s.viz_rate)))
 
         self.out = Outputs(self, LOCKSTEP_PUB_QOS if self._lockstep else PUB_QOS)
-        for topic, typ in ((c.CMD_SURGE, Float64), (c.CMD_RUDDER, Float64),
-                           (c.CMD_STAMPED, Float64MultiArray), (c.DELTA, Float64),
-                           (c.CROSS_TRACK, Float64), (c.GUIDANCE_STATE, Float64MultiArray),
-                           (c.DIAGNOSTICS, DiagnosticArray)):
+        topics: list[tuple[str, type]] = []
+        if s.commands:
+            topics += [(c.CMD_SURGE, Float64), (c.CMD_RUDDER, Float64),
+                       (c.CMD_STAMPED, Float64MultiArray)]
+        topics += [(c.DELTA, Float64), (c.CROSS_TRACK, Float64),
+                   (c.GUIDANCE_STATE, Float64MultiArray), (c.DIAGNOSTICS, DiagnosticArray),
+                   (c.LOS_POINT, PointStamped)]
+        if s.setpoints:
+            topics += [(c.HEADING_SETPOINT, Float64), (c.YAW_RATE_SETPOINT, Float64),
+                       (c.SPEED_SETPOINT, Float64)]
+        for topic, typ in topics:
             self.out.add(topic, typ)
+        self.out.add(c.ROUTE_ACTIVE, NavPath, LATCHED_QOS)
         tr = cfg.trusted
         self.trust = Trust(self)
         odom_sub = self.trust.subscribe(Odometry, c.ODOM, self._on_odom,
@@ -181,14 +248,23 @@ class AutopilotNode(Node):
                                    + ([self.out.publisher(c.GUIDANCE_STATE)]
                                       if cfg.lockstep.with_planner else []), self.trust)
         else:
+            self.trust.subscribe(Float64MultiArray, c.MU_STAMPED, self._on_mu_stamped,
+                                 RELIABLE_QOS, tr.planner)
             self.trust.subscribe(Float64, c.MU, self._on_mu, RELIABLE_QOS, tr.planner)
-            self.ready = Readiness(self, [odom_sub], [self.out.publisher(c.CMD_SURGE)],
-                                   self.trust)
+            self.ready = Readiness(self, [odom_sub], [self.out.publisher(
+                c.CMD_SURGE if s.commands else c.HEADING_SETPOINT)], self.trust)
+        # a route from another stack's planner (published once: transient local); any publisher
+        self.create_subscription(NavPath, c.ROUTE, self._on_route, LATCHED_QOS)
+        self._publish_route(now_seconds(self))
         self._period = 1.0 / cfg.settings.control_rate
         self._timer = self.create_timer(self._period, self._on_timer)
         #: a status also without steps (no odometry, a lockstep wait, the clock held at 0)
         self.diag_watch = DiagnosticsWatch(self, cfg.settings.diagnostics_period,
                                            lambda: self._diagnostics(now_seconds(self)))
+
+    def _followed(self, cfg: AutopilotConfig) -> StraightPath | Route:
+        """What the controller follows: the route in force, else the ``path.*`` line."""
+        return self._route if self._route is not None else cfg.path_ned
 
     @staticmethod
     def _odom_check(cfg: AutopilotConfig) -> OdomCheck:
@@ -209,7 +285,7 @@ class AutopilotNode(Node):
         self._generation = self._params.generation
         cfg = self._cfg = self._params.config
         self._ctl.reconfigure(VesselModel(cfg.vessel), cfg.guidance, cfg.stability_set,
-                              cfg.path_ned, cfg.controller_settings(), cfg.plausibility)
+                              self._followed(cfg), cfg.controller_settings(), cfg.plausibility)
         self._check = self._odom_check(cfg)
 
     # --- inputs ----------------------------------------------------------------------------
@@ -236,22 +312,64 @@ class AutopilotNode(Node):
                 return  # lockstep: the plant holds time until this node answers
         self._run(now_seconds(self))
 
+    def _on_route(self, msg: NavPath) -> None:
+        """A route on ``guidance/route``: followed from the next step on (leg 0, Delta kept),
+        or rejected with the rule it breaks (counted; the route in force goes on)."""
+        now = now_seconds(self)
+        try:
+            route = Route.from_enu_points(path_points(msg), msg.header.frame_id,
+                                          self._cfg.route, source=c.ROUTE)
+        except InputError as err:
+            self.route_rejected += 1
+            self._last_route_rejection = self._route_problem = str(err)
+            self.get_logger().warning(f'rejected route: {err}; the route in force goes on')
+            self._diagnostics(now)
+            return
+        self._route, self._route_problem = route, ''
+        self.route_accepted += 1
+        self._ctl.set_route(route)
+        self.get_logger().info(f'new route from {c.ROUTE}: {len(route.waypoints)} waypoints, '
+                               f'{route.n_legs} legs, {sum(route.lengths):.1f} m')
+        self._publish_route(now)
+        self._diagnostics(now)
+
+    def _publish_route(self, now: float) -> None:
+        """The route followed on ``guidance/route_active`` (a line: its first metres)."""
+        if self._route is not None:
+            pts = list(self._route.waypoints)
+        else:
+            line = self._cfg.path_ned
+            pts = [line.point(0.0), line.point(LINE_SHOWN_M)]
+        self.out.publish(c.ROUTE_ACTIVE, path_msg(pts, now, self._cfg.settings.frame_id))
+
     def _on_mu(self, msg: Float64) -> None:
+        if self._stamped_mu:
+            return  # the planner's guidance/mu_stamped carries the same mu, tagged with its leg
         try:
             self._ctl.on_mu(msg.data, now_seconds(self))
         except InputError as err:
             self.get_logger().warning(f'dropped mu: {err}', throttle_duration_sec=2.0)
 
     def _on_mu_stamped(self, msg: Float64MultiArray) -> None:
-        if len(msg.data) < 2:
+        d = msg.data
+        if len(d) < 2:
             self._ctl.status.mu_dropped += 1
             return
-        stamp, mu = float(msg.data[0]), float(msg.data[1])
+        stamp, mu = float(d[0]), float(d[1])
+        leg: int | None = None
+        if len(d) >= 5:
+            if not (math.isfinite(d[4]) and d[4] >= 0.0 and d[4] == int(d[4])):
+                self._ctl.status.mu_dropped += 1
+                return
+            leg = int(d[4])
+        # free-running: the mu's age counts from its arrival, as with guidance/mu
+        t = stamp if self._lockstep else now_seconds(self)
         try:
-            self._ctl.on_mu(mu, stamp)
+            self._ctl.on_mu(mu, t, leg)
         except InputError as err:
             self.get_logger().warning(f'dropped mu: {err}', throttle_duration_sec=2.0)
             return
+        self._stamped_mu = True
         if self._pending is not None and c.same_stamp(self._pending, stamp):
             self._pending = None
             self._command(stamp)
@@ -281,9 +399,15 @@ class AutopilotNode(Node):
         self._log_events()
         if snap is None:
             return
+        line = self._ctl.path
         self.out.publish(c.GUIDANCE_STATE, stamped_record(
-            c.GUIDANCE_STATE, (snap.stamp, snap.delta, snap.mu_prev, snap.cross_track)))
-        if self._lockstep and self._cfg.lockstep.with_planner and self._ctl.mu_due(now):
+            c.GUIDANCE_STATE, (snap.stamp, snap.delta, snap.mu_prev, snap.cross_track,
+                               float(snap.leg), 1.0 if snap.switched else 0.0, snap.y_int,
+                               line.x0, line.y0, line.course)))
+        # lockstep: at a planner instant, and at a leg switch (the planner ticks at once for
+        # the new leg), the commands wait for that instant's mu
+        if self._lockstep and self._cfg.lockstep.with_planner and (
+                self._ctl.mu_due(now) or snap.switched):
             self._pending = now
             return
         self._command(now)
@@ -295,14 +419,46 @@ class AutopilotNode(Node):
         self._maybe_diagnostics(now)
 
     def _publish(self, out: ControlOutput) -> None:
-        self.out.publish(c.CMD_SURGE, Float64(data=out.thrust_u))
-        self.out.publish(c.CMD_RUDDER, Float64(data=out.thrust_r))
+        s = self._cfg.settings
+        if s.commands:
+            self.out.publish(c.CMD_SURGE, Float64(data=out.thrust_u))
+            self.out.publish(c.CMD_RUDDER, Float64(data=out.thrust_r))
         self.out.publish(c.DELTA, Float64(data=out.delta + self._period * out.mu_applied))
         if math.isfinite(out.cross_track):
             self.out.publish(c.CROSS_TRACK, Float64(data=out.cross_track))
-        # last: in lockstep the plant steps on as soon as it has this one
-        self.out.publish(c.CMD_STAMPED, stamped_record(c.CMD_STAMPED, (
-            out.stamp, out.thrust_u, out.thrust_r, out.mu_applied, out.delta)))
+        if s.setpoints:
+            self._publish_setpoints(out)
+        self._commands_sent += 1
+        if self._commands_sent % self._viz_every == 1 % self._viz_every:
+            self._publish_los_point(out)
+        if s.commands:  # last: in lockstep the plant steps on as soon as it has this one
+            self.out.publish(c.CMD_STAMPED, stamped_record(c.CMD_STAMPED, (
+                out.stamp, out.thrust_u, out.thrust_r, out.mu_applied, out.delta)))
+
+    def _publish_setpoints(self, out: ControlOutput) -> None:
+        """The LOS reference for another controller: heading psi_d (6) and its rate, in ENU/FLU
+        (core/frames.py), and u_d; when the vessel is not commanded (no odometry, the end of
+        the route with end_of_route: stop) only a speed setpoint of 0."""
+        if out.commanded and math.isfinite(out.psi_d) and math.isfinite(out.psi_d_dot):
+            self.out.publish(c.HEADING_SETPOINT, Float64(data=psi_ned_to_yaw_enu(out.psi_d)))
+            self.out.publish(c.YAW_RATE_SETPOINT, Float64(data=-out.psi_d_dot))  # FRD -> FLU
+            self.out.publish(c.SPEED_SETPOINT, Float64(data=self._cfg.guidance.u_d))
+        else:
+            self.out.publish(c.SPEED_SETPOINT, Float64(data=0.0))
+
+    def _publish_los_point(self, out: ControlOutput) -> None:
+        """The LOS point: Delta ahead of the vessel's projection on the active leg (ENU)."""
+        odom = self._ctl.odometry
+        if odom is None or not out.commanded:
+            return
+        line = self._ctl.path
+        along, _ = line.errors(odom[0].x, odom[0].y)
+        x, y = ned_to_enu_position(*line.point(along + out.delta))
+        msg = PointStamped()
+        msg.header.frame_id = self._cfg.settings.frame_id
+        msg.header.stamp = time_msg(out.stamp)  # type: ignore[assignment]
+        msg.point.x, msg.point.y = float(x), float(y)
+        self.out.publish(c.LOS_POINT, msg)
 
     def _log_events(self) -> None:
         log = self.get_logger()
@@ -326,6 +482,8 @@ class AutopilotNode(Node):
             problems.append('no good odometry: zero commands')
         if st.mu_stale:
             problems.append('mu timed out: mu = 0')
+        if self._route_problem:
+            problems.append(f'route rejected: {self._route_problem}')
         foreign = self.trust.problems()
         level = ERROR if foreign else WARN if problems else OK
         message = '; '.join(foreign + problems) or 'running'
@@ -338,7 +496,12 @@ class AutopilotNode(Node):
             ('odom_timeouts', st.odom_timeouts), ('unusable_states', st.nonfinite_commands),
             ('thrust_saturated', st.thrust_saturated),
             ('clock_jumps', st.clock_jumps), ('delta_clamped', st.delta_clamped),
-            ('last_odom_drop', self._last_drop_reason or '-'), ('ticks', st.ticks)]
+            ('last_odom_drop', self._last_drop_reason or '-'), ('ticks', st.ticks),
+            ('leg', self._ctl.leg), ('legs', self._route.n_legs if self._route else 1),
+            ('leg_switches', st.leg_switches), ('mu_wrong_leg', st.mu_wrong_leg),
+            ('route_finished', st.route_finished), ('y_int', self._ctl.y_int),
+            ('route_accepted', self.route_accepted), ('route_rejected', self.route_rejected),
+            ('last_route_rejection', self._last_route_rejection or '-')]
         values += self.trust.values()
         values += self.out.counters()
         self.out.publish(c.DIAGNOSTICS, diagnostic_array(self, now, level, message, values))

@@ -19,11 +19,13 @@ import sys
 import threading
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
+from nav_msgs.msg import Path as NavPath
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -34,7 +36,8 @@ from rclpy.time import Time
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
 from .. import contract
-from ..core.frames import NedState, enu_odometry_to_ned
+from ..core.frames import (NedState, enu_odometry_to_ned, ned_to_enu_position,
+                           yaw_to_quaternion)
 from ..core.plausibility import OdometryGate
 from ..errors import InputError, ParameterError
 from ..trust import TrustedSource
@@ -209,6 +212,42 @@ READY_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
 READY_SUB_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL,
                            history=HistoryPolicy.KEEP_LAST, depth=100)
+
+
+#: routes (``guidance/route``, ``guidance/route_active``): reliable, transient local, keep last
+#: 1 - a route published once (as Nav2's planners do) reaches a node that starts later, and
+#: RViz/Foxglove draw the active route whenever they connect
+LATCHED_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                         history=HistoryPolicy.KEEP_LAST, depth=1)
+
+
+def path_msg(points_ned: Iterable[tuple[float, float]], stamp_s: float,
+             frame_id: str = 'odom') -> NavPath:
+    """A ``nav_msgs/Path`` in ``frame_id`` (ENU) through NED ``(north, east)`` points, each
+    pose oriented along the segment to the next one (the last as the one before)."""
+    enu = [ned_to_enu_position(n, e) for n, e in points_ned]
+    msg = NavPath()
+    msg.header.frame_id = frame_id
+    msg.header.stamp = time_msg(stamp_s)  # type: ignore[assignment]
+    yaw = 0.0
+    for i, (x, y) in enumerate(enu):
+        if i + 1 < len(enu):
+            dx, dy = enu[i + 1][0] - x, enu[i + 1][1] - y
+            if dx or dy:
+                yaw = math.atan2(dy, dx)
+        ps = PoseStamped()
+        ps.header = msg.header
+        ps.pose.position.x, ps.pose.position.y = float(x), float(y)
+        o = ps.pose.orientation
+        o.x, o.y, o.z, o.w = yaw_to_quaternion(yaw)
+        msg.poses.append(ps)
+    return msg
+
+
+def path_points(msg: NavPath) -> list[tuple[float, float]]:
+    """The ``(x, y)`` of a ``nav_msgs/Path``'s poses (orientations ignored)."""
+    return [(p.pose.position.x, p.pose.position.y) for p in msg.poses]
 
 
 def wait_for_acks(publishers: Sequence[Any], timeout_s: float) -> bool:

@@ -5,8 +5,18 @@ newest good odometry and the autopilot's ``guidance/state`` (Delta and the mu ap
 or a ``fallback_zero`` when an input is missing or stale; the core's
 :class:`~los_mpc_guidance.core.planner.AnytimeMpc` solves it. This node publishes, per tick:
 ``guidance/mu_bounds`` ``[low, high, alpha lambda1, alpha lambda2]`` at the tick's state (when the
-tick starts), then ``guidance/mu`` (m/s), ``guidance/mu_stamped`` ``[stamp, mu, low, high]``,
-``guidance/predicted_delta`` (H_p + 1 values, m) and a ``/diagnostics`` status.
+tick starts), then ``guidance/mu`` (m/s), ``guidance/mu_stamped`` ``[stamp, mu, low, high, leg]``,
+``guidance/predicted_delta`` (H_p + 1 values, m), ``guidance/predicted_path`` (``nav_msgs/Path``
+in ``odom``: the predicted y over the horizon on the active leg, advancing u_d T_s per sample
+from the vessel's projection; not published when the tick has no prediction, e.g. mu = 0 for
+want of an input) and a ``/diagnostics`` status.
+
+Routes: the planner follows the leg the autopilot follows: ``guidance/state`` carries the leg,
+its line and the ILOS integral state (a 4-element record is taken as one on the ``path.*``
+line). A record with ``switched`` set (a leg switch, a new route), or another leg line than the
+last, makes a tick at once, outside the T_s grid (the grid goes on); in lockstep the autopilot
+waits for that tick's mu (the plant waits for the autopilot's commands, so the handshake needs
+no change) and the run still equals its headless twin, which solves at the switch instant too.
 
 Free-running (default): a timer on the node clock (``use_sim_time`` honoured) ticks every
 ``mpc.sample_time``; the solve runs on a worker thread (never the timer's), and a one-shot timer
@@ -33,6 +43,7 @@ from typing import Any
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
+from nav_msgs.msg import Path as NavPath
 from rclpy.node import Node
 from std_msgs.msg import Float64, Float64MultiArray
 
@@ -49,7 +60,8 @@ from ..errors import InputError, ParameterError, SolverError
 from .common import (ERROR, LATEST_QOS, LOCKSTEP_PUB_QOS, LOCKSTEP_QOS, OK, PUB_QOS, WARN,
                      OdomCheck, Outputs, Readiness,
                      DiagnosticsWatch, Trust,
-                     diagnostic_array, now_seconds, odometry_state, run_node, stamped_record)
+                     diagnostic_array, now_seconds, odometry_state, path_msg, run_node,
+                     stamped_record)
 from .params import (GUIDANCE, LOCKSTEP, MPC, PATH, PLAUSIBILITY, STABILITY, TRUSTED, VESSEL,
                      Group, LockstepParams, Meta, NodeParameters, TrustedParams,
                      check_plausibility, check_theorem1, finite_nonneg, finite_positive)
@@ -176,6 +188,12 @@ class MpcPlanner(Node):
         self._lock = threading.Lock()
         self._odom: tuple[NedState, float] | None = None
         self._snap: GuidanceSnapshot | None = None
+        #: the active leg's line of the newest guidance/state (None: a 4-element record)
+        self._leg_path: StraightPath | None = None
+        self.state_dropped = 0
+        self.switch_ticks = 0
+        #: per request tick: (leg line, along-track at the tick, y_int) for the predicted path
+        self._geom: dict[int, tuple[StraightPath, float, float]] = {}
         self._job: _Job | None = None
         self._last_tick_time = -math.inf
         self._last_lockstep_stamp = -math.inf
@@ -189,7 +207,8 @@ class MpcPlanner(Node):
         self.out = Outputs(self, LOCKSTEP_PUB_QOS if self._lockstep else PUB_QOS)
         for topic, typ in ((c.MU, Float64), (c.MU_STAMPED, Float64MultiArray),
                            (c.PREDICTED_DELTA, Float64MultiArray),
-                           (c.MU_BOUNDS, Float64MultiArray), (c.DIAGNOSTICS, DiagnosticArray)):
+                           (c.MU_BOUNDS, Float64MultiArray), (c.DIAGNOSTICS, DiagnosticArray),
+                           (c.PREDICTED_PATH, NavPath)):
             self.out.add(topic, typ)
         qos = LOCKSTEP_QOS if self._lockstep else LATEST_QOS
         self.trust = Trust(self)
@@ -227,7 +246,7 @@ class MpcPlanner(Node):
     def _build_planner(cfg: PlannerConfig) -> Planner:
         s = cfg.settings
         return Planner(cfg.stability_set, cfg.path_ned, cfg.mpc.sample_time, cfg.mpc.horizon,
-                       PlannerTimeouts(s.odom_timeout, s.delta_timeout))
+                       PlannerTimeouts(s.odom_timeout, s.delta_timeout), guidance=cfg.guidance)
 
     @staticmethod
     def _odom_check(cfg: PlannerConfig) -> OdomCheck:
@@ -269,15 +288,32 @@ class MpcPlanner(Node):
         d = msg.data
         if len(d) < 4 or not all(math.isfinite(v) for v in d[:3]):
             return
-        self._snap = GuidanceSnapshot(float(d[0]), float(d[1]), float(d[2]), float(d[3]))
-        self._after_input()
+        n = len(c.LAYOUTS[c.GUIDANCE_STATE])
+        if len(d) >= n:
+            leg, switched, y_int, x0, y0, course = (float(v) for v in d[4:n])
+            if not (all(math.isfinite(v) for v in d[4:n]) and leg >= 0.0 and leg == int(leg)
+                    and abs(x0) <= 1e150 and abs(y0) <= 1e150 and abs(course) <= 1e3):
+                self.state_dropped += 1
+                return
+            line = StraightPath(x0, y0, course)
+            snap = GuidanceSnapshot(float(d[0]), float(d[1]), float(d[2]), float(d[3]),
+                                    int(leg), switched != 0.0, y_int)
+        else:
+            line, snap = None, GuidanceSnapshot(float(d[0]), float(d[1]), float(d[2]),
+                                                float(d[3]))
+        new_leg = snap.switched or (line != self._leg_path and self._snap is not None)
+        self._snap, self._leg_path = snap, line
+        self._after_input(new_leg)
 
-    def _after_input(self) -> None:
+    def _after_input(self, new_leg: bool = False) -> None:
         if self._lockstep:
             self._maybe_lockstep_tick()
         elif (self.ticks == 0 and self._cfg.settings.tick_on_first_state
               and self._odom is not None and self._snap is not None):
             self._tick()
+        elif new_leg and self.ticks > 0 and self._odom is not None:
+            self.switch_ticks += 1
+            self._tick(switch=True)  # mu for the new leg now, not at the next sample
 
     def _maybe_lockstep_tick(self) -> None:
         odom, snap = self._odom, self._snap
@@ -285,11 +321,14 @@ class MpcPlanner(Node):
             return
         t = odom[1]
         n = t / self._cfg.mpc.sample_time
-        if abs(n - round(n)) > 1e-6 or c.same_stamp(t, self._last_lockstep_stamp):
+        if (abs(n - round(n)) > 1e-6 and not snap.switched) or \
+                c.same_stamp(t, self._last_lockstep_stamp):
             return
+        if abs(n - round(n)) > 1e-6:
+            self.switch_ticks += 1
         self._last_lockstep_stamp = t
         self._maybe_reconfigure()
-        req = self._planner.request(t, odom, snap)
+        req = self._request(t, odom, snap)
         if isinstance(req, MpcResult):
             self.fallbacks += 1
             self._publish(None, req, t, time.monotonic(), snap.delta)
@@ -299,8 +338,23 @@ class MpcPlanner(Node):
         assert res is not None
         self._publish(req, res, t, time.monotonic(), req.state.delta)
 
+    def _request(self, now: float, odom: tuple[NedState, float] | None,
+                 snap: GuidanceSnapshot | None) -> PlanRequest | MpcResult:
+        """The core's request on the leg the autopilot reported; keeps the leg geometry of the
+        tick for its predicted path."""
+        line = self._leg_path
+        req = self._planner.request(now, odom, snap, leg_path=line)
+        if isinstance(req, PlanRequest) and odom is not None and snap is not None:
+            path = line if line is not None else self._cfg.path_ned
+            along = path.errors(odom[0].x, odom[0].y)[0]
+            y_int = snap.y_int if self._cfg.guidance.mode == 'ilos' else 0.0
+            self._geom[req.tick] = (path, along, y_int)
+            while len(self._geom) > 8:
+                self._geom.pop(next(iter(self._geom)))
+        return req
+
     # --- the free-running tick ---------------------------------------------------------------
-    def _tick(self) -> None:
+    def _tick(self, switch: bool = False) -> None:
         t_wall = time.monotonic()
         now = now_seconds(self)
         self._maybe_reconfigure()
@@ -308,8 +362,9 @@ class MpcPlanner(Node):
             self.get_logger().warning('the clock jumped back: forgetting odometry and Delta')
             self._odom = self._snap = None
             self.gate.forget()
-        self._last_tick_time = now
-        req = self._planner.request(now, self._odom, self._snap)
+        if not switch:
+            self._last_tick_time = now
+        req = self._request(now, self._odom, self._snap)
         if isinstance(req, MpcResult):
             self.fallbacks += 1
             self.get_logger().warning(f'{req.message}: publishing mu = 0',
@@ -381,11 +436,17 @@ class MpcPlanner(Node):
         with self._lock:
             self.out.publish(c.MU, Float64(data=mu))
             low, high = (req.bounds.low, req.bounds.high) if req is not None else (0.0, 0.0)
-            self.out.publish(c.MU_STAMPED, stamped_record(c.MU_STAMPED, (t_node, mu, low, high)))
+            snap = self._snap
+            leg = req.leg if req is not None else (snap.leg if snap is not None else 0)
+            self.out.publish(c.MU_STAMPED, stamped_record(c.MU_STAMPED,
+                                                          (t_node, mu, low, high, float(leg))))
             pred = np.asarray(res.predicted_delta, dtype=float)
             if not np.all(np.isfinite(pred)):
                 pred = np.full(self._cfg.mpc.horizon + 1, delta)
             self.out.publish(c.PREDICTED_DELTA, Float64MultiArray(data=[float(x) for x in pred]))
+            geom = self._geom.pop(req.tick, None) if req is not None else None
+            if geom is not None:
+                self._publish_predicted_path(res, geom, t_node)
             delay_ms = (time.monotonic() - t_wall) * 1e3
             node_delay_ms = (now_seconds(self) - t_node) * 1e3
             # this status's own tick (the counter may have moved on: the next tick's request
@@ -415,6 +476,8 @@ class MpcPlanner(Node):
                 ('no_state_ticks', self._planner.no_state_ticks),
                 ('odom_dropped', self.odom_dropped),
                 ('odom_implausible', self.gate.dropped),
+                ('leg', leg), ('switch_ticks', self.switch_ticks),
+                ('state_dropped', self.state_dropped),
                 ('rejected_mu', self._anytime.rejected),
                 ('solver_errors', self._anytime.solver_errors),
                 ('tick_time', t_node), ('message', res.message)]
@@ -423,6 +486,21 @@ class MpcPlanner(Node):
             self.out.publish(c.DIAGNOSTICS, diagnostic_array(
                 self, t_node, level, '; '.join(foreign + [res.message]), values))
             self.diag_watch.sent()
+
+    def _publish_predicted_path(self, res: MpcResult,
+                                geom: tuple[StraightPath, float, float], t_node: float) -> None:
+        """The predicted trajectory: y_k of the MPC's prediction (13)-(18) at along-track
+        ``along_0 + k u_d T_s`` on the tick's leg (ILOS: y_k = e_k - sigma y_int, the integral
+        held over the horizon as in the prediction), in ``odom``."""
+        y = np.asarray(res.predicted_y, dtype=float)
+        if y.size == 0 or not np.all(np.isfinite(y)):
+            return  # no prediction this tick (a fallback, a deadline cut)
+        path, along0, y_int = geom
+        g = self._cfg.guidance
+        step = g.u_d * self._cfg.mpc.sample_time
+        off = g.ilos_gain * y_int if g.mode == 'ilos' else 0.0
+        pts = [path.point(along0 + k * step, float(yk) - off) for k, yk in enumerate(y)]
+        self.out.publish(c.PREDICTED_PATH, path_msg(pts, t_node, self._cfg.settings.frame_id))
 
     def _idle_diagnostics(self) -> None:
         """The steady fallback: no tick for 1.25 periods of wall time - say what is missing.

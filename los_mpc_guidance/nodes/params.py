@@ -35,7 +35,7 @@ from ..core.guidance import GuidanceParams
 from ..core.model import VesselModel, VesselParams
 from ..core.mpc import MpcParams
 from ..core.plausibility import PlausibilityParams
-from ..core.route import RouteParams
+from ..core.route import Route, RouteParams
 from ..core.stability import StabilityParams, StabilitySet
 from ..errors import ParameterError
 
@@ -93,7 +93,8 @@ GUIDANCE = Group('guidance', GuidanceParams, {
     'k_psi': _M('heading gain k_psi of (5), 1/s^2 (> 0)', 0.0, 1000.0),
     'k_r': _M('yaw-rate gain k_r of (5), 1/s (> 0)', 0.0, 1000.0),
     'mode': _M("guidance law: 'los' (the paper's (6)) or 'ilos' (integral LOS against a "
-               'constant current, Borhaug et al. 2008; core only for now)', read_only=True),
+               'constant current, Borhaug et al. 2008; the planner predicts from y + sigma '
+               'y_int, carried in guidance/state)', read_only=True),
     'ilos_gain': _M('ILOS integral gain sigma, m/s (> 0; critically damped near the path at '
                     'u_d / 4)', 0.0, 100.0),
 })
@@ -134,15 +135,44 @@ PLAUSIBILITY = Group('plausibility', PlausibilityParams, {
     'jump_reset': _M('after this long without an accepted fix the next one in bounds becomes '
                      'the new jump reference, s', 0.0, 1e9),
 })
-#: the route's scalar parameters (``route.waypoints``, a double array, is declared by the node
-#: that follows routes; core/route.py). Not yet declared by any node (issue 11: the wiring).
+#: the route's scalar parameters (``route.waypoints``, a double array, is declared by
+#: :func:`declare_route`; core/route.py). Read-only: a running autopilot changes its route through
+#: the ``guidance/route`` topic, not through parameters.
 ROUTE = Group('route', RouteParams, {
     'switch_distance': _M('the next leg becomes active when the along-track distance to the '
                           "active leg's end is below this, m (> 0; every leg must be longer)",
-                          0.0, 1e6),
+                          0.0, 1e6, read_only=True),
     'end_of_route': _M("at the last waypoint: 'hold_course' (follow the last leg's line on) or "
-                       "'stop' (zero thrust commands)"),
+                       "'stop' (zero thrust commands)", read_only=True),
 })
+#: the waypoint list parameter (not a dataclass field: a double array)
+ROUTE_WAYPOINTS = 'route.waypoints'
+
+
+def declare_route(node: Node, params: RouteParams) -> Route | None:
+    """Declare ``route.waypoints`` (read-only double array ``[x0, y0, x1, y1, ...]`` in
+    ``odom``, ENU, m) and return its :class:`~..core.route.Route` with ``params``, or None when
+    it is empty or unset (then the node follows the ``path.*`` line, the one-leg case).
+
+    Raises:
+        ParameterError: the value is not a list of floating-point numbers, or the route breaks
+            a rule of :class:`~..core.route.Route` (the message names the waypoint or leg).
+    """
+    desc = ParameterDescriptor(
+        name=ROUTE_WAYPOINTS, type=Parameter.Type.DOUBLE_ARRAY.value, read_only=True,
+        description='route waypoints [x0, y0, x1, y1, ...] in odom (ENU), m; empty: follow '
+                    'the path.* line. Each leg must be longer than route.switch_distance')
+    try:
+        value = node.declare_parameter(ROUTE_WAYPOINTS, Parameter.Type.DOUBLE_ARRAY, desc).value
+    except InvalidParameterTypeException as err:
+        raise ParameterError(
+            f'{ROUTE_WAYPOINTS} must be a list of floating-point numbers [x0, y0, x1, y1, ...] '
+            f'(write 24.0, not 24): {err}') from err
+    if value is None or len(value) == 0:
+        return None
+    return Route.from_enu_flat([float(v) for v in value], params, ROUTE_WAYPOINTS)
+
+
 PATH = Group('path', EnuPath, {
     'x0': _M('a point of the straight path, odom x (east), m'),
     'y0': _M('a point of the straight path, odom y (north), m'),
@@ -225,17 +255,7 @@ def build_group(group: Group, values: Mapping[str, Any]) -> Any:
 def check_theorem1(vessel: VesselParams, guidance: GuidanceParams,
                    stability: StabilityParams) -> StabilitySet:
     """Assumption 1 (X(u_d) < 0, Y(u_d) < 0) and Theorem 1's conditions on Delta1, Delta2,
-    Delta_bar, alpha, as the core states them; returns the validated set.
-
-    Also refuses ``guidance.mode: ilos`` on the nodes for now: the core runs it (headless),
-    but the planner needs the autopilot's integral state (``guidance/state`` does not carry it
-    yet), so a stack in ILOS mode would predict from the wrong error (issue 11, the wiring).
-    """
-    if guidance.mode != 'los':
-        raise ParameterError(
-            f"guidance.mode = {guidance.mode!r}: only 'los' runs on the nodes so far (ILOS "
-            'runs in the headless core; the nodes do not pass its integral state to the '
-            'planner yet)')
+    Delta_bar, alpha, as the core states them; returns the validated set."""
     return StabilitySet(VesselModel(vessel), guidance.u_d, stability)
 
 

@@ -4,7 +4,9 @@
 ``vessel_plant``, ``autopilot`` and ``mpc_planner`` blocks (later files and node blocks win, as
 with rcl's ``--params-file``) and returns the :meth:`SimConfig.stack_twin` that runs what those
 nodes run: the plant's step, integrator, initial state and current (converted as the plant node
-converts them), the autopilot's rate, Delta(0), clamp and timeouts, the planner's MPC settings.
+converts them), the autopilot's rate, Delta(0), clamp, timeouts and route (``route.*``, as the
+autopilot reads it; a route given on ``guidance/route`` during a run has no twin), the
+planner's MPC settings.
 No ROS import: the YAML is read as plain data.
 """
 
@@ -21,6 +23,7 @@ from ..core.guidance import GuidanceParams
 from ..core.model import VesselParams
 from ..core.mpc import MpcParams
 from ..core.plausibility import PlausibilityParams
+from ..core.route import Route
 from ..core.simulation import SimConfig
 from ..core.stability import StabilityParams
 from ..errors import ParameterError
@@ -71,7 +74,11 @@ def twin_config(files: Iterable[Path], duration: float) -> SimConfig:
         raise ParameterError('the twin of a lockstep run needs autopilot.control_rate = '
                              f'vessel_plant.odom_rate ({odom_rate} Hz): the autopilot steps on '
                              'each odometry message')
+    rt = ap.get('route') or {}
+    route = (Route.from_mapping(rt, 'autopilot parameters')
+             if rt.get('waypoints') else None)
     return SimConfig.stack_twin(
+        route=route,
         duration=duration, dt=float(plant.get('dt', 0.005)),
         plant_integrator=str(plant.get('integrator', 'euler')), control_rate=odom_rate,
         delta0=float(ap.get('delta0', 6.0)), clamp_per_step=bool(ap.get('clamp_per_step', True)),

@@ -62,9 +62,9 @@ def _topic(bag: Bag, name: str) -> str | None:
 
 def compare(bag: Bag, twin: SimResult) -> TwinComparison:
     """Compare ``bag`` with the simulated ``twin`` by stamp."""
-    path = twin.config.path
+    route = twin.config.route
     odom_topic, mu_topic = _topic(bag, c.ODOM), _topic(bag, c.MU_STAMPED)
-    y_rec: dict[int, float] = {}
+    pos: dict[int, tuple[float, float]] = {}
     mu_rec: dict[int, float] = {}
     topics = [t for t in (odom_topic, mu_topic) if t is not None]
     for raw in bag.messages(topics=topics):
@@ -74,9 +74,18 @@ def compare(bag: Bag, twin: SimResult) -> TwinComparison:
             st = frames.enu_odometry_to_ned(p.x, p.y, q.x, q.y, q.z, q.w, tw.linear.x,
                                             tw.linear.y, tw.angular.z)
             ns = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
-            y_rec.setdefault(ns, path.errors(st.x, st.y)[1])
+            pos.setdefault(ns, (st.x, st.y))
         elif len(m.data) >= 2:
             mu_rec.setdefault(int(round(float(m.data[0]) * 1e9)), float(m.data[1]))
+    # y on the twin's active leg at each instant (a route), else on the path
+    legs = twin.leg if route is not None and len(twin.leg) == len(twin.t) else None
+    y_rec: dict[int, float] = {}
+    for i, ti in enumerate(twin.t):
+        ns = int(round(ti * 1e9))
+        if ns in pos:
+            path = route.legs[int(legs[i])] if legs is not None and route is not None \
+                else twin.config.path
+            y_rec[ns] = path.errors(*pos[ns])[1]
     dy, miss_y, same_y = _against(y_rec, twin.t, twin.cross_track)
     dmu, miss_mu, same_mu = _against(mu_rec, twin.sample_t, twin.sample_mu)
     return TwinComparison(len(dy), miss_y, max(dy, default=math.nan), len(dmu), miss_mu,

@@ -84,7 +84,7 @@ def test_planner_publishes_admissible_mu_every_tick(spinner: Spinner) -> None:
              20.0, '5 planner ticks')
     # each mu inside the interval of its own tick (the stamped record pairs them; the separate
     # topics need not arrive in step at this feed)
-    for _, mu, low, high in feed.stamped:
+    for _, mu, low, high, *_ in feed.stamped:  # (then the leg)
         assert low - 1e-9 <= mu <= high + 1e-9
     for b in feed.bounds:
         assert b[2] < 0.0 < b[3] and b[2] <= b[0] and b[1] <= b[3] + 1e-12
@@ -95,7 +95,7 @@ def test_planner_publishes_admissible_mu_every_tick(spinner: Spinner) -> None:
     statuses = [s['status'] for s in feed.status]
     assert set(statuses) <= {'optimal', 'best_feasible', 'fallback_zero'}, statuses
     assert 'optimal' in statuses, statuses
-    assert min(mu for _, mu, _, _ in feed.stamped) < 0.0, feed.stamped
+    assert min(r[1] for r in feed.stamped) < 0.0, feed.stamped
     assert planner.deadline_misses == 0 or planner.deadline_misses < planner.ticks
     # a live change of the horizon is validated and rebuilds the MPC
     res = planner.set_parameters([Parameter('mpc.horizon', value=6)])[0]
