@@ -3,7 +3,7 @@
 # if installed, the MCAP recorder, each its own process, all from config/guidance.yaml.
 #
 #   scripts/run_stack.sh [--duration SIM_SECONDS] [--rtf FACTOR] [--out DIR] [--no-record]
-#                        [--on-timeout stop|free_run]
+#                        [--on-timeout stop|free_run] [--route FILE]
 #
 #   --duration S   simulated seconds to run (default 100, the paper's experiment)
 #   (default)      lockstep: simulated time advances only when every node has answered the
@@ -15,6 +15,8 @@
 #                  with -2, -3, ... appended when that exists; $LMG_RUNS_DIR instead of runs/):
 #                  logs/<node>.log, bag/, report/
 #   --no-record    do not start the recorder
+#   --route FILE   a route file (YAML, e.g. config/routes/survey.yaml: route.waypoints in odom,
+#                  switch_distance, end_of_route), given to the nodes after config/guidance.yaml
 #
 # Start barrier: the plant holds simulated time at 0 until the nodes in wait_for_ready (the
 # recorder first) announce on stack/ready that they are ready - the recorder once it has
@@ -50,6 +52,7 @@ rtf=""
 out=""
 record=1
 on_timeout=stop
+route_file=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --duration) duration="$2"; shift 2 ;;
@@ -57,7 +60,8 @@ while [ $# -gt 0 ]; do
     --out) out="$2"; shift 2 ;;
     --no-record) record=0; shift ;;
     --on-timeout) on_timeout="$2"; shift 2 ;;
-    -h|--help) sed -n '2,34p' "$0"; exit 0 ;;
+    --route) route_file="${2:-}"; shift 2 ;;
+    -h|--help) sed -n '2,36p' "$0"; exit 0 ;;
     *) echo "run_stack.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -68,6 +72,11 @@ lockstep=1
 [ -z "$rtf" ] && rtf=1
 is_number "$rtf" || { echo "run_stack.sh: --rtf must be a positive number" >&2; exit 2; }
 awk "BEGIN{exit !($rtf > 0 && $duration > 0)}" || { echo "run_stack.sh: --rtf and --duration must be > 0" >&2; exit 2; }
+if [ -n "$route_file" ]; then
+  [ -f "$route_file" ] && [ -r "$route_file" ] || {
+    echo "run_stack.sh: --route $route_file: no such (readable) file" >&2; exit 2; }
+  route_file=$(cd "$(dirname "$route_file")" && pwd)/$(basename "$route_file")
+fi
 case "$on_timeout" in stop|free_run) ;; *) echo "run_stack.sh: --on-timeout must be stop or free_run" >&2; exit 2 ;; esac
 # floats for ROS parameters ("10" would be an integer parameter)
 rtf_f=$(awk "BEGIN{printf \"%.6f\", $rtf}")
@@ -228,8 +237,10 @@ overlay="$out/run_params.yaml"
   echo "    wait_for_ready: \"$wait_nodes\""
   echo "    duration: $(awk "BEGIN{printf \"%.6f\", $duration}")"
 } >"$overlay"
-plant_args=(--params-file "$overlay")
-sim_args+=(--params-file "$overlay")
+route_args=()
+[ -n "$route_file" ] && route_args=(--params-file "$route_file")
+plant_args=(${route_args[@]+"${route_args[@]}"} --params-file "$overlay")
+sim_args+=(${route_args[@]+"${route_args[@]}"} --params-file "$overlay")
 
 
 start() {  # start NAME ARGS...: one node, its own process group, log in $out/logs/NAME.log
@@ -307,7 +318,8 @@ if [ "$recording" = 1 ]; then
     if [ "$lockstep" = 1 ] && [ "$interrupted" = 0 ] && [ "$status" = 0 ]; then
       # a lockstep run equals its headless twin: every odometry's y and every tick's mu
       set +e
-      "$bag_tool" twin "$out/bag" --params-file "$config" --params-file "$overlay"
+      "$bag_tool" twin "$out/bag" --params-file "$config" ${route_args[@]+"${route_args[@]}"} \
+        --params-file "$overlay"
       twin_rc=$?
       set -e
       if [ "$twin_rc" != 0 ]; then

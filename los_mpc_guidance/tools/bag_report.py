@@ -41,8 +41,11 @@ SUFFIXES = {
     'bounds': 'guidance/mu_bounds', 'predicted': 'guidance/predicted_delta',
     'surge': 'cmd/surge', 'rudder': 'cmd/rudder', 'odom': 'odom', 'diag': 'diagnostics',
     'clock': 'clock', 'state': 'guidance/state', 'cmd_stamped': 'cmd/stamped',
-    'mu_stamped': 'guidance/mu_stamped',
+    'mu_stamped': 'guidance/mu_stamped', 'route': 'guidance/route_active',
+    'predicted_path': 'guidance/predicted_path',
 }
+#: at most this many predicted paths are drawn in path.png (evenly spread over the run)
+MAX_PREDICTED_DRAWN = 40
 
 
 class ReportError(BagError):
@@ -76,6 +79,10 @@ class Run:
     surge: Series = field(default_factory=_empty)
     rudder: Series = field(default_factory=_empty)
     odom_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    #: the routes followed (``guidance/route_active``, odom x, y), in the order they came
+    routes: list[np.ndarray] = field(default_factory=list)
+    #: the MPC's predicted trajectories (``guidance/predicted_path``, odom x, y), one per tick
+    predicted_paths: list[np.ndarray] = field(default_factory=list)
     solve_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     solve_ms: np.ndarray = field(default_factory=lambda: np.zeros(0))
     statuses: Counter[str] = field(default_factory=Counter)
@@ -167,6 +174,10 @@ def load_run(bag: Bag, name: str | None = None, ns: str | None = None,
             acc[key].append((t, [{kv.key: kv.value for kv in s.values} for s in msg.status]))
         elif key == 'clock':
             continue
+        elif key in ('route', 'predicted_path'):
+            xy = np.array([(p.pose.position.x, p.pose.position.y) for p in msg.poses],
+                          dtype=float).reshape(-1, 2)
+            (run.routes if key == 'route' else run.predicted_paths).append(xy)
         else:
             acc[key].append((t, float(msg.data)))
             if key == 'mu':
@@ -422,9 +433,19 @@ def plot_run(run: Run, out: Path) -> list[Path]:
         a2.legend(fontsize='small')
         save(fig, 'solve_times.png')
     if run.odom_xy.shape[0]:
-        fig, ax = plt.subplots(figsize=(6, 5))
-        ax.plot(run.odom_xy[:, 0], run.odom_xy[:, 1])
-        ax.plot(run.odom_xy[:1, 0], run.odom_xy[:1, 1], 'go', label='start')
+        fig, ax = plt.subplots(figsize=(7, 6))
+        for i, xy in enumerate(run.routes):  # earlier routes faint, the last one in force
+            last = i == len(run.routes) - 1
+            ax.plot(xy[:, 0], xy[:, 1], 'o--', color='tab:gray' if last else 'silver',
+                    ms=4, lw=1.2, zorder=1, label='route' if last else None)
+        pred = run.predicted_paths
+        step = max(1, -(-len(pred) // MAX_PREDICTED_DRAWN))
+        for i, xy in enumerate(pred[::step]):
+            ax.plot(xy[:, 0], xy[:, 1], '-', color='tab:orange', lw=0.6, alpha=0.7, zorder=2,
+                    label=f'MPC predictions (every {step})' if i == 0 else None)
+        ax.plot(run.odom_xy[:, 0], run.odom_xy[:, 1], color='tab:blue', zorder=3,
+                label='track')
+        ax.plot(run.odom_xy[:1, 0], run.odom_xy[:1, 1], 'go', label='start', zorder=4)
         ax.set(xlabel='x (east) [m]', ylabel='y (north) [m]', title=f'{run.name}: path (odom)')
         ax.axis('equal')
         ax.grid(True, alpha=0.3)
