@@ -1,0 +1,137 @@
+"""Routes over DDS (issue 11, part 1): a foreign publisher's ``nav_msgs/Path`` changes the route
+of a running stack and a bad one is rejected with a diagnostic while the vessel keeps its route;
+``scripts/run_stack.sh --route`` follows the survey route in lockstep with 0 constraint
+violations, draws it in the report's path.png and equals its headless twin."""
+
+from __future__ import annotations
+
+import subprocess
+import threading
+from pathlib import Path
+
+import pytest
+from dds_helpers import REPO, Observer, Processes, Spin, start_stack, wait_for
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path as NavPath
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_msgs.msg import Float64MultiArray
+
+from los_mpc_guidance import contract as c
+from los_mpc_guidance.nodes.common import LATCHED_QOS
+
+pytestmark = pytest.mark.dds
+
+SIM_S = 40.0
+RTF = 4.0
+NEW_ROUTE = [(0.0, -4.0), (0.0, 40.0)]  # odom: north along x = 0, from the vessel's start
+
+
+def _path(points: list[tuple[float, float]], frame: str = 'odom') -> NavPath:
+    m = NavPath()
+    m.header.frame_id = frame
+    for x, y in points:
+        p = PoseStamped()
+        p.header.frame_id = frame
+        p.pose.position.x, p.pose.position.y = x, y
+        p.pose.orientation.w = 1.0
+        m.poses.append(p)
+    return m
+
+
+class ForeignPlanner(Node):
+    """Another stack's planner: publishes a route once (latched), watches the autopilot."""
+
+    def __init__(self, ctx: Context) -> None:
+        super().__init__('foreign_planner', context=ctx,
+                         parameter_overrides=[Parameter('use_sim_time', value=True)])
+        self.pub = self.create_publisher(NavPath, c.ROUTE, LATCHED_QOS)
+        self._lock = threading.Lock()
+        self.states: list[list[float]] = []
+        self.active: list[list[tuple[float, float]]] = []
+        self.diag: list[tuple[int, str, dict[str, str]]] = []
+        self.create_subscription(Float64MultiArray, c.GUIDANCE_STATE, self._on_state, 100)
+        self.create_subscription(NavPath, c.ROUTE_ACTIVE, lambda m: self.active.append(
+            [(p.pose.position.x, p.pose.position.y) for p in m.poses]), LATCHED_QOS)
+        self.create_subscription(DiagnosticArray, c.DIAGNOSTICS, self._on_diag, 50)
+
+    def _on_state(self, m: Float64MultiArray) -> None:
+        with self._lock:
+            self.states.append(list(m.data))
+
+    def _on_diag(self, m: DiagnosticArray) -> None:
+        for s in m.status:
+            if s.name == '/autopilot':
+                level = s.level[0] if isinstance(s.level, bytes) else int(s.level)
+                with self._lock:
+                    self.diag.append((level, s.message, {kv.key: kv.value for kv in s.values}))
+
+    def last_state(self) -> list[float]:
+        with self._lock:
+            return self.states[-1] if self.states else []
+
+    def now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+
+def test_a_foreign_path_changes_the_route_and_a_bad_one_is_rejected(
+        procs: Processes, spin: Spin, tmp_path: Path) -> None:
+    spin.add(Observer(spin.ctx))
+    fp = spin.add(ForeignPlanner(spin.ctx))
+    start_stack(procs, tmp_path, rtf=RTF, duration=SIM_S,
+                extra={'mpc_planner': {'deadline': 0.9}})
+    # the line of config/guidance.yaml, latched (its first 100 m along odom +x)
+    wait_for(lambda: bool(fp.active), 30.0, 'guidance/route_active')
+    assert [c for p in fp.active[-1] for c in p] == pytest.approx([0.0, 0.0, 100.0, 0.0])
+    wait_for(lambda: fp.now() > 5.0 and fp.pub.get_subscription_count() > 0, 30.0, 't = 5 s')
+    fp.pub.publish(_path(NEW_ROUTE))
+    wait_for(lambda: len(fp.active) >= 2, 10.0, 'the new route on guidance/route_active')
+    assert fp.active[-1] == NEW_ROUTE
+    # the autopilot follows it: leg 0 of the new route, NED line through (-4, 0) along north
+    wait_for(lambda: fp.last_state()[7:10] == [-4.0, 0.0, 0.0], 10.0, 'the new leg in state')
+    t_new = fp.now()
+    # a bad one: another frame; rejected with a diagnostic, the route goes on
+    fp.pub.publish(_path([(0.0, 0.0), (50.0, 0.0)], frame='map'))
+    wait_for(lambda: any(d[0] == 1 and 'route rejected' in d[1] for d in fp.diag), 10.0,
+             'the diagnostic of the bad route')
+    bad = next(d for d in fp.diag if 'route rejected' in d[1])
+    assert bad[2]['route_rejected'] == '1' and "'odom' frame" in bad[2]['last_route_rejection']
+    plant = procs.procs['vessel_plant']
+    wait_for(lambda: plant.poll() is not None, SIM_S / RTF + 60.0, 'the plant to finish')
+    assert plant.returncode == 0, procs.log('vessel_plant')
+    last = fp.last_state()
+    assert last[7:10] == [-4.0, 0.0, 0.0], last  # the vessel kept the good route
+    assert fp.active[-1] == NEW_ROUTE and len(fp.active) == 2
+    # it turned to it: the cross-track error on the new leg shrank (it started on the line,
+    # heading 90 deg off it, and was pulled back)
+    assert abs(last[3]) < 1.5, (t_new, last)
+    final = fp.diag[-1][2]
+    assert final['route_accepted'] == '1' and final['route_rejected'] == '1', final
+    assert final['violations_at_steps'] == '0', final
+
+
+def test_run_stack_follows_the_survey_route_in_lockstep(ros_env: dict[str, str],
+                                                        tmp_path: Path) -> None:
+    out = tmp_path / 'run'
+    # 125 s: the first transect, its switch (about t = 110 s) and the start of the cross leg
+    p = subprocess.run([str(REPO / 'scripts' / 'run_stack.sh'), '--duration', '125',
+                        '--route', str(REPO / 'config' / 'routes' / 'survey.yaml'),
+                        '--out', str(out)], env=ros_env, capture_output=True, text=True,
+                       timeout=400)
+    text = p.stdout + p.stderr
+    assert p.returncode == 0, text[-4000:]
+    assert 'constraint violations at samples (mu outside [low, high] of its tick): 0' in text
+    assert 'constraint violations at steps (autopilot): 0' in text
+    assert 'twin: equal to its headless twin' in text, text[-3000:]
+    assert (out / 'report' / 'path.png').stat().st_size > 10_000
+    log = (out / 'logs' / 'autopilot.log').read_text()
+    assert 'leg 1 active' in log, log[-2000:]
+
+
+def test_run_stack_refuses_a_missing_route_file(ros_env: dict[str, str], tmp_path: Path) -> None:
+    p = subprocess.run([str(REPO / 'scripts' / 'run_stack.sh'), '--route',
+                        str(tmp_path / 'nope.yaml')], env=ros_env, capture_output=True,
+                       text=True, timeout=60)
+    assert p.returncode == 2 and 'no such (readable) file' in p.stderr, p.stderr
