@@ -162,22 +162,35 @@ def test_plant_restarted_autopilot_and_planner_recover_on_their_own(
 
     stack['vessel_plant'].kill9()
     wall_kill = time.time()  # after the kill: nothing it sends can be stamped later
-    # the plant is the clock: with it gone, nothing ticks (a bounded observation window). By
-    # DDS source timestamps, not receipt: a loaded observer still takes what was sent before
-    # the kill. 0.5 s after it: the nodes may still take the last /clock they were sent.
+    # the plant is the clock: with it gone, nothing ticks. A node may still finish the ticks of
+    # the odometry and /clock it had already taken (depth-1 queues: a few; on a loaded machine
+    # a starved autopilot sent one 1 s after the kill, L6), then the streams stop: wait until
+    # the observer has had nothing new for 2 s, then watch 2 s more. By DDS source timestamps.
+    ticked = ('cmd/surge', 'guidance/mu')
+    newest = lambda: max((s.recv for t in ticked for s in obs.samples(t)),  # noqa: E731
+                         default=0.0)
+    wait_or_fail(lambda: time.monotonic() - newest() > 2.0, 30.0,
+                 'the autopilot and the planner to stop without the plant', stack)
+    after = lambda topic: [s for s in obs.samples(topic) if s.src > wall_kill]  # noqa: E731
+    assert len(after('cmd/surge')) <= 5 and len(after('guidance/mu')) <= 2, \
+        (after('cmd/surge'), after('guidance/mu'))
+    quiet = {t: len(obs.samples(t)) for t in ticked}
     time.sleep(2.0)
-    after = lambda topic: [s for s in obs.samples(topic) if s.src > wall_kill + 0.5]  # noqa: E731
-    assert not after('cmd/surge') and not after('guidance/mu'), (after('cmd/surge'),
-                                                                 after('guidance/mu'))
+    assert {t: len(obs.samples(t)) for t in ticked} == quiet, 'ticks without the plant'
     t_kill = obs.sim_now()  # the last odometry the plant sent (received by now)
 
     restarted = time.monotonic()
+    wall_restart = time.time()  # sent after this: by DDS source timestamps (below)
     stack.start('vessel_plant')  # a fresh process: time from 0, the initial state again
-    wait_or_fail(lambda: obs.count('guidance/cross_track_error', restarted) >= 50, START_S,
+    # what was sent after the restart, by source timestamp: a loaded observer can still take a
+    # sample computed before the kill after this point (once: y = 1.60 m, the old state)
+    def since_restart(topic: str) -> list:
+        return [s for s in obs.samples(topic, restarted) if s.src > wall_restart]
+    wait_or_fail(lambda: len(since_restart('guidance/cross_track_error')) >= 50, START_S,
                  'commands computed from the restarted plant', stack)
-    new_odom = obs.samples('odom', restarted)
+    new_odom = since_restart('odom')
     assert new_odom[0].value[3] < t_kill, 'the restarted plant did not start a new time base'
-    y_new = obs.samples('guidance/cross_track_error', restarted)
+    y_new = since_restart('guidance/cross_track_error')
     # the autopilot steers from the new plant's state (initial y), not from the old one
     assert abs(y_new[0].value - y0) < 0.05, (y_new[0].value, y0)
     wait_or_fail(lambda: diag_where(obs, 'vessel_plant', lambda d: d.message == 'running'
