@@ -86,7 +86,7 @@ def test_route_files_load_and_bad_files_name_the_file_and_key(tmp_path: Path) ->
     zigzag = load_route(ROUTES / 'zigzag.yaml')
     turns = [round(math.degrees(abs(a))) for a in survey.turn_angles()]
     assert survey.n_legs >= 6 and 90 in turns and 180 in turns
-    assert all(20.0 <= length <= 40.0 for i, length in enumerate(survey.lengths) if i % 2 == 0)
+    assert all(length >= 60.0 for i, length in enumerate(survey.lengths) if i % 2 == 0)
     assert zigzag.n_legs >= 4
     assert all(a * b < 0 for a, b in zip(zigzag.turn_angles(), zigzag.turn_angles()[1:]))
     bare = tmp_path / 'bare.yaml'
