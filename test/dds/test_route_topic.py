@@ -1,7 +1,7 @@
 """Routes over DDS (issue 11, part 1): a foreign publisher's ``nav_msgs/Path`` changes the route
 of a running stack and a bad one is rejected with a diagnostic while the vessel keeps its route;
-``scripts/run_stack.sh --route`` follows the survey route in lockstep with 0 constraint
-violations, draws it in the report's path.png and equals its headless twin."""
+``scripts/run_stack.sh --route`` follows a route in lockstep with 0 constraint violations,
+draws it in the report's path.png and equals its headless twin."""
 
 from __future__ import annotations
 
@@ -112,14 +112,19 @@ def test_a_foreign_path_changes_the_route_and_a_bad_one_is_rejected(
     assert final['violations_at_steps'] == '0', final
 
 
-def test_run_stack_follows_the_survey_route_in_lockstep(ros_env: dict[str, str],
-                                                        tmp_path: Path) -> None:
+def test_run_stack_follows_a_route_in_lockstep(ros_env: dict[str, str], tmp_path: Path) -> None:
+    """run_stack.sh --route: a route file of the survey's form (odom waypoints, switch distance,
+    end policy), short enough for the suite: 10 m east, then a 90-degree turn to port (the
+    survey's first corner), in 70 simulated s. The whole survey over DDS is the README's
+    command (Routes), not a suite test: it is 35 minutes of simulated time."""
+    route = tmp_path / 'corner.yaml'
+    route.write_text('/**:\n  ros__parameters:\n    route:\n'
+                     '      waypoints: [0.0, 0.0, 10.0, 0.0, 10.0, 10.0]\n'
+                     '      switch_distance: 3.0\n      end_of_route: hold_course\n')
     out = tmp_path / 'run'
-    # 125 s: the first transect, its switch (about t = 110 s) and the start of the cross leg
-    p = subprocess.run([str(REPO / 'scripts' / 'run_stack.sh'), '--duration', '125',
-                        '--route', str(REPO / 'config' / 'routes' / 'survey.yaml'),
-                        '--out', str(out)], env=ros_env, capture_output=True, text=True,
-                       timeout=400)
+    p = subprocess.run([str(REPO / 'scripts' / 'run_stack.sh'), '--duration', '70',
+                        '--route', str(route), '--out', str(out)], env=ros_env,
+                       capture_output=True, text=True, timeout=400)
     text = p.stdout + p.stderr
     assert p.returncode == 0, text[-4000:]
     assert 'constraint violations at samples (mu outside [low, high] of its tick): 0' in text
