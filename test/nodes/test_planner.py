@@ -92,10 +92,13 @@ def test_planner_publishes_admissible_mu_every_tick(spinner: Spinner) -> None:
     # 4 m off the path: shorten Delta first. The 0.15-s deadline is wall time here (no sim
     # clock): on a loaded machine a tick may end at the deadline with 0 or the best iterate,
     # which is the rule too; the solved ones say optimal.
+    # So wait for a solved tick (bounded) rather than expect one among the first five: twice
+    # under load the first five all ended at the deadline.
+    wait_for(lambda: any(s['status'] == 'optimal' for s in feed.status), 60.0,
+             'an optimal planner tick')
     statuses = [s['status'] for s in feed.status]
     assert set(statuses) <= {'optimal', 'best_feasible', 'fallback_zero'}, statuses
-    assert 'optimal' in statuses, statuses
-    assert min(r[1] for r in feed.stamped) < 0.0, feed.stamped
+    wait_for(lambda: min(r[1] for r in feed.stamped) < 0.0, 60.0, 'a mu < 0 (Delta shortened)')
     assert planner.deadline_misses == 0 or planner.deadline_misses < planner.ticks
     # a live change of the horizon is validated and rebuilds the MPC
     res = planner.set_parameters([Parameter('mpc.horizon', value=6)])[0]
