@@ -158,9 +158,14 @@ def execute(runs: Sequence[StudyRun], route: Route, workers: int | None,
                 out[i] = run_one(run, route)
                 bar.update()
         else:
+            import logging
+
             from distributed import as_completed
 
             from ..campaign.runner import connect
+            # the client's and the cluster's INFO lines (connections closed at the end) are
+            # noise here: warnings and errors still show
+            logging.getLogger('distributed').setLevel(logging.WARNING)
             with connect(n_workers=workers, silence_logs=40) as client:
                 futures = {client.submit(run_one, run, route, pure=False): i
                            for i, run in enumerate(runs)}
@@ -247,9 +252,11 @@ def summary_markdown(results: Sequence[dict[str, Any]], route: Route,
     for r in results:
         steady = ' | '.join(_fmt(leg['steady_abs_y_m']) for leg in r['legs'])
         lines.append(f"| {r['current_m_s']:g} | {r['method']} | "
-                     f"{r['violations_at_samples']}/{r['violations_at_steps']} | {steady} |")
+                     f"{_fmt(r['violations_at_samples'])}/{_fmt(r['violations_at_steps'])} | "
+                     f"{steady} |")
     lines += ['', '(x): a cross leg, shorter than a transect: it ends inside the transient of '
-              'the turn before it.', '',
+              'the turn before it. Violations: of Theorem 1 at the MPC samples and at the '
+              'control steps (- for constant Delta: no mu to check).', '',
               '## Transects: settle time into 0.05 m [s], overshoot [m], IAE [m s]', '',
               '| current [m/s] | method | ' + ' | '.join(
                   f'leg {k}' for k in range(route.n_legs)
@@ -282,7 +289,7 @@ def write_figures(results: Sequence[dict[str, Any]], route: Route, out: Path) ->
     ax.axhline(STEADY_BOUND_M, color='k', ls='--', lw=0.8, label=f'{STEADY_BOUND_M} m')
     ax.set_yscale('log')
     ax.set_xlabel('current speed across the transects [m/s]')
-    ax.set_ylabel('worst transect: steady |y| [m]')
+    ax.set_ylabel('worst transect: steady |y| [m]\n(below 1e-6 drawn at 1e-6)')
     ax.set_title('Steady cross-track error on the survey transects')
     ax.grid(True, which='both', alpha=0.3)
     ax.legend(fontsize=8)
@@ -291,9 +298,9 @@ def write_figures(results: Sequence[dict[str, Any]], route: Route, out: Path) ->
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
 
-    ncol = min(2, len(currents))
-    nrow = math.ceil(len(currents) / ncol)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(6.5 * ncol, 3.2 * nrow), squeeze=False)
+    # one panel per current, stacked: a survey is long and narrow (equal axes)
+    fig, axes = plt.subplots(len(currents), 1, figsize=(10, 2.3 * len(currents) + 0.6),
+                             squeeze=False)
     e, n = zip(*[(w[1], w[0]) for w in route.waypoints])
     for ax, c in zip(axes.flat, currents):
         ax.plot(e, n, 'k--', lw=0.8, label='route')
@@ -306,9 +313,9 @@ def write_figures(results: Sequence[dict[str, Any]], route: Route, out: Path) ->
         ax.set_xlabel('odom x (east) [m]')
         ax.set_ylabel('odom y (north) [m]')
         ax.grid(True, alpha=0.3)
-    for ax in list(axes.flat)[len(currents):]:
-        ax.set_visible(False)
-    axes.flat[0].legend(fontsize=7, loc='best')
+    axes.flat[0].legend(fontsize=7, loc='upper left', ncol=5)
+    fig.suptitle('Tracks on the route (after its end: the last leg held, end_of_route '
+                 f'{route.params.end_of_route})', fontsize=10)
     paths.append(out / 'tracks.png')
     fig.tight_layout()
     fig.savefig(paths[-1], dpi=110)
