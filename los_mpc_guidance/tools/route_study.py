@@ -323,10 +323,10 @@ def write_figures(results: Sequence[dict[str, Any]], route: Route, out: Path) ->
 
     fig, axes = plt.subplots(len(currents), 1, figsize=(9, 2.4 * len(currents)),
                              sharex=True, squeeze=False)
+    # LOS against ILOS with the MPC (whichever methods ran, if neither did)
+    shown = [m for m in ('los_mpc', 'ilos_mpc') if m in methods] or methods
     for ax, c in zip(axes[:, 0], currents):
-        for m in ('los_mpc', 'ilos_mpc'):
-            if (c, m) not in by:
-                continue
+        for m in shown:
             r = by[(c, m)]
             t, y = np.array(r['trace']['t']), np.abs(np.array(r['trace']['y']))
             ax.plot(t, np.maximum(y, 1e-5), lw=0.9, color=COLOURS[m], label=LABELS[m])

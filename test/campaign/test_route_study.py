@@ -80,8 +80,9 @@ def test_the_study_writes_its_table_verdict_and_figures(study: Path) -> None:
     # the first leg has the current across it: LOS keeps an offset, ILOS removes it
     assert steady[('los_mpc', '0')] > 0.1
     assert steady[('ilos_mpc', '0')] < 0.01
-    # the second leg has it along: no offset to keep, LOS is back inside the 0.05-m band
-    assert steady[('los_mpc', '1')] < 0.05
+    # the second leg (20 m, 100 s) is no transect: it ends inside the turn's transient, and
+    # the verdict is the first leg's
+    assert {r['transect'] for r in rows if r['leg'] == '1'} == {'False'}
     (verdict,) = doc['verdicts']
     assert verdict['current_m_s'] == 0.05
     assert verdict['ilos_below'] and not verdict['los_below']
