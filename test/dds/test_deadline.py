@@ -108,7 +108,7 @@ def test_slow_solver_every_tick_publishes_one_admissible_mu_at_the_deadline(
         r = by_stamp.get(round(_num(d, 'tick_time') * 1e3))
         if r is None:
             continue  # before the observer's mu_stamped subscription matched
-        _, mu, low, high = r
+        _, mu, low, high = r[:4]  # (stamp, mu, low, high, leg)
         assert low - 1e-9 <= mu <= high + 1e-9, (r, d)
         assert mu == pytest.approx(_num(d, 'mu'), rel=1e-5, abs=1e-12), (r, d)
 

@@ -131,7 +131,12 @@ def test_autopilot_killed_plant_zeroes_commands_restarted_autopilot_picks_up(
                  'cross-track error from the restarted autopilot', stack)
     y_new = obs.samples('guidance/cross_track_error', restarted)[0]
     # computed from the plant's current odometry (exactly one of the messages it published
-    # since the restart), not from the initial state nor from anything before the kill
+    # since the restart), not from the initial state nor from anything before the kill; the
+    # observer's own odometry may lag the autopilot's on a loaded machine (it had the
+    # odometry up to 1 s before y_new's source), so wait until it holds that source stamp
+    wait_or_fail(lambda: any(s.src >= y_new.src for s in obs.samples('odom', restarted)),
+                 _wall(5.0), "the observer's odometry up to the restarted autopilot's first",
+                 stack)
     fresh = [s for s in obs.samples('odom', restarted) if s.src <= y_new.src]
     assert any(abs(s.value[0] - y_new.value) <= 1e-12 for s in fresh), \
         (y_new.value, [s.value[0] for s in fresh[-5:]])

@@ -100,8 +100,10 @@ def test_route_file_is_followed_and_a_path_replaces_it_a_bad_one_is_rejected(
     survey = load_route(SURVEY)
     # the route file's route, latched
     wait_for(lambda: len(peer.active) >= 1, 10.0, 'guidance/route_active')
-    assert len(peer.active[-1]) == len(survey.waypoints) == 9
-    assert peer.active[-1][1] == pytest.approx((24.0, 0.0))
+    assert len(peer.active[-1]) == len(survey.waypoints) >= 7  # the survey: 6 legs at least
+    # (Route holds NED (north, east); the Path is odom, ENU (east, north))
+    assert peer.active[-1] == [pytest.approx((e, n)) for n, e in survey.waypoints]
+    assert peer.active[-1][1][1] == 0.0 and peer.active[-1][1][0] > 0.0  # leg 0: east
     # odometry 4 m to starboard of the first transect: state on leg 0, its line (NED)
     wait_for(lambda: peer.odom.get_subscription_count() > 0, 10.0, 'the autopilot on odom')
 
