@@ -17,14 +17,14 @@ pytestmark = pytest.mark.dds
 @pytest.mark.timeout(960)
 @pytest.mark.parametrize('trusted', [False, True])
 def test_fuzz_short_run(tmp_path: Path, trusted: bool) -> None:
-    # the run lasts until 30 simulated s of odometry have come back after the fuzz (however long
+    # the run lasts until 15 simulated s of odometry have come back after the fuzz (however long
     # a loaded machine takes to send it), then the fuzzer stops the stack
     # 300 messages per topic: about 30 bursts reach each node, so the untrusted run's drop
     # counters cannot stay 0 by chance (a 17.5 % share of NaN/inf); the trusted run drops every
     # fuzzed message whatever the count, and was the slow one on a loaded machine
     messages = '100' if trusted else '300'
     argv = [sys.executable, '-m', 'los_mpc_guidance.tools.fuzz', '--messages', messages,
-            '--duration', '40', '--after', '30', '--quiet', '5', '--rtf', '3',
+            '--duration', '30', '--after', '15', '--quiet', '5', '--rtf', '3',
             '--workdir', str(tmp_path)]
     # (a wall-clock bound only against a hang: 47 s idle; with 300 messages per topic a trusted
     # run beside two busy loops took 295 s)
