@@ -26,7 +26,7 @@ import numpy as np
 
 from los_mpc_guidance.bag.audit import Audit, audit_bag
 from los_mpc_guidance.bag.reader import Bag, ProgressFn
-from los_mpc_guidance.core.metrics import SETTLE_BAND_M, run_metrics
+from los_mpc_guidance.core.metrics import SETTLE_BAND_M, leg_metrics, run_metrics
 from los_mpc_guidance.errors import BagError
 
 #: a mu is a violation if it lies further than this outside [low, high] (m/s)
@@ -81,6 +81,9 @@ class Run:
     odom_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     #: the routes followed (``guidance/route_active``, odom x, y), in the order they came
     routes: list[np.ndarray] = field(default_factory=list)
+    #: the active route leg at each ``guidance/state`` stamp (its 5th element; empty for a bag
+    #: recorded before routes)
+    leg: Series = field(default_factory=_empty)
     #: the MPC's predicted trajectories (``guidance/predicted_path``, odom x, y), one per tick
     predicted_paths: list[np.ndarray] = field(default_factory=list)
     solve_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -104,6 +107,17 @@ class Run:
         """The METRIC_KEYS of this run (``core.metrics.run_metrics``)."""
         return run_metrics(self.y[0], self.y[1], self.delta[1], self.violations_at_samples,
                            self.violations_at_steps, self.solve_ms, self.duration_s)
+
+    def leg_metrics(self) -> list[dict[str, Any]]:
+        """Per route leg (``core.metrics.leg_metrics`` on the stamped ``guidance/state``: the
+        active leg's cross-track error, each leg timed from its own start; the last leg's
+        stretch includes what the end-of-route policy did after it); [] for a run that stayed
+        on one leg."""
+        t, leg = self.leg
+        if leg.size == 0 or int(leg.max()) == int(leg.min()):
+            return []
+        y = self.y[1] if self.y[1].size == leg.size else np.full(leg.size, np.nan)
+        return leg_metrics(t, y, leg.astype(int), int(leg.max()) + 1)
 
 
 def find_topics(bag: Bag, ns: str | None = None) -> dict[str, str]:
@@ -200,6 +214,10 @@ def load_run(bag: Bag, name: str | None = None, ns: str | None = None,
         ok = np.isfinite(a[:, 3])
         run.y = (a[ok, 0], a[ok, 3])
         run.delta = (a[:, 0], a[:, 1])
+        if all(len(r) >= 5 for r in state):
+            legs = np.array([r[4] for r in state], dtype=float)
+            if np.all(np.isfinite(legs[ok])):
+                run.leg = (a[ok, 0], legs[ok])
     cmds = [r[1] for r in acc.get('cmd_stamped', []) if len(r[1]) >= 3]
     if cmds:  # the commands at the stamp of the odometry they were computed from
         a = np.array([r[:3] for r in cmds], dtype=float)
@@ -457,7 +475,13 @@ def plot_run(run: Run, out: Path) -> list[Path]:
 def write_metrics(runs: Sequence[Run], path: Path) -> Path:
     """``{"runs": {name: M}}`` for ``runs`` (names made unique)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({'runs': {r.name: r.metrics() for r in runs}}, indent=2) + '\n')
+    doc: dict[str, dict[str, Any]] = {}
+    for r in runs:
+        doc[r.name] = r.metrics()
+        legs = r.leg_metrics()
+        if legs:  # a route run: per leg too
+            doc[r.name]['legs'] = legs
+    path.write_text(json.dumps({'runs': doc}, indent=2) + '\n')
     return path
 
 
@@ -498,6 +522,23 @@ def summary_text(run: Run, plots: Sequence[Path], metrics_path: Path | None) -> 
         lines.append(f'  overshoot: {_fmt(m["overshoot_m"], " m")}; IAE {_fmt(m["iae_m_s"], " m s")}')
     else:
         lines.append('  convergence: no guidance/cross_track_error in the bag')
+    legs = run.leg_metrics()
+    if legs:
+        starts = [g['t_start_s'] for g in legs[1:] if g['t_start_s'] is not None]
+        lines.append(f'  route: {len(legs)} legs, {len(starts)} '
+                     f'switch{"es" if len(starts) != 1 else ""} (at '
+                     + ', '.join(f'{x:.1f}' for x in starts) + ' s); y is the active leg\'s '
+                     'cross-track error, so the lines above span the jumps at the switches; per '
+                     'leg, timed from its start:')
+        for g in legs:
+            if g['t_start_s'] is None:
+                lines.append(f'    leg {g["leg"]}: not reached')
+                continue
+            settle = (f'settled into {SETTLE_BAND_M} m after {g["settle_s"]:.1f} s'
+                      if g['settle_s'] is not None else f'not inside {SETTLE_BAND_M} m at its end')
+            lines.append(f'    leg {g["leg"]}: {g["t_start_s"]:.1f}-{g["t_end_s"]:.1f} s, '
+                         f'{settle}, overshoot {_fmt(g["overshoot_m"], " m")}, steady |y| '
+                         f'{g["steady_abs_y_m"]:.2g} m, IAE {_fmt(g["iae_m_s"], " m s", 2)}')
     lines.append(f'  Delta: {_fmt(m["delta_min_m"], " m", 2)} .. {_fmt(m["delta_max_m"], " m", 2)}')
     lines.append(f'  mu: {run.mu[0].size} samples, {run.bounds_t.size} bounds; constraint '
                  f'violations at samples (mu outside [low, high] of its tick): '

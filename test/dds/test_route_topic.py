@@ -5,6 +5,8 @@ draws it in the report's path.png and equals its headless twin."""
 
 from __future__ import annotations
 
+import json
+import re
 import subprocess
 import threading
 from pathlib import Path
@@ -136,6 +138,14 @@ def test_run_stack_follows_a_route_in_lockstep(ros_env: dict[str, str], tmp_path
     assert (out / 'report' / 'path.png').stat().st_size > 10_000
     log = (out / 'logs' / 'autopilot.log').read_text()
     assert 'leg 1 active' in log, log[-2000:]
+    # the summary's per-leg block, and metrics.json's legs, from the bag's guidance/state
+    m = re.search(r'route: 2 legs, 1 switch \(at ([\d.]+) s\)', text)
+    assert m and 20.0 < float(m.group(1)) < 50.0, text[-3000:]
+    assert re.search(r'^    leg 0: 0\.0-[\d.]+ s, ', text, re.M), text[-3000:]
+    legs = json.loads((out / 'report' / 'metrics.json').read_text())['runs']['bag']['legs']
+    assert [g['leg'] for g in legs] == [0, 1]
+    assert legs[1]['t_start_s'] == pytest.approx(float(m.group(1)), abs=0.05)
+    assert all(g['iae_m_s'] > 0.0 for g in legs)
 
 
 def test_run_stack_refuses_a_missing_route_file(ros_env: dict[str, str], tmp_path: Path) -> None:
