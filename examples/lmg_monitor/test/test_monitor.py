@@ -26,7 +26,10 @@ def test_alarm_rule() -> None:
     assert not m.update(14.0, 0.05)  # back inside
 
 
+# (`lockstep`: los_mpc_guidance's own suite runs these lockstep stacks, whose results do not
+# depend on the machine's pace, in its CPU-bound half; a package of your own needs neither mark)
 @pytest.mark.dds
+@pytest.mark.lockstep
 def test_no_alarm_on_a_nominal_run_and_the_guidance_equals_the_golden_run(
         lmg_stack: Any, monitor: Any) -> None:
     result = lmg_stack(72.0)  # settled by 60 s, then 12 s armed
@@ -42,6 +45,7 @@ def test_no_alarm_on_a_nominal_run_and_the_guidance_equals_the_golden_run(
 
 
 @pytest.mark.dds
+@pytest.mark.lockstep
 def test_alarm_in_a_cross_current(lmg_stack: Any, monitor: Any) -> None:
     # 0.02 m/s across the path: plain LOS keeps a steady cross-track error of about 0.4 m
     result = lmg_stack(67.0, params={'vessel_plant': {'current.y': 0.02}})
