@@ -122,6 +122,30 @@ def reduce_run(run: StudyRun, route: Route, res: SimResult) -> dict[str, Any]:
     }
 
 
+def route_time(route: Route, current: float, direction: float, u_d: float) -> float:
+    """Seconds to run ``route`` at ``u_d`` through the water in a constant ``current`` (m/s,
+    flowing ``direction`` rad in odom, ENU): on each leg, with ``d`` its unit vector and ``c``
+    the current, the ground speed along the leg ``v`` that keeps the speed through the water
+    ``u_d``, ``|v d - c| = u_d``, is ``v = c.d + sqrt(u_d^2 - (c x d)^2)`` (a current across a
+    leg slows it: at 0.1 m/s across the survey's transects 0.173 m/s instead of 0.2).
+
+    Raises:
+        GuidanceError: the current leaves a leg no headway at ``u_d`` (naming the leg).
+    """
+    cn, ce = frames.enu_to_ned_position(current * math.cos(direction),
+                                        current * math.sin(direction))
+    total = 0.0
+    for i, (leg, length) in enumerate(zip(route.legs, route.lengths)):
+        dn, de = math.cos(leg.course), math.sin(leg.course)
+        along, cross = cn * dn + ce * de, cn * de - ce * dn
+        v = along + math.sqrt(u_d * u_d - cross * cross) if abs(cross) < u_d else 0.0
+        if v <= 0.0:
+            raise GuidanceError(f'--currents: {current:g} m/s leaves leg {i} no headway at u_d '
+                                f'= {u_d:g} m/s; give --duration or a weaker current')
+        total += length / v
+    return total
+
+
 def plan(route: Route, currents: Sequence[float], direction_deg: float,
          methods: Sequence[str], duration: float | None) -> list[StudyRun]:
     """Every (current, method) run, in table order; errors name the bad argument."""
@@ -130,13 +154,17 @@ def plan(route: Route, currents: Sequence[float], direction_deg: float,
         raise GuidanceError(f'--methods: unknown {bad}; choose from {list(METHODS)}')
     if not methods:
         raise GuidanceError('--methods: at least one method')
+    if not currents:
+        raise GuidanceError('--currents: at least one speed')
     for c in currents:
         if not (math.isfinite(c) and c >= 0.0):
             raise GuidanceError(f'--currents: {c!r} must be a finite speed >= 0 (m/s)')
     if not math.isfinite(direction_deg):
         raise GuidanceError(f'--current-direction: {direction_deg!r} must be finite (degrees)')
-    if duration is None:
-        duration = round(sum(route.lengths) / SimConfig().guidance.u_d + 120.0)
+    if duration is None:  # the whole route in the strongest current's time, + 120 s
+        u_d = SimConfig().guidance.u_d
+        duration = round(max(route_time(route, c, math.radians(direction_deg), u_d)
+                             for c in currents) + 120.0)
     if not (math.isfinite(duration) and duration > 0.0):
         raise GuidanceError(f'--duration: {duration!r} must be a positive number of seconds')
     return [StudyRun(m, float(c), math.radians(direction_deg), float(duration))
@@ -380,8 +408,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--methods', nargs='+', default=list(METHODS), metavar='METHOD',
                         help=f'any of {", ".join(METHODS)} (default all)')
     parser.add_argument('--duration', type=float, default=None,
-                        help="simulated seconds per run (default: the route's length at u_d "
-                             '+ 120 s)')
+                        help="simulated seconds per run (default: the time the route takes at "
+                             'u_d in the strongest current, + 120 s)')
     parser.add_argument('--workers', type=int, default=None,
                         help='LocalCluster worker processes (default one per core; 0: run '
                              'here, one after the other)')

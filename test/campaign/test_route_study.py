@@ -6,13 +6,17 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from los_mpc_guidance.core.metrics import leg_metrics
+from los_mpc_guidance.core.route import Route, load_route
 from los_mpc_guidance.tools import route_study
+
+REPO = Path(__file__).resolve().parents[2]
 
 
 def test_leg_metrics_time_each_leg_from_its_own_start() -> None:
@@ -111,6 +115,7 @@ def test_a_cluster_gives_the_same_rows(tmp_path: Path) -> None:
     (['--currents', '-0.1'], '--currents: -0.1 must be'),
     (['--duration', '0'], '--duration: 0.0 must be a positive'),
     (['--workers', '-1'], '--workers = -1 must be >= 0'),
+    (['--currents', '0.25'], '--currents: 0.25 m/s leaves leg 0 no headway at u_d = 0.2'),
 ])
 def test_bad_arguments_are_named(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                  args: list[str], message: str) -> None:
@@ -123,3 +128,21 @@ def test_an_existing_output_folder_is_refused(tmp_path: Path,
                                               capsys: pytest.CaptureFixture[str]) -> None:
     assert route_study.main(['--out', str(tmp_path), '--quiet']) == 2
     assert 'exists' in capsys.readouterr().err
+
+
+def test_the_default_duration_is_the_route_in_the_strongest_current() -> None:
+    """|v d - c| = u_d on each leg: across a leg the ground speed is sqrt(u_d^2 - c^2), along
+    it u_d + c, against it u_d - c; the default run length covers the whole route in the
+    strongest current of the study (at 0.1 m/s across the survey's transects the old default,
+    the length at u_d, ended before the route's end)."""
+    east = Route.from_enu_points([(0.0, 0.0), (30.0, 0.0), (30.0, 10.0), (30.0, 0.0)], 'odom')
+    north = math.pi / 2  # the current flows north (ENU, from east)
+    t = route_study.route_time(east, 0.1, north, 0.2)
+    assert t == pytest.approx(30.0 / math.sqrt(0.2**2 - 0.1**2) + 10.0 / 0.3 + 10.0 / 0.1)
+    assert route_study.route_time(east, 0.0, north, 0.2) == pytest.approx(50.0 / 0.2)
+    survey = load_route(REPO / 'config' / 'routes' / 'survey.yaml')
+    runs = route_study.plan(survey, [0.0, 0.02, 0.1], 90.0, ['los_mpc'], None)
+    expect = round(route_study.route_time(survey, 0.1, north, 0.2) + 120.0)
+    assert {r.duration for r in runs} == {expect} and expect > sum(survey.lengths) / 0.2 + 120
+    still = route_study.plan(survey, [0.0], 90.0, ['los_mpc'], None)
+    assert still[0].duration == round(sum(survey.lengths) / 0.2 + 120.0) == 2200
