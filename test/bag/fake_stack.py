@@ -104,8 +104,17 @@ class FakeLate(Node):
         self.ticks = 0
 
     def go(self) -> bool:
-        """True once it may publish (the recorder has matched it, with --late-wait-ready)."""
-        return self.ready is None or self.ready.covers('fake_late')
+        """True once it may publish: with --late-wait-ready, the recorder has announced that it
+        matched fake_late *and* each of these writers has matched a reader. The announcement is
+        the reader's side of the match only; DDS matches the writer's side separately, and a
+        volatile sample written before that is not sent to the reader (beside two busy loops
+        the recorder announced 1.5 ms after creating its late/topic subscription, and the first
+        message was lost: the recorder logged "the bag starts late"). The plant does the same
+        with ``wait_for_subscribers`` on odom."""
+        if self.ready is None:
+            return True
+        return (self.ready.covers('fake_late')
+                and all(p.get_subscription_count() > 0 for p in self.pubs.values()))
 
     def step(self, t: float, final: bool = False) -> None:
         """One tick: late/topic every tick, /diagnostics every 10th (and a final one)."""
