@@ -5,7 +5,8 @@
 #   scripts/run_stack.sh [--duration SIM_SECONDS] [--rtf FACTOR] [--out DIR] [--no-record]
 #                        [--on-timeout stop|free_run] [--route FILE]
 #
-#   --duration S   simulated seconds to run (default 100, the paper's experiment)
+#   --duration S   simulated seconds to run (default 100, the paper's experiment; with --route:
+#                  the route's length at the default u_d (0.2 m/s) + 60 s, as los_mpc_paper)
 #   (default)      lockstep: simulated time advances only when every node has answered the
 #                  current step; a run equals its headless twin and repeats to the byte
 #   --rtf F        free-running instead: the plant publishes /clock F times faster than real
@@ -48,6 +49,7 @@ fi
 unset LMG_SIGNALS_RESET
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 duration=100
+duration_given=0
 rtf=""
 out=""
 record=1
@@ -55,13 +57,13 @@ on_timeout=stop
 route_file=""
 while [ $# -gt 0 ]; do
   case "$1" in
-    --duration) duration="$2"; shift 2 ;;
+    --duration) duration="${2:-}"; duration_given=1; shift 2 ;;
     --rtf) rtf="$2"; shift 2 ;;
     --out) out="$2"; shift 2 ;;
     --no-record) record=0; shift ;;
     --on-timeout) on_timeout="$2"; shift 2 ;;
     --route) route_file="${2:-}"; shift 2 ;;
-    -h|--help) sed -n '2,36p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,39p' "$0"; exit 0 ;;
     *) echo "run_stack.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -186,6 +188,26 @@ if [ "$check" = 1 ]; then
   exit 2
 elif [ "$check" != 0 ]; then
   echo "[run_stack] warning: could not check ROS_DOMAIN_ID=$domain for a running stack (exit $check): starting anyway" >&2
+fi
+
+# --route without --duration: the whole route (its length at the default u_d + 60 s, the rule
+# of los_mpc_paper --route), not the paper's 100 s
+if [ -n "$route_file" ] && [ "$duration_given" = 0 ]; then
+  rc=0
+  setup_step KILL "$py" -c '
+import sys
+from los_mpc_guidance.core.guidance import GuidanceParams
+from los_mpc_guidance.core.route import load_route
+from los_mpc_guidance.errors import GuidanceError
+try:
+    route = load_route(sys.argv[1])
+except GuidanceError as err:
+    sys.exit(f"run_stack.sh: --route: {err}")
+print(round(sum(route.lengths) / GuidanceParams().u_d + 60.0))
+' "$route_file" >"$setup_tmp" || rc=$?
+  [ "$rc" = 0 ] || exit 2
+  duration=$(cat "$setup_tmp")
+  echo "[run_stack] --route without --duration: the whole route, ${duration} s of simulated time"
 fi
 
 # every run its own output folder, never an existing one (mkdir without -p is the test)

@@ -6,7 +6,9 @@ draws it in the report's path.png and equals its headless twin."""
 from __future__ import annotations
 
 import json
+import os
 import re
+import signal
 import subprocess
 import threading
 from pathlib import Path
@@ -146,6 +148,45 @@ def test_run_stack_follows_a_route_in_lockstep(ros_env: dict[str, str], tmp_path
     assert [g['leg'] for g in legs] == [0, 1]
     assert legs[1]['t_start_s'] == pytest.approx(float(m.group(1)), abs=0.05)
     assert all(g['iae_m_s'] > 0.0 for g in legs)
+
+
+def test_run_stack_runs_the_whole_route_without_duration(ros_env: dict[str, str],
+                                                         tmp_path: Path) -> None:
+    """--route without --duration: the route's length at u_d + 60 s (20 m: 160 s, the rule of
+    los_mpc_paper --route), not the paper's 100 s; Ctrl-C once the nodes run (exit 130)."""
+    route = tmp_path / 'corner.yaml'
+    route.write_text('/**:\n  ros__parameters:\n    route:\n'
+                     '      waypoints: [0.0, 0.0, 10.0, 0.0, 10.0, 10.0]\n')
+    out = tmp_path / 'run'
+    p = subprocess.Popen([str(REPO / 'scripts' / 'run_stack.sh'), '--route', str(route),
+                          '--no-record', '--out', str(out)], env=ros_env,
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         start_new_session=True)
+    try:
+        plant = out / 'logs' / 'vessel_plant.log'
+        wait_for(lambda: plant.is_file() or p.poll() is not None, 120.0, 'the plant started')
+        overlay = (out / 'run_params.yaml').read_text()
+        os.kill(p.pid, signal.SIGINT)
+        text, _ = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait(5)
+    assert '--route without --duration: the whole route, 160 s of simulated time' in text, text
+    assert '    duration: 160.000000' in overlay, overlay
+    assert p.returncode == 130, text
+
+
+def test_run_stack_refuses_a_bad_route_file_before_starting(ros_env: dict[str, str],
+                                                           tmp_path: Path) -> None:
+    route = tmp_path / 'one_point.yaml'
+    route.write_text('/**:\n  ros__parameters:\n    route:\n      waypoints: [0.0, 0.0]\n')
+    p = subprocess.run([str(REPO / 'scripts' / 'run_stack.sh'), '--route', str(route), '--out',
+                        str(tmp_path / 'run')], env=ros_env, capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 2, p.stdout + p.stderr
+    assert 'run_stack.sh: --route: ' in p.stderr and 'at least 2 waypoints' in p.stderr, p.stderr
+    assert not (tmp_path / 'run').exists()  # nothing started, no output folder
 
 
 def test_run_stack_refuses_a_missing_route_file(ros_env: dict[str, str], tmp_path: Path) -> None:
