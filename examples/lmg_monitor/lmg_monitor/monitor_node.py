@@ -30,7 +30,10 @@ class XteMonitor(Node):
         self.changes: list[tuple[float, bool]] = []
         self._pub = self.create_publisher(Bool, 'monitor/alarm', LATCHED)
         self._pub.publish(Bool(data=False))
-        self.create_subscription(Float64MultiArray, 'guidance/state', self._on_state, 100)
+        # keep-last 1000: a reliable reader's samples not yet taken are replaced by newer ones,
+        # so the depth is how long this node's executor may fall behind without losing one (20 s
+        # of the 50-Hz stream, 5 s of a bag replayed at x4)
+        self.create_subscription(Float64MultiArray, 'guidance/state', self._on_state, 1000)
 
     def _on_state(self, msg: Float64MultiArray) -> None:
         if len(msg.data) < 4:

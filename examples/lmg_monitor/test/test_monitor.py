@@ -58,7 +58,10 @@ def test_alarm_in_a_cross_current(lmg_stack: Any, monitor: Any) -> None:
 @pytest.mark.dds
 def test_replayed_bag_drives_the_monitor(lmg_replay: Any, monitor: Any) -> None:
     run = read_run(GOLDEN_RUN)
-    r = lmg_replay(GOLDEN_RUN, rate=20.0, topics=['/guidance/state'])
+    # x4 (200 messages/s): the monitor's keep-last 1000 then holds 5 s of its executor falling
+    # behind; at x20 a loaded machine lost the sample that was the maximum (0.028671 against
+    # the bag's 0.028700 m)
+    r = lmg_replay(GOLDEN_RUN, rate=4.0, topics=['/guidance/state'])
     r.wait(120.0)
     end = time.monotonic() + 10.0
     while monitor.monitor.max_abs_y_armed == 0.0 and time.monotonic() < end:
