@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import struct
 import sys
-import time
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +26,7 @@ from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 
 from los_mpc_guidance.bag import types as bagtypes
 from los_mpc_guidance.bag.metadata import QosDict, qos_from_yaml, read_metadata
+from los_mpc_guidance.progress import ProgressBar
 from los_mpc_guidance.errors import (
     BagCorruptError, BagEmptyError, BagError, BagNotFoundError, BagTruncatedError)
 
@@ -201,6 +201,8 @@ class Bag:
             elif scan.complete and not scan.has_summary:
                 self.problems.append(BagTruncatedError(
                     f'{path}: no summary/Statistics record'))
+        if progress is not None:
+            progress(total, total)
         if self.message_count == 0 and not any(isinstance(p, (BagCorruptError, BagEmptyError))
                                                for p in self.problems):
             why = f' ({self.problems[0]})' if self.problems else ''
@@ -379,23 +381,6 @@ def open_bag(path: Path | str, strict: bool = False,
     return bag
 
 
-class Progress:
-    """Prints ``label: NN% (x.x of y.y MB)`` to stderr at most every ``every_s`` seconds."""
-
-    def __init__(self, label: str, every_s: float = 1.0, stream: Any = None) -> None:
-        self.label = label
-        self.every_s = every_s
-        self.stream = stream if stream is not None else sys.stderr
-        self._t0 = time.monotonic()
-        self._last = self._t0
-
-    def __call__(self, done: int, total: int) -> None:
-        now = time.monotonic()
-        if done < total and now - self._last < self.every_s:
-            return
-        if done >= total and now - self._t0 < self.every_s:
-            return  # short jobs print nothing
-        self._last = now
-        pct = 100.0 * done / total if total else 100.0
-        print(f'{self.label}: {pct:5.1f}% ({done / 1e6:.1f} of {total / 1e6:.1f} MB)',
-              file=self.stream, flush=True)
+def Progress(label: str) -> ProgressFn:  # noqa: N802 (a factory used like a class)
+    """The progress of a scan or a read in MB: a tqdm bar on a terminal, nothing otherwise."""
+    return ProgressBar(label, unit='MB', scale=1e-6)

@@ -29,6 +29,7 @@ from typing import NoReturn, Sequence
 
 from los_mpc_guidance.bag.info import format_info, info_dict
 from los_mpc_guidance.bag.reader import Bag, Progress, open_bag
+from los_mpc_guidance.progress import ProgressBar
 from los_mpc_guidance.errors import BagError, BagTruncatedError
 
 EXIT_OK = 0
@@ -141,8 +142,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if args.topics:
         topics = ['/' + t.lstrip('/') for t in args.topics]
 
-    def show(done: float, total: float) -> None:
-        print(f'replay: {done:7.1f} / {total:.1f} s of bag time', file=sys.stderr, flush=True)
+    show = ProgressBar('replay (bag time)', unit='s')
     stats = init_and_replay(bag, rate=args.rate, topics=topics, loop=args.loop,
                             clock_hz=args.clock or 0.0, delay_s=args.delay,
                             wait_for_subscribers_s=args.wait_for_subscribers,

@@ -31,6 +31,7 @@ from ..core.mpc import MpcParams
 from ..core.route import Route, load_route
 from ..core.simulation import SimConfig, SimResult, simulate, status_counts
 from ..errors import GuidanceError
+from ..progress import ProgressBar
 
 RUN_LABELS = {'mpc': 'MPC Delta(t)', 'constant_3': 'Delta = 3 m', 'constant_6': 'Delta = 6 m',
               'stack_twin': 'MPC, the stack\'s twin (50 Hz)'}
@@ -74,24 +75,8 @@ def paper_configs(duration: float = 100.0, paper_discretisation: bool = False,
 
 
 def _progress(name: str) -> Callable[[float, float], None]:
-    """A progress bar on a terminal; a line per quarter of the run otherwise (logs, CI)."""
-    tty = sys.stderr.isatty()
-    quarters: set[int] = set()
-
-    def show(t: float, total: float) -> None:
-        if tty:
-            width = 30
-            done = int(width * t / total)
-            sys.stderr.write(f'\r  {name:<11} [{"#" * done}{"." * (width - done)}] '
-                             f'{t:5.0f}/{total:.0f} s' + ('\n' if t >= total else ''))
-        else:
-            q = int(4 * t / total)
-            if q in quarters:
-                return
-            quarters.add(q)
-            sys.stderr.write(f'  {name}: {t:.0f}/{total:.0f} s simulated\n')
-        sys.stderr.flush()
-    return show
+    """A tqdm bar of the simulated seconds on a terminal; nothing otherwise (logs, CI)."""
+    return ProgressBar(f'  {name}', unit='s')
 
 
 def write_plots(results: dict[str, SimResult], out: Path) -> list[Path]:

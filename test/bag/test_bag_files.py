@@ -446,17 +446,29 @@ def test_report_on_truncated_run_keeps_what_it_can(tmp_path: Path,
 def test_progress_is_reported_on_scans_and_reads(tmp_path: Path) -> None:
     import io
 
-    from los_mpc_guidance.bag.reader import Progress
+    from los_mpc_guidance.progress import ProgressBar
     bag_path = tiny_bag(tmp_path / 'p', n=3000, chunk_size=2048)
-    out = io.StringIO()
-    bag = open_bag(bag_path, progress=Progress('scanning', every_s=0.0, stream=out))
-    for _ in bag.messages(progress=Progress('reading', every_s=0.0, stream=out)):
+    calls: list[tuple[str, float, float]] = []
+
+    def recorder(label: str) -> object:
+        def show(done: float, total: float) -> None:
+            calls.append((label, done, total))
+        return show
+    bag = open_bag(bag_path, progress=recorder('scan'))
+    for _ in bag.messages(progress=recorder('read')):
         pass
-    lines = out.getvalue().splitlines()
-    scans = [ln for ln in lines if ln.startswith('scanning: ')]
-    reads = [ln for ln in lines if ln.startswith('reading: ')]
-    assert len(scans) >= bag.scans[0].chunks and len(reads) >= bag.scans[0].chunks
-    assert reads[-1].startswith('reading: 100.0%') and '%' in scans[0]
+    for label in ('scan', 'read'):
+        seen = [(d, t) for name, d, t in calls if name == label]
+        assert len(seen) >= bag.scans[0].chunks, label
+        assert [d for d, _ in seen] == sorted(d for d, _ in seen), label  # monotonic
+        assert seen[-1][0] == seen[-1][1] > 0, label                       # reaches the end
+    # the display: a tqdm bar on a terminal, nothing when stderr is not one
+    out = io.StringIO()
+    ProgressBar('reading', unit='MB', scale=1e-6, stream=out, enabled=True)(3e6, 3e6)
+    assert 'reading' in out.getvalue() and '100%' in out.getvalue()
+    quiet = io.StringIO()   # StringIO.isatty() is False: no display
+    ProgressBar('reading', unit='MB', scale=1e-6, stream=quiet)(3e6, 3e6)
+    assert quiet.getvalue() == ''
 
 
 def test_missing_split_file_is_reported_and_the_rest_read(tmp_path: Path,
