@@ -16,6 +16,7 @@ setup(
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/config/tuning', glob('config/tuning/*.yaml')),
         ('share/' + package_name + '/config/campaigns', glob('config/campaigns/*.yaml')),
+        ('share/' + package_name + '/config/vessels', glob('config/vessels/*.yaml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
