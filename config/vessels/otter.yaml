@@ -46,7 +46,7 @@ model:
 guidance:
   u_d: {value: 1.5, unit: m/s, source: 'chosen: about 3 kn, half the maximum 6 kn (otter.py:120); needs d11 u_d = 116.3 N, 49 % of max_thrust_u'}
   k_u: {value: 2.0, unit: 1/s, source: 'chosen: a surge loop five times slower than the propellers (1/T_n = 10 1/s, otter.py:91) and faster than the open loop d11/m11 = 0.91 1/s'}
-  k_psi: {value: 1.0, unit: 1/s^2, source: 'chosen: heading loop omega_n = 1 rad/s, zeta = 1 with k_r; the paper''s 10 1/s^2 saturates the yaw moment in the first 0.3 s (k_psi m33'' 0.59 rad = 246 N m against 73.6) and turns at up to 31 deg/s; this one peaks at 18.5 N m and 8.2 deg/s (Fossen''s Otter heading autopilot limits r to 10 deg/s, otter.py:216)'}
+  k_psi: {value: 1.0, unit: 1/s^2, source: 'chosen: heading loop omega_n = 1 rad/s, zeta = 1 with k_r; the paper''s 10 1/s^2 commands k_psi m33'' 0.59 rad = 245 N m at the start, saturates the 73.6 N m for 0.78 s and turns at up to 46 deg/s; with 1 1/s^2 the headless run peaks at 40.3 N m (below the 48.6 N m left at cruise) and 24.7 deg/s (docs/vessels.md)'}
   k_r: {value: 2.0, unit: 1/s, source: 'chosen: 2 zeta omega_n with omega_n = 1 rad/s, zeta = 1'}
   ilos_gain: {value: 0.375, unit: m/s, source: 'u_d / 4: integral LOS critically damped (core/guidance.py GuidanceParams)'}
 stability:
