@@ -162,3 +162,14 @@ def test_the_otter_converges_headless() -> None:
     # the chosen heading gains never saturate the Otter's yaw moment
     assert np.max(np.abs(r.thrust_r)) < spec.params.max_thrust_r
     assert math.isclose(runs['constant'].delta[-1], spec.delta0)
+
+
+def test_the_install_ships_the_vessel_files() -> None:
+    """setup.py's data_files put config/vessels/ into share/ (what an installed tool loads)."""
+    installed = (Path(__file__).resolve().parents[2] / 'install' / 'los_mpc_guidance' / 'share'
+                 / 'los_mpc_guidance' / 'config' / 'vessels')
+    if not installed.parent.is_dir():
+        pytest.fail('no colcon install: run scripts/setup.sh (scripts/test.sh does)')
+    assert sorted(p.name for p in installed.glob('*.yaml')) == \
+        sorted(p.name for p in VESSELS.glob('*.yaml'))
+    assert load_vessel(installed / 'otter.yaml').params == load_vessel('otter').params
