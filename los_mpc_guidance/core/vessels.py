@@ -56,8 +56,8 @@ DEFAULT_DELTA0 = 6.0
 class VesselSpec:
     """One vessel file, validated: the model, the guidance and stability parameters, sources.
 
-    ``bound`` is Theorem 1's ``2 X_d / Y_d`` (m) at ``u_d``; ``x_u, y_u`` are ``X(u_d)`` (m/s
-    of sway rate per rad of yaw rate, per s) and ``Y(u_d)`` (1/s) of (3b). ``sources`` maps
+    ``bound`` is Theorem 1's ``2 X_d / Y_d`` (m) at ``u_d``; ``x_u, y_u`` are ``X(u_d)`` (m/s)
+    and ``Y(u_d)`` (1/s) of (3b). ``sources`` maps
     ``'section.key'`` to the source text of that number, ``units`` to its unit.
     """
 
