@@ -127,6 +127,10 @@ def _held_run(procs: Processes, spin: Spin, tmp: Path,
     wait_for(lambda: len(gate.snapshot()['odom']) >= n_before
              and len(gate.snapshot()['state']) >= n_before, 120.0,
              lambda: 'the run to reach the hold:\n' + procs.log('vessel_plant'))
+    # the plant's own word that it holds (after 1 s): it has integrated to P and waits for
+    # the recorder, so every node has answered the steps before P
+    wait_for(lambda: 'for mcap_recorder' in procs.log('vessel_plant'), 60.0,
+             lambda: 'the plant to say it holds for the recorder:\n' + procs.log('vessel_plant'))
     held = gate.snapshot()
     assert held['odom'][-1][0] == pytest.approx(HOLD_S - 0.02), 'held before P'
     for node, params in change.items():
