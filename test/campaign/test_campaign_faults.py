@@ -1,7 +1,8 @@
 """The campaign faults and options the README calls tested ("Campaigns", "Faults"): a scenario
 that kills every worker it runs on (``KilledWorker``), a cluster whose workers cannot import the
 package (the probe), SIGTERM to the command (exit 130), ``--check``, ``--limit`` resumed through
-the command, ``--overhead``. Tiny grids of 10-s runs at dt = 0.01 s."""
+the command, ``--overhead``. Tiny specs of 10-s runs at dt = 0.01 s with a constant Delta (no
+MPC: the fastest runs; what is checked is the campaign machinery)."""
 
 from __future__ import annotations
 
@@ -32,8 +33,8 @@ cloudpickle.register_pickle_by_value(sys.modules[__name__])
 TINY: dict[str, Any] = {
     'name': 'tiny', 'seed': 5,
     'base': {'sim': {'duration': 10.0, 'dt': 0.01}},
-    'grid': {'delta_mode': ['mpc', 'constant']},
-    'random': {'n': 2, 'factors': {'y0': {'uniform': [-5.0, 5.0]}}},
+    'grid': {'delta_mode': ['constant']},
+    'random': {'n': 4, 'factors': {'y0': {'uniform': [-5.0, 5.0]}}},
 }
 
 
@@ -84,8 +85,7 @@ def test_a_scenario_that_kills_its_workers_is_recorded_as_killed_worker(tmp_path
     task the dead worker held, so queued scenarios would share the kills."""
     import dask
     log = tmp_path / 'kills.txt'
-    spec = parse_spec(dict(TINY, grid={'delta_mode': ['mpc']}, random={
-        'n': 1, 'factors': TINY['random']['factors']}))
+    spec = parse_spec(dict(TINY, random={'n': 1, 'factors': TINY['random']['factors']}))
     with connect(n_workers=1) as cl:
         cl.register_plugin(KillOnFirst(str(log)), name='kill-on-first')
         report = run_campaign(spec, tmp_path / 'k', client=cl, progress=False)
@@ -121,7 +121,7 @@ def test_workers_that_cannot_import_the_package_stop_the_campaign_before_any_row
 
 def test_sigterm_stops_the_command_with_130_and_the_rows_kept(spec_file: Path,
                                                               tmp_path: Path) -> None:
-    doc = dict(TINY, random={'n': 10, 'factors': TINY['random']['factors']},
+    doc = dict(TINY, random={'n': 20, 'factors': TINY['random']['factors']},
                base={'sim': {'duration': 30.0, 'dt': 0.01}})
     spec_file.write_text(yaml.safe_dump(doc))
     out = tmp_path / 't'
@@ -149,7 +149,7 @@ def test_check_validates_and_counts_and_runs_nothing(spec_file: Path, tmp_path: 
     r = subprocess.run(_cli(spec_file, tmp_path / 'c', '--check', '--limit', '3'),
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
-    assert "spec 'tiny'" in r.stderr and '4 scenarios (2 grid points x 2 samples), running 3' \
+    assert "spec 'tiny'" in r.stderr and '4 scenarios (1 grid points x 4 samples), running 3' \
         in r.stderr, r.stderr
     assert not (tmp_path / 'c').exists()
 
@@ -160,7 +160,7 @@ def test_limit_resumes_through_the_command(spec_file: Path, tmp_path: Path) -> N
                            timeout=300)
     assert first.returncode == 0, first.stderr
     assert '0 skipped as done, 2 run (0 failed)' in first.stdout
-    assert sorted(_ids(out)) == ['5-000000', '5-000001']  # the first sample, both grid points
+    assert sorted(_ids(out)) == ['5-000000', '5-000001']  # the first two samples
     more = subprocess.run(_cli(spec_file, out, '--limit', '4'), capture_output=True, text=True,
                           timeout=300)
     assert more.returncode == 0, more.stderr
