@@ -3,7 +3,7 @@
 # if installed, the MCAP recorder, each its own process, all from config/guidance.yaml.
 #
 #   scripts/run_stack.sh [--duration SIM_SECONDS] [--rtf FACTOR] [--out DIR] [--no-record]
-#                        [--on-timeout stop|free_run] [--route FILE]
+#                        [--on-timeout stop|free_run] [--route FILE] [--bag DIR]
 #
 #   --duration S   simulated seconds to run (default 100, the paper's experiment; with --route:
 #                  the route's length at the default u_d (0.2 m/s) + 60 s, as los_mpc_paper)
@@ -11,11 +11,13 @@
 #                  current step; a run equals its headless twin and repeats to the byte
 #   --rtf F        free-running instead: the plant publishes /clock F times faster than real
 #                  time (1 = real time); the planner's deadline then depends on the machine
-#   --on-timeout   lockstep: what happens when a node stops answering (default stop)
+#   --on-timeout   lockstep: what happens when a node stops answering for lockstep.timeout s:
+#                  stop (default: the run is cut, exit 1) or free_run (exit 6, see below)
 #   --out DIR      output directory, which must not exist yet (default runs/<UTC timestamp>,
 #                  with -2, -3, ... appended when that exists; $LMG_RUNS_DIR instead of runs/):
 #                  logs/<node>.log, bag/, report/
 #   --no-record    do not start the recorder
+#   --bag DIR      the bag directory, which must not exist yet (default OUT/bag)
 #   --route FILE   a route file (YAML, e.g. config/routes/survey.yaml: route.waypoints in odom,
 #                  switch_distance, end_of_route), given to the nodes after config/guidance.yaml
 #
@@ -28,15 +30,38 @@
 # One stack per ROS domain: when a node of the stack (vessel_plant, autopilot, mpc_planner,
 # mcap_recorder) already runs on $ROS_DOMAIN_ID, it refuses to start (exit 2), naming the domain
 # and the nodes found; run the second stack on another ROS_DOMAIN_ID. It watches the graph for
-# $LMG_DOMAIN_CHECK_WAIT seconds (default 2.0) before it decides.
+# $LMG_DOMAIN_CHECK_WAIT seconds (default 2.0) before it decides. The check and the start hold
+# the domain's lease (flock on $LMG_DOMAIN_LOCK_DIR/<id>.lock, default $TMPDIR/lmg-ros-domains,
+# the lock the test suite's domains take: los_mpc_guidance.testing.domains) until the plant's
+# start barrier has passed, i.e. the nodes are in the graph: of two starts at once, one runs and
+# the other waits, then finds the first one's nodes and exits 2. (LMG_DOMAIN_LEASED=<id>: the
+# caller holds that lease for its children, which then exclude each other on <id>.start.lock.)
+#
+# Run end: no wall-clock bound. A lockstep run goes on as long as its nodes answer; the only
+# stop is the plant's watchdog (no step answered for lockstep.timeout wall s, naming the node).
+# A free-running run ends when the plant has simulated --duration. Every early end (the
+# watchdog, a node's exit, a signal, a full disk) prints one line last, e.g.
+#   run cut at t = 58.0 of 70.0 s: autopilot answered no step for 10.0 s (...)
+# and the summary says `simulated T of D s` (read from the plant's end line). Exit codes:
+#   0  simulated --duration, bag complete, (lockstep) equal to its headless twin
+#   1  run cut: the lockstep watchdog, a node exited or failed, the plant ended short
+#   2  refused to start: bad option, --out/--bag exists, another stack on the domain
+#   3  bag INCOMPLETE (the audit's line is printed last)
+#   4  the lockstep run differs from its headless twin
+#   5  the bag cannot be written (`disk full at t = ...`, or unwritable): the recorder exits
+#      and the run is cut
+#   6  --on-timeout free_run took effect: the run reached --duration free-running from
+#      `lockstep left at t = ...` (printed last); no twin check
+#   130 interrupted (SIGINT/SIGTERM); the run-cut line says where
 #
 # Uses `ros2 run los_mpc_guidance <node>` when ros2 is on PATH (a real ROS 2 Jazzy install with
 # this package built and sourced), otherwise the same executables from the project's colcon
 # install ($LMG_LIB, after scripts/setup.sh and scripts/env.sh, which this script runs itself).
 # DDS discovery stays on this machine (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) unless you set
 # it. Stops when the plant has simulated the given time (it then exits by itself) or on Ctrl-C;
-# the children are stopped by PID: SIGINT, then SIGTERM and SIGKILL after bounded waits; the
-# recorder is started first and stopped last.
+# the children are stopped by PID, one after the other in reverse start order (the recorder,
+# started first, last): SIGINT (and SIGCONT, for a stopped one), SIGTERM after 5 s, SIGKILL
+# after 3 s more.
 set -euo pipefail
 # A shell started in the background by a non-interactive shell (`cmd &` in a script, nohup, CI
 # runners) inherits SIGINT ignored, and bash can neither trap nor reset a signal ignored on
@@ -55,6 +80,7 @@ out=""
 record=1
 on_timeout=stop
 route_file=""
+bag_dir=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --duration) duration="${2:-}"; duration_given=1; shift 2 ;;
@@ -63,7 +89,8 @@ while [ $# -gt 0 ]; do
     --no-record) record=0; shift ;;
     --on-timeout) on_timeout="$2"; shift 2 ;;
     --route) route_file="${2:-}"; shift 2 ;;
-    -h|--help) sed -n '2,39p' "$0"; exit 0 ;;
+    --bag) bag_dir="${2:-}"; shift 2 ;;
+    -h|--help) sed -n '2,/^set -euo/p' "$0" | sed '$d'; exit 0 ;;
     *) echo "run_stack.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -93,6 +120,7 @@ stop_pid() {  # SIGINT, then SIGTERM after 5 s, then SIGKILL after 3 s more
   local pid=$1 name=$2 i
   alive "$pid" || return 0
   kill -INT -- "-$pid" 2>/dev/null || kill -INT "$pid" 2>/dev/null || true
+  kill -CONT -- "-$pid" 2>/dev/null || true  # a stopped (SIGSTOP) node acts on it then
   for ((i = 0; i < 50; i++)); do alive "$pid" || return 0; sleep 0.1; done
   echo "[run_stack] $name did not stop on SIGINT: SIGTERM" >&2
   kill -TERM -- "-$pid" 2>/dev/null || kill -TERM "$pid" 2>/dev/null || true
@@ -174,6 +202,41 @@ have_exe() {
 # one stack per domain: its node names must not be on the graph already
 stack_nodes=(vessel_plant autopilot mpc_planner mcap_recorder)
 domain="${ROS_DOMAIN_ID:-0}"
+# ... checked and started under the domain's lease (see the header), so that two starts at once
+# cannot both pass the check; held until the plant's start barrier has passed (release_lease)
+lock_dir="${LMG_DOMAIN_LOCK_DIR:-${TMPDIR:-/tmp}/lmg-ros-domains}"
+lock_file="$lock_dir/$domain.lock"
+[ "${LMG_DOMAIN_LEASED:-}" = "$domain" ] && lock_file="$lock_dir/$domain.start.lock"
+lease_held=0
+if command -v flock >/dev/null 2>&1 && mkdir -p "$lock_dir" 2>/dev/null \
+    && exec {lock_fd}>>"$lock_file"; then
+  chmod 1777 "$lock_dir" 2>/dev/null || true
+  noted=0
+  until flock -w 1 "$lock_fd"; do  # (1-s waits: a Ctrl-C is acted on within a second)
+    if [ "$interrupted" = 1 ]; then
+      echo "[run_stack] interrupted while waiting for the lease of ROS_DOMAIN_ID=$domain: nothing was started" >&2
+      exit 130
+    fi
+    if [ "$noted" = 0 ]; then
+      noted=1
+      echo "[run_stack] ROS_DOMAIN_ID=$domain is held by another start or test ($lock_file:" \
+           "$(head -c 200 "$lock_file" | tr '\n' ' ')): waiting for it" >&2
+    fi
+  done
+  [ "$interrupted" = 1 ] && { echo "[run_stack] interrupted during set-up: nothing was started" >&2; exit 130; }
+  lease_held=1
+  echo "$$ scripts/run_stack.sh" >"$lock_file" 2>/dev/null || true
+else
+  lock_fd=""
+  echo "[run_stack] warning: cannot take the lease of ROS_DOMAIN_ID=$domain ($lock_file; no flock?):" \
+       "the one-stack check is not race-free" >&2
+fi
+release_lease() {
+  [ "$lease_held" = 1 ] || return 0
+  lease_held=0
+  flock -u "$lock_fd" 2>/dev/null || true
+  exec {lock_fd}>&-
+}
 py=python3
 command -v "$py" >/dev/null 2>&1 || py=python
 setup_tmp=$(mktemp -t lmg-domain-check.XXXXXX)
@@ -230,6 +293,15 @@ else
 fi
 mkdir -p "$out/logs"
 out=$(cd "$out" && pwd)
+if [ -z "$bag_dir" ]; then
+  bag_dir="$out/bag"
+elif [ -e "$bag_dir" ] || [ -L "$bag_dir" ]; then
+  echo "run_stack.sh: --bag $bag_dir exists: every run gets its own bag" >&2
+  rmdir "$out/logs" "$out" 2>/dev/null || true
+  exit 2
+else
+  bag_dir=$(cd "$(dirname "$bag_dir")" && pwd)/$(basename "$bag_dir")
+fi
 export ROS_LOG_DIR="${ROS_LOG_DIR:-$out/logs/ros}"
 
 # the plant is the clock (also at --rtf 1, so that every node starts from the same t = 0); it
@@ -269,15 +341,13 @@ plant_args=(${route_args[@]+"${route_args[@]}"} --params-file "$overlay")
 sim_args+=(${route_args[@]+"${route_args[@]}"} --params-file "$overlay")
 
 
-# the run's wall-time bound: 3 x the expected wall time + 60 s
 if [ "$lockstep" = 1 ]; then
-  wall=$(awk "BEGIN{printf \"%.1f\", $duration / 8}")  # lockstep runs at about x12 here
-  running="in lockstep (every node answers every step)"
+  running="in lockstep (every node answers every step; no wall-clock bound: the plant stops a run no node answers for lockstep.timeout s)"
 else
   wall=$(awk "BEGIN{printf \"%.1f\", $duration / $rtf}")
   running="free-running at x${rtf} (about ${wall} s of wall time)"
 fi
-bound_s=$(awk "BEGIN{printf \"%d\", 3 * $wall + 60}")
+d_fmt=$(awk "BEGIN{printf \"%.3f\", $duration}" | sed -e 's/0*$//' -e 's/\.$/.0/')
 
 # No command substitution from the first node's start to the end of the wait loop, nor in
 # stop_pid: bash 5.2 runs a trap that lands while it parses a $(...) with the parser's state and
@@ -287,7 +357,11 @@ bound_s=$(awk "BEGIN{printf \"%d\", 3 * $wall + 60}")
 start() {  # start NAME ARGS...: one node, its own process group, log in $out/logs/NAME.log
   local name=$1 node_cmd; shift
   exe "$name"
-  setsid "${node_cmd[@]}" --ros-args --params-file "$config" "$@" >"$out/logs/$name.log" 2>&1 &
+  if [ "$lease_held" = 1 ]; then  # (the nodes must not hold the domain's lease)
+    setsid "${node_cmd[@]}" --ros-args --params-file "$config" "$@" >"$out/logs/$name.log" 2>&1 {lock_fd}>&- &
+  else
+    setsid "${node_cmd[@]}" --ros-args --params-file "$config" "$@" >"$out/logs/$name.log" 2>&1 &
+  fi
   pids+=("$!")
   names+=("$name")
   echo "[run_stack] started $name (pid $!)"
@@ -295,7 +369,7 @@ start() {  # start NAME ARGS...: one node, its own process group, log in $out/lo
 recording=0
 audit_line=""
 if [ "$have_recorder" = 1 ]; then
-  start mcap_recorder "${sim_args[@]}" -p "output_dir:=$out/bag"
+  start mcap_recorder "${sim_args[@]}" -p "output_dir:=$bag_dir"
   recording=1
 elif [ "$record" = 1 ]; then
   echo "[run_stack] no mcap_recorder executable: not recording"
@@ -305,41 +379,77 @@ start autopilot "${sim_args[@]}"
 start mpc_planner "${sim_args[@]}"
 
 # run until the plant has simulated --duration seconds (it exits then), a node exits early, or
-# Ctrl-C
+# Ctrl-C; no wall-clock bound (see the header)
 echo "[run_stack] running ${duration} s of simulated time $running; Ctrl-C stops"
-end=$((SECONDS + bound_s))
 plant_pid=${pids[$((${#pids[@]}-3))]}
-while [ "$SECONDS" -lt "$end" ]; do
+plant_log="$out/logs/vessel_plant.log"
+plant_rc=""
+early=""       # the node that exited before the plant, and its code
+early_rc=""
+while :; do
   if [ "$interrupted" = 1 ]; then
     echo "[run_stack] interrupted: stopping the nodes"
     break
   fi
+  # the start barrier has passed: every node is in the graph, a second start now sees them
+  if [ "$lease_held" = 1 ] && grep -q 'simulated time starts' "$plant_log" 2>/dev/null; then
+    release_lease
+  fi
   if ! alive "$plant_pid"; then
-    wait "$plant_pid" && rc=0 || rc=$?
-    if [ "$rc" = 0 ]; then
-      echo "[run_stack] simulated ${duration} s"
-    else
-      echo "[run_stack] vessel_plant failed (exit $rc); see $out/logs/vessel_plant.log" >&2
-      status=1
-    fi
+    wait "$plant_pid" && plant_rc=0 || plant_rc=$?
     break
   fi
   for i in "${!pids[@]}"; do
-    if [ "${pids[$i]}" != "$plant_pid" ] && ! alive "${pids[$i]}"; then
-      echo "[run_stack] ${names[$i]} exited early; see $out/logs/${names[$i]}.log" >&2
-      end=0
-      status=1
+    if [ -z "$early" ] && [ "${pids[$i]}" != "$plant_pid" ] && ! alive "${pids[$i]}"; then
+      early=${names[$i]}
+      wait "${pids[$i]}" && early_rc=0 || early_rc=$?
     fi
   done
+  if [ -n "$early" ]; then
+    echo "[run_stack] $early exited early (exit $early_rc); see $out/logs/$early.log" >&2
+    break
+  fi
   sleep 0.2
 done
+release_lease
 stop_all
+[ -z "$plant_rc" ] && { wait "$plant_pid" 2>/dev/null && plant_rc=0 || plant_rc=$?; }
+
+# how the run ended: the simulated time from the plant's end line, the reason from whoever ended it
+span=$("$py" -m los_mpc_guidance.runend span "$plant_log" 2>/dev/null) || span=""
+reached=0
+[ -n "$span" ] && awk "BEGIN{exit !($span >= $duration - 1e-6)}" && reached=1
+cut=""            # the run-cut line (empty: the run simulated --duration)
+left=""           # lockstep gave way to free-running (--on-timeout free_run)
+cut_at() { cut="run cut at t = ${span:-?} of $d_fmt s: $1"; }
+if [ -n "$early" ]; then
+  if [ "$early" = mcap_recorder ] && [ "$early_rc" = 5 ]; then
+    why=$(grep -m1 -o -E '(disk full|bag unwritable) at t = .*' "$out/logs/mcap_recorder.log" 2>/dev/null | sed 's/: ending the run$//') \
+      || why="the bag cannot be written (mcap_recorder exit 5; its log is incomplete: $bag_dir full?)"
+    cut_at "$why"
+    status=5
+  else
+    cut_at "$early exited (exit $early_rc) before the plant had simulated the run; see $out/logs/$early.log"
+    status=1
+  fi
+elif [ "$interrupted" = 1 ]; then
+  cut_at "interrupted (SIGINT/SIGTERM to run_stack.sh)"
+elif [ "$plant_rc" != 0 ]; then
+  cut=$("$py" -m los_mpc_guidance.runend cut "$plant_log" 2>/dev/null) \
+    || cut_at "vessel_plant failed (exit $plant_rc); see $plant_log"
+  status=1
+elif [ "$reached" = 0 ]; then
+  cut_at "vessel_plant exited before its duration; see $plant_log"
+  status=1
+else
+  left=$("$py" -m los_mpc_guidance.runend left "$plant_log" 2>/dev/null) || left=""
+fi
 echo "[run_stack] logs: $out/logs"
 if [ "$recording" = 1 ]; then
-  echo "[run_stack] bag: $out/bag"
+  echo "[run_stack] bag: $bag_dir"
   if [ -n "$bag_tool" ]; then
     set +e
-    "$bag_tool" report "$out/bag" --out "$out/report" 2>&1 | tee "$out/report.txt"
+    "$bag_tool" report "$bag_dir" --out "$out/report" 2>&1 | tee "$out/report.txt"
     report_rc=${PIPESTATUS[0]}
     set -e
     echo "[run_stack] report: $out/report"
@@ -350,10 +460,10 @@ if [ "$recording" = 1 ]; then
     elif [ "$report_rc" != 0 ]; then
       echo "[run_stack] bag report failed (exit $report_rc)" >&2
     fi
-    if [ "$lockstep" = 1 ] && [ "$interrupted" = 0 ] && [ "$status" = 0 ]; then
+    if [ "$lockstep" = 1 ] && [ -z "$cut" ] && [ -z "$left" ] && [ "$status" = 0 ]; then
       # a lockstep run equals its headless twin: every odometry's y and every tick's mu
       set +e
-      "$bag_tool" twin "$out/bag" --params-file "$config" ${route_args[@]+"${route_args[@]}"} \
+      "$bag_tool" twin "$bag_dir" --params-file "$config" ${route_args[@]+"${route_args[@]}"} \
         --params-file "$overlay"
       twin_rc=$?
       set -e
@@ -365,7 +475,17 @@ if [ "$recording" = 1 ]; then
   fi
 fi
 echo "[run_stack] output: $out"
-# the audit's verdict on an incomplete bag is the last line
-[ -n "$audit_line" ] && echo "[run_stack] $audit_line" >&2
+if [ -n "$span" ]; then echo "[run_stack] simulated $span of $d_fmt s"
+else echo "[run_stack] simulated ? of $d_fmt s (the plant wrote no end line)"; fi
+# the last line: why the run was cut, else the audit's verdict on an incomplete bag, else that
+# lockstep gave way to free-running
+if [ -n "$cut" ]; then
+  echo "[run_stack] $cut" >&2
+elif [ -n "$audit_line" ]; then
+  echo "[run_stack] $audit_line" >&2
+elif [ -n "$left" ]; then
+  echo "[run_stack] $left (--on-timeout free_run: no twin check)" >&2
+  [ "$status" = 0 ] && status=6
+fi
 [ "$interrupted" = 1 ] && exit 130
 exit "$status"

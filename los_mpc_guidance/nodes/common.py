@@ -143,6 +143,16 @@ class NodeFinished(Exception):
     ``duration``); :func:`run_node` then exits with code 0."""
 
 
+def _signal_note(node: Node) -> None:
+    """A node stopped by SIGINT/SIGTERM says where the run was (its ``signal_note()``, if it has
+    one: the plant's simulated time, :mod:`los_mpc_guidance.runend`). On stderr: after the
+    signal the context is shut down and /rosout is gone."""
+    note = getattr(node, 'signal_note', None)
+    text = note() if callable(note) else None
+    if text:
+        print(f'[{node.get_name()}] {text}', file=sys.stderr, flush=True)
+
+
 def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = None) -> int:
     """The Jazzy ``main()``: init, construct, spin until Ctrl-C/SIGTERM, destroy, shut down.
 
@@ -164,7 +174,7 @@ def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = No
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        _signal_note(node)
     except RuntimeError:
         # rclpy race on SIGINT/SIGTERM: the signal handler shuts the context down while the
         # executor is taking a message, and the take raises "Unable to convert call argument"
@@ -172,6 +182,7 @@ def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = No
         # for; anything else is a real error.
         if rclpy.ok():
             raise
+        _signal_note(node)
     except NodeFinished as done:
         node.get_logger().info(str(done))
     except RunFailed as err:

@@ -45,6 +45,7 @@
 from __future__ import annotations
 
 import bisect
+import errno
 import datetime as _dt
 from array import array
 import importlib
@@ -75,6 +76,7 @@ from los_mpc_guidance.bag.logtime import StampRule, log_time_ns, stamp_rule
 from los_mpc_guidance.bag.metadata import INFINITE_TIME, QosDict
 from los_mpc_guidance.bag.writer import BagWriter
 from los_mpc_guidance.errors import BagError, ParameterError
+from los_mpc_guidance.runend import BAG_UNWRITABLE, DISK_FULL, fmt_s
 
 #: what is recorded without a ``topics`` parameter (relative names: a namespace moves them)
 DEFAULT_TOPICS: tuple[str, ...] = contract.RECORDED
@@ -91,6 +93,22 @@ _UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
 READY_NAME = 'mcap_recorder'
 DEFAULT_EXCLUDE: tuple[str, ...] = ('/rosout', '/parameter_events')
 EXIT_BAD_PARAMETERS = 2
+#: the bag cannot be written (disk full, removed, read-only): the recorder ends the run
+EXIT_BAG_UNWRITABLE = 5
+
+
+class BagUnwritable(Exception):
+    """Raised from a callback when the bag cannot be written: :func:`main` finishes what it
+    can and exits with :data:`EXIT_BAG_UNWRITABLE`; the message is the recorder's end line
+    (``disk full at t = ... s: ...``, :mod:`los_mpc_guidance.runend`)."""
+
+
+def unwritable_line(t_s: float | None, err: OSError, what: str) -> str:
+    """``disk full at t = T s: WHAT: ERR`` (ENOSPC/EDQUOT), else ``bag unwritable at t = ...``;
+    ``t`` is the simulated (log) time of the last message the bag was to hold."""
+    tt = '?' if t_s is None else fmt_s(t_s)
+    head = (DISK_FULL if err.errno in (errno.ENOSPC, errno.EDQUOT) else BAG_UNWRITABLE)
+    return f'{head.format(t=tt)}: {what}: {err}'
 
 
 @dataclass(frozen=True)
@@ -259,6 +277,8 @@ class McapRecorder(Node):
         self._closed = False
         #: messages that could not be written (I/O errors)
         self.write_errors = 0
+        #: the log time (ns) of the latest message written
+        self._last_log_ns: int | None = None
         #: the latest /clock received (ns), the log time of messages without a stamp
         self._last_clock_ns: int | None = None
         self._sim_time = bool(self.get_parameter('use_sim_time').value)
@@ -626,11 +646,9 @@ class McapRecorder(Node):
                 rec.pub_times.append(pub)
             try:
                 self._writer.write(topic, log_ns, data, pub if pub else log_ns)
-            except OSError as err:   # disk full, file removed: keep running, say so
-                self.write_errors += 1
-                self.get_logger().error(f'cannot write {topic} to {self.bag_dir}: {err}',
-                                        throttle_duration_sec=5.0)
-                return
+            except OSError as err:   # disk full, file removed: the bag cannot hold the run
+                self._unwritable(err, f'cannot write {topic} to {self.bag_dir}', log_ns)
+            self._last_log_ns = log_ns
             rec.count += 1
             if topic in self._progress:
                 self._report_progress(topic, log_ns)
@@ -651,9 +669,17 @@ class McapRecorder(Node):
             try:
                 self._writer.flush_if_older()
             except OSError as err:
-                self.write_errors += 1
-                self.get_logger().error(f'cannot flush {self.bag_dir}: {err}',
-                                        throttle_duration_sec=5.0)
+                self._unwritable(err, f'cannot write a chunk to {self.bag_dir}',
+                                 self._last_log_ns)
+
+    def _unwritable(self, err: OSError, what: str, log_ns: int | None) -> None:
+        """The bag cannot be written: a run recorded in part is not a recorded run, so the
+        recorder ends (``run_stack.sh`` sees its exit code and stops the stack)."""
+        self.write_errors += 1
+        t = None if log_ns is None or log_ns >= SIM_TIME_LIMIT_NS else log_ns * 1e-9
+        line = unwritable_line(t, err, what)
+        self.get_logger().error(line)
+        raise BagUnwritable(line)
 
     @property
     def counts(self) -> dict[str, int]:
@@ -692,11 +718,18 @@ def main(args: Sequence[str] | None = None) -> int:
     """Jazzy main(): init, construct, spin; SIGINT/SIGTERM finish the bag."""
     rclpy.init(args=args)
     node: McapRecorder | None = None
+    code = 0
     try:
         try:
             node = McapRecorder()
         except (ParameterError, BagError) as err:
             print(f'mcap_recorder: {err}', file=sys.stderr)
+            if isinstance(err, BagError) and isinstance(err.__cause__, OSError) \
+                    and not isinstance(err.__cause__, FileExistsError):
+                # the bag cannot be created (disk full, read-only, no permission)
+                print(f'mcap_recorder: {unwritable_line(0.0, err.__cause__, "cannot create the bag")}',
+                      file=sys.stderr, flush=True)
+                return EXIT_BAG_UNWRITABLE
             return EXIT_BAD_PARAMETERS
         except RCLError:
             # Ctrl-C while it starts: the signal handler has shut the context down, and the
@@ -710,12 +743,15 @@ def main(args: Sequence[str] | None = None) -> int:
     except RCLError:
         if rclpy.ok():  # (a callback that created a subscription as the signal came: see above)
             raise
+    except BagUnwritable as err:
+        print(f'[mcap_recorder] {err}: ending the run', file=sys.stderr, flush=True)
+        code = EXIT_BAG_UNWRITABLE
     finally:
         if node is not None:
             node.close()
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return code
 
 
 if __name__ == '__main__':

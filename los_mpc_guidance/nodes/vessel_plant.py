@@ -51,6 +51,7 @@ from ..core.lockstep import StepGate, barrier_missing, on_grid
 from ..core.model import VesselModel, VesselParams
 from ..core.plant import CommandHold, Plant
 from ..errors import InputError, ParameterError
+from ..runend import cut_line, fmt_s, left_lockstep_line, signalled_line
 from .common import (ERROR, LATEST_QOS, LOCKSTEP_PUB_QOS, LOCKSTEP_QOS, OK, PROGRESS_QOS, PUB_QOS,
                      READY_SUB_QOS, WARN, DiagnosticsWatch,
                      NodeFinished, Outputs, RunFailed, Trust, diagnostic_array, now_seconds,
@@ -301,6 +302,13 @@ class VesselPlant(Node):
             return timebase.ns_seconds(self._sim_ns)
         return now_seconds(self)
 
+    def signal_note(self) -> str | None:
+        """The end line after SIGINT/SIGTERM: the simulated time reached (as the plant is the
+        clock; nothing when it follows another clock or had finished)."""
+        if not self._settings.publish_clock or self._finished:
+            return None
+        return signalled_line(self.sim_time(), self._settings.duration)
+
     def _on_ready(self, msg: String) -> None:
         r = c.parse_ready(msg.data)
         if r is not None:
@@ -329,7 +337,8 @@ class VesselPlant(Node):
             if not ready:
                 self.get_logger().warning(
                     f'starting after {waited:.1f} s with {n} of {s.wait_for_subscribers} '
-                    f'odom subscribers; missing nodes: {missing}; not ready: {not_ready}')
+                    f'odom subscribers; missing nodes: {missing}; not ready: {not_ready}: '
+                    'simulated time starts')
             else:
                 self.get_logger().info(
                     f'{n} odom subscribers ({", ".join(sorted(present))}); ready: '
@@ -432,20 +441,29 @@ class VesselPlant(Node):
             self.get_logger().warning(f'lockstep: waiting {waited:.1f} s for {who}')
             self._diagnostics(self.sim_time(), waiting=who)
         if waited > self._ls.timeout:
-            text = (f'lockstep: no answer from {who} within lockstep.timeout = '
-                    f'{self._ls.timeout} s (wall)')
+            topic = c.CMD_STAMPED if missing == 'commands' else c.MU_STAMPED
+            why = (f'{self._names_of(topic)} answered no step for {fmt_s(self._ls.timeout)} s '
+                   f'(lockstep.timeout; waiting for {who})')
             self._diagnostics(self.sim_time(), waiting=who, level=ERROR)
+            d = self._settings.duration
             if self._ls.on_timeout == 'stop':
                 self._finished = True
                 self._timer.cancel()
-                raise RunFailed(text + ': stopping the run')
-            self.get_logger().error(text + ': running on freely (zero commands after '
-                                    f'cmd_timeout = {self._settings.cmd_timeout} s)')
+                raise RunFailed(cut_line(self.sim_time(), d, why))
+            self.get_logger().error(
+                left_lockstep_line(self.sim_time(), d, why) + ' (zero commands after '
+                f'cmd_timeout = {self._settings.cmd_timeout} s)')
             self._lockstep_on = False
             self._waiting = False
             self.destroy_timer(self._timer)
             period = 1.0 / (self._settings.odom_rate * self._settings.real_time_factor)
             self._timer = self.create_timer(period, self._tick_clock, clock=self._steady)
+
+    def _names_of(self, topic: str) -> str:
+        """The node(s) that answer on ``topic`` (the last seen, if they have left the graph)."""
+        self._node_of(topic, '')
+        known = self._known_pubs.get(topic)
+        return ', '.join(known) if known else f'the publisher of {topic} (none seen)'
 
     def _node_of(self, topic: str, what: str) -> str:
         """Who publishes ``topic`` (the last publishers seen, if they have left the graph)."""

@@ -16,7 +16,9 @@ line on stderr, after printing whatever could be read); 1 bad usage; 3 (``report
 audit found the bag incomplete: the nodes' publish counters name messages the bag lacks (the
 summary's ``bag INCOMPLETE: ...`` line says which and where); 4 (``twin`` only) the run differs
 from its headless twin; 5 (``compare --tolerance``) a run leaves the golden run's band, the line
-naming the first time and topic where it diverges.
+naming the first time and topic where it diverges; 6 an output (plots, metrics, tables) cannot
+be written or a file cannot be read (disk full, permissions: one ``los_mpc_bag: error: ...``
+line, no traceback).
 """
 
 from __future__ import annotations
@@ -40,6 +42,8 @@ EXIT_INCOMPLETE = 3
 EXIT_DIFFERS = 4
 #: ``compare --tolerance``: a run leaves the golden run's band
 EXIT_DIVERGES = 5
+#: an output cannot be written, or a file read (OSError: disk full, permissions)
+EXIT_IO = 6
 
 
 def _error(err: BagError | str) -> int:
@@ -261,6 +265,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_OK
     except KeyboardInterrupt:
         return 130
+    except OSError as err:  # e.g. savefig on a full disk: one line, not a traceback
+        print(f'los_mpc_bag: error: {args.command}: {err}', file=sys.stderr, flush=True)
+        return EXIT_IO
 
 
 if __name__ == '__main__':
