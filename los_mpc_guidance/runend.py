@@ -93,7 +93,7 @@ def plant_cut(log: str) -> str | None:
 
 def left_lockstep(log: str) -> str | None:
     """The plant's line saying lockstep gave way to free-running, if any."""
-    found = _LEFT_RE.findall(log)
+    found = [m.group(0) for m in _LEFT_RE.finditer(log)]
     return found[-1].strip() if found else None
 
 

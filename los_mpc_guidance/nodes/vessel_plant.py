@@ -443,7 +443,8 @@ class VesselPlant(Node):
         if waited > self._ls.timeout:
             topic = c.CMD_STAMPED if missing == 'commands' else c.MU_STAMPED
             why = (f'{self._names_of(topic)} answered no step for {fmt_s(self._ls.timeout)} s '
-                   f'(lockstep.timeout; waiting for {who})')
+                   f'(lockstep.timeout; no {topic} for t = {stamp:.2f} s'
+                   + ('; it has left the graph)' if 'left the graph' in who else ')'))
             self._diagnostics(self.sim_time(), waiting=who, level=ERROR)
             d = self._settings.duration
             if self._ls.on_timeout == 'stop':

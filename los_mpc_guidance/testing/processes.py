@@ -98,6 +98,7 @@ class NodeProcess:
             if self.popen.poll() is not None:
                 break
             self._signal_group(sig)
+            self._signal_group(signal.SIGCONT)  # a stopped (SIGSTOP) process acts on it then
             try:
                 self.popen.wait(timeout=wait_s)
             except subprocess.TimeoutExpired:

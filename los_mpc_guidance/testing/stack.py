@@ -20,6 +20,7 @@ from typing import Any, Iterator, Mapping
 import yaml
 
 from ..errors import GuidanceError
+from ..runend import cut_line, plant_cut, plant_span, reached
 from .domains import leased_domain
 from .run import RunData, read_run
 
@@ -28,7 +29,15 @@ NODES = ('vessel_plant', 'autopilot', 'mpc_planner')
 
 
 class StackError(GuidanceError, RuntimeError):
-    """The stack did not run to its end (a node died, a timeout); the message has the logs."""
+    """The run was cut (it did not simulate its ``duration``: the plant's lockstep watchdog, a
+    node's exit, the caller's ``timeout``). The message starts with the run-cut line
+    (``run cut at t = T of D s: why``, :mod:`los_mpc_guidance.runend`), then the logs; ``cut``
+    is that line, ``span`` the simulated time reached (None if unknown)."""
+
+    def __init__(self, cut: str, logs: str = '', span: float | None = None) -> None:
+        super().__init__(cut + ('\n' + logs if logs else ''))
+        self.cut = cut
+        self.span = span
 
 
 @dataclass(frozen=True)
@@ -48,14 +57,19 @@ def private_domain(domain_id: int | None = None,
     changed."""
     with contextlib.ExitStack() as es:
         did = domain_id if domain_id is not None else es.enter_context(leased_domain())
-        yield es.enter_context(_domain(did, base_env))
+        yield es.enter_context(_domain(did, base_env, leased=domain_id is None))
 
 
 @contextlib.contextmanager
-def _domain(did: int, base_env: Mapping[str, str] | None) -> Iterator[Domain]:
+def _domain(did: int, base_env: Mapping[str, str] | None, leased: bool = False
+            ) -> Iterator[Domain]:
     with tempfile.TemporaryDirectory(prefix='lmg-domain-') as tmp:
         env = dict(os.environ if base_env is None else base_env)
         env['ROS_DOMAIN_ID'] = str(did)
+        if leased:  # this process holds the lease for its children (scripts/run_stack.sh)
+            env['LMG_DOMAIN_LEASED'] = str(did)
+        else:
+            env.pop('LMG_DOMAIN_LEASED', None)
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = env.get('ROS_AUTOMATIC_DISCOVERY_RANGE',
                                                         'LOCALHOST')
         env['ROS_HOME'] = str(Path(tmp) / 'ros_home')
@@ -120,10 +134,14 @@ def run_stack(duration: float, *, workdir: Path | str, domain: Domain | None = N
         record: start the recorder (in the start barrier) and read the run from its bag.
         lockstep: lockstep (deterministic) or free-running at ``rtf``.
         config: the base parameter file (default: the installed config/guidance.yaml).
-        timeout: wall seconds for the whole run (default generous: 3 s per simulated second).
+        timeout: a wall-clock bound for the whole run, s. Default None: no bound - a lockstep
+            run goes on as long as its nodes answer (the plant's watchdog cuts a run no node
+            answers for ``lockstep.timeout`` s), a free-running one until the plant has
+            simulated ``duration``; a run the bound ends is a cut run (``StackError``).
 
     Raises:
-        StackError: a node exited early or the run did not end within ``timeout``.
+        StackError: the run was cut: the plant's watchdog, a node's exit, ``timeout``, or the
+            plant ended short of ``duration``; the message starts with the run-cut line.
     """
     with contextlib.ExitStack() as es:
         dom = domain if domain is not None else es.enter_context(private_domain())
@@ -155,23 +173,35 @@ def _run(duration: float, workdir: Path, dom: Domain, params: dict[str, dict[str
     for node, p in params.items():
         base.setdefault(node, {}).update(p)
     stack = Stack(dom.domain_id, workdir, config or default_config(), env=dom.env, params=base)
-    limit = timeout if timeout is not None else 3.0 * duration + 90.0
     code: int | None = None
     try:
         for n in names:
             stack.start(n)
         plant = stack['vessel_plant']
-        end = time.monotonic() + limit
+        end = None if timeout is None else time.monotonic() + timeout
+        why = ''
         while plant.alive():
             dead = [n for n in stack.dead() if n != 'vessel_plant']
             if dead:
-                raise StackError(f'{", ".join(dead)} exited early\n{stack.logs()}')
-            if time.monotonic() > end:
-                raise StackError(f'the run did not end within {limit:.0f} s\n{stack.logs()}')
-            time.sleep(0.1)  # polling the process (bounded by the timeout above)
+                why = ', '.join(f'{n} exited (exit {stack[n].returncode()})' for n in dead)
+                break
+            if end is not None and time.monotonic() > end:
+                why = f'the caller\'s timeout of {timeout:g} s (wall) ran out'
+                break
+            time.sleep(0.1)  # polling the process: the run's end is the plant's exit
+        stack.stop_all()  # the plant, stopped by SIGINT, writes the simulated time it reached
+        log = stack['vessel_plant'].log_text()
+        span = plant_span(log)
+        if why:
+            raise StackError(cut_line(span, duration, why), stack.logs(), span)
         code = plant.returncode()
         if code != 0:
-            raise StackError(f'vessel_plant exited with {code}\n{stack.logs()}')
+            raise StackError(plant_cut(log) or cut_line(span, duration,
+                                                         f'vessel_plant exited with {code}'),
+                             stack.logs(), span)
+        if not reached(span, duration):
+            raise StackError(cut_line(span, duration, 'vessel_plant ended short of its '
+                                      'duration'), stack.logs(), span)
     finally:
         stack.stop_all()  # also on failure and KeyboardInterrupt: nothing is left behind
     logs = stack.logs()

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import signal
 import subprocess
 import threading
@@ -222,10 +223,14 @@ def test_killed_autopilot_is_named_and_the_outcome_follows(
     if outcome == 'stop':
         wait_for(lambda: plant.poll() is not None, 30.0, 'the plant to stop the run')
         assert plant.returncode == 1, log()
-        assert 'no answer from autopilot' in log() and 'stopping the run' in log()
+        # one line: where the run was cut, of what, and who answered no step for how long
+        assert re.search(r'run cut at t = [0-9.]+ of 1000\.0 s: autopilot answered no step for '
+                         r'3\.0 s \(lockstep\.timeout; no cmd/stamped for t = ', log()), log()
         assert 'Traceback' not in log()
     else:
         wait_for(lambda: 'running on freely' in log(), 30.0, 'the plant to run on')
+        assert re.search(r'lockstep left at t = [0-9.]+ of 1000\.0 s: autopilot answered no '
+                         r'step for 3\.0 s', log()), log()
         n = len(obs.raw[c.ODOM])
         wait_for(lambda: len(obs.raw[c.ODOM]) > n + 100, 30.0, 'odometry after the timeout')
         assert plant.poll() is None, log()

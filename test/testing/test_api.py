@@ -79,8 +79,11 @@ def test_assertions_name_what_and_where(tmp_path: Path) -> None:
 
 
 def test_a_failing_run_leaves_no_process_behind(lmg_stack, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    with pytest.raises(StackError, match='autopilot exited early|vessel_plant exited'):
+    # the run is cut at the start barrier (t = 0, held there), naming the node and its exit
+    with pytest.raises(StackError, match=r'^run cut at t = 0\.0 of 30\.0 s: autopilot exited '
+                                         r'\(exit 2\)') as err:
         lmg_stack(30.0, workdir=tmp_path / 'bad', params={'autopilot': {'stability.delta1': 3.0}})
+    assert err.value.span == 0.0
     assert not _leftovers(str(tmp_path / 'bad'))
     assert 'Delta1 must exceed' in (tmp_path / 'bad' / 'logs' / 'autopilot.log').read_text()
 
