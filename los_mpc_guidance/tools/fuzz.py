@@ -33,7 +33,9 @@ phase; then the fuzzer stops the stack itself (SIGINT; the plant's ``duration`` 
 At the end it prints crashes (a node that exited early, exit code != 0, or a ``Traceback``),
 the bad outputs, the drops each node counted (a ``/diagnostics`` status sent after the fuzz) and
 whether the vessel still settled (abs(y) over the last 10 simulated seconds received below
-``--settle-m``). Exit code 0 if all holds, 1 otherwise. ``--trusted`` runs the stack with
+``--settle-m``). No wall-clock bound ends the run: it goes on as long as odometry keeps coming;
+a run that ends short (the plant exited, no odometry for ``STALL_S`` wall s) prints its
+``run cut at t = ... of ... s: why`` line last. Exit code 0 if all holds, 1 otherwise. ``--trusted`` runs the stack with
 ``trusted.*`` set (then every fuzzed topic is refused while the fuzzer publishes on it: README,
 "Who may command").
 """
@@ -53,6 +55,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterator
 
 from .. import contract as c
+from ..runend import cut_line
 
 WILD = (math.nan, math.inf, -math.inf, 1e308, -1e308, 5e-324, -5e-324, 2.2250738585072014e-308,
         -0.0, 0.0, 1e155, -1e155)
@@ -310,7 +313,7 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
         for n in NODE_NAMES:
             stack.start(n)
         plant = stack['vessel_plant']
-        _wait(lambda: state['t'] >= args.quiet or not plant.alive(), 120.0)
+        _wait_progress(lambda: state['t'] >= args.quiet, plant.alive, lambda: state['t'])
         for phase, topics in PHASES.items():
             state['phase'] = phase
             if phase == 'mu':
@@ -341,10 +344,11 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
         # the run's end: --duration, and --after simulated s of odometry *received* after the
         # fuzz (so the settle check has its data however far this process lags behind)
         t_until = max(args.duration, state['t'] + args.after)
-        # (bounded only against a hang: a starved stack runs far slower than --rtf; a trusted
-        # run beside two busy loops reached 80 s of 110 in 230 s of wall time)
-        _wait(lambda: state['t_odom'] >= t_until or not plant.alive(),
-              10.0 * t_until / args.rtf + 300.0)
+        # no wall-clock bound: as long as odometry keeps coming (a starved stack runs far slower
+        # than --rtf; a trusted run beside two busy loops reached 80 s of 110 in 230 s of wall
+        # time), the run goes on
+        why = _wait_progress(lambda: state['t_odom'] >= t_until, plant.alive,
+                             lambda: state['t_odom'])
         # the drop counters reported are those of statuses sent after the fuzz (every node
         # publishes its status at least once a second, also while idle)
         t_end = time.monotonic()
@@ -355,10 +359,10 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
         if state['spin_errors']:  # this process's own checks failed: say so, do not hide it
             crashes.append(f"the fuzzer's executor raised {len(state['spin_errors'])} times "
                            f"(first: {state['spin_errors'][0]})")
-        reached = state['t_odom'] >= t_until
-        if not reached:
-            crashes.append(f'the run did not reach t = {t_until:.0f} s '
-                           f'(odometry up to {state["t_odom"]:.1f} s)')
+        cut = ''
+        if why:
+            cut = cut_line(state['t_odom'], t_until, why)
+            crashes.append(cut)
         for n in reversed(NODE_NAMES):  # the fuzzer ends the run: each node must stop cleanly
             if n not in crashes:
                 code_n = stack[n].stop()
@@ -373,6 +377,8 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
         tail = [abs(y) for t, y in rep.y_tail if t >= state['t_odom'] - 10.0]
         settled = bool(tail) and max(tail) < args.settle_m
         code = _print(args, rep, crashes, settled, tail, (d1, d2), time.monotonic() - t_wall0)
+        if cut:  # the last line: where the run was cut
+            print(cut)
     finally:
         stack.stop_all()
         state['done'] = True
@@ -415,6 +421,28 @@ def _spin(ex: Any, ctx: Any, state: dict[str, Any], gate: _SpinGate) -> None:
                     return  # the executor torn down at the end
                 if len(state['spin_errors']) < 100:
                     state['spin_errors'].append(f'{type(err).__name__}: {err}')
+
+
+#: wall s without new odometry after which a free-running run counts as stalled
+STALL_S = 60.0
+
+
+def _wait_progress(cond: Callable[[], bool], alive: Callable[[], bool],
+                   progress: Callable[[], float], stall_s: float = STALL_S) -> str:
+    """Wait until ``cond`` holds, as long as the plant is ``alive`` and ``progress`` (the
+    simulated time received) advances within every ``stall_s`` wall s; '' when ``cond`` held,
+    else why the wait ended (for the run-cut line)."""
+    last, since = progress(), time.monotonic()
+    while not cond():
+        if not alive():
+            return 'vessel_plant exited'
+        now, t = time.monotonic(), progress()
+        if t > last:
+            last, since = t, now
+        elif now - since > stall_s:
+            return f'no odometry received for {stall_s:g} s (wall)'
+        time.sleep(0.05)
+    return ''
 
 
 def _wait(cond: Callable[[], bool], timeout: float) -> None:

@@ -51,6 +51,7 @@ from ..core.metrics import leg_metrics
 from ..core.route import Route, load_route
 from ..core.simulation import SimConfig, SimResult, simulate
 from ..errors import GuidanceError
+from ..runend import cut_line, reached
 
 DEFAULT_ROUTE = Path(__file__).resolve().parents[2] / 'config' / 'routes' / 'survey.yaml'
 DEFAULT_CURRENTS = (0.0, 0.02, 0.05, 0.1)
@@ -117,6 +118,8 @@ def reduce_run(run: StudyRun, route: Route, res: SimResult) -> dict[str, Any]:
         'delta_min_m': float(res.delta.min()), 'delta_max_m': float(res.delta.max()),
         'switch_t_s': [float(t) for t in res.switch_t],
         'route_end_t_s': end_t, 'wall_time_s': res.wall_time_s, 'legs': legs,
+        'simulated_s': float(res.t[-1]) if len(res.t) else 0.0,
+        'control_period_s': res.config.control_period,
         'trace': {'t': res.t[::every].tolist(), 'y': res.cross_track[::every].tolist(),
                   'east': res.y_ned[::every].tolist(), 'north': res.x[::every].tolist()},
     }
@@ -429,12 +432,26 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'los_mpc_route_study: {err}', file=sys.stderr)
         return 2
     t0 = time.monotonic()
-    results = execute(runs, route, args.workers, progress=not args.quiet)
+    try:
+        results = execute(runs, route, args.workers, progress=not args.quiet)
+    except Exception as err:  # noqa: BLE001 - a worker's failure (KilledWorker, ...) is a cut
+        print(cut_line(None, None, f'the study stopped: {type(err).__name__}: {err}'),
+              file=sys.stderr)
+        return 1
+    # every run simulated what was asked, or the study says which did not (and exits 1)
+    cuts = [cut_line(r['simulated_s'], r['duration_s'], f'{r["method"]} at '
+                     f'{r["current_m_s"]:g} m/s ended short')
+            for r in results if not reached(r['simulated_s'], r['duration_s'],
+                                            0.5 * r['control_period_s'] + 1e-9)]
+    if len(results) < len(runs):
+        cuts.append(f'{len(runs) - len(results)} of {len(runs)} runs returned no result')
     paths = write_outputs(results, route, str(args.route), args.out)
     print((args.out / 'summary.md').read_text())
     print(f'{len(results)} runs in {time.monotonic() - t0:.0f} s; wrote '
           + ', '.join(p.name for p in paths) + f' to {args.out}')
-    return 0
+    for line in cuts:
+        print(line, file=sys.stderr)
+    return 1 if cuts else 0
 
 
 if __name__ == '__main__':

@@ -53,6 +53,7 @@ from typing import Any, Callable, Iterable, Sequence
 import numpy as np
 
 from ..testing.processes import NodeProcess, wait_until  # the one process harness
+from ..runend import cut_line, plant_cut, plant_span, reached, span_line
 
 PACKAGE = 'los_mpc_guidance'
 NODES = ('vessel_plant', 'autopilot', 'mpc_planner')
@@ -682,23 +683,35 @@ def run_lockstep(sim_s: float, domain_id: int, workdir: Path, config: Path | Non
         for n in names:
             stack.start(n)
         meter = CpuMeter({n: p.pid for n, p in stack.procs.items()})
-        ok = obs.wait_for(lambda: obs.count('odom') > 0, 120.0)
-        t0 = time.monotonic()
-        if not ok:
-            raise RuntimeError('the lockstep stack did not start\n' + stack.logs())
-        meter.reset()
         plant = stack['vessel_plant']
+        # the start barrier: until the first odometry, or a node is gone (the plant starts
+        # after its wait_timeout at the latest)
+        obs.wait_for(lambda: obs.count('odom') > 0 or bool(stack.dead()), math.inf)
+        t0 = time.monotonic()
+        meter.reset()
         cpu: dict[str, float] = {}
-        end = time.monotonic() + 30.0 * sim_s + 60.0
-        while plant.alive() and time.monotonic() < end:
+        # no wall-clock bound: the run goes on as long as its nodes answer (the plant's
+        # watchdog cuts a run no node answers for lockstep.timeout s) and ends when a node exits
+        while plant.alive() and not [n for n in stack.dead() if n != 'vessel_plant']:
             # sample while every node runs (the plant's CPU time is gone once it has exited)
             cpu.update({n: v for n, v in meter.cpu_percent().items() if math.isfinite(v)})
             time.sleep(0.25)
         wall = time.monotonic() - t0
-        code = plant.returncode()
+        dead = [n for n in stack.dead() if n != 'vessel_plant']
     finally:
         obs.close()
         stack.stop_all()
+    code = plant.returncode()
+    log = plant.log_text()
+    span = plant_span(log)
+    cut = ''
+    if dead:
+        cut = cut_line(span, sim_s, ', '.join(f'{n} exited (exit {stack[n].returncode()})'
+                                               for n in dead))
+    elif code != 0:
+        cut = plant_cut(log) or cut_line(span, sim_s, f'vessel_plant exited with {code}')
+    elif not reached(span, sim_s):
+        cut = cut_line(span, sim_s, 'vessel_plant ended short of its duration')
     odom = obs.data['odom']
     steps = np.diff([s.src for s in odom]) * 1e3
     per100 = 100.0 / sim_s
@@ -709,7 +722,11 @@ def run_lockstep(sim_s: float, domain_id: int, workdir: Path, config: Path | Non
     print('  where the time goes, CPU s per 100 simulated s: ' + ', '.join(
         f'{n} {cpu[n] / 100.0 * wall * per100:.2f}' for n in cpu)
         + f' (sum {sum(cpu.values()) / 100.0 * wall * per100:.2f} on 2 cores)')
-    return {'wall_s': wall, 'wall_per_100_s': wall * per100, 'steps_ms': steps, 'cpu': cpu}
+    print(f'  {span_line(span, sim_s)}')
+    if cut:
+        print(cut)  # the last line: where the run was cut (main exits 1)
+    return {'wall_s': wall, 'wall_per_100_s': wall * per100, 'steps_ms': steps, 'cpu': cpu,
+            'span_s': span, 'cut': cut}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -764,8 +781,8 @@ def main(argv: Sequence[str] | None = None) -> int:
           f'..., ROS_DOMAIN_ID {domain}, loopback discovery, OPENBLAS_NUM_THREADS=1, real time '
           f'(no /clock); logs in {workdir}', flush=True)
     if args.lockstep is not None:
-        run_lockstep(args.lockstep, domain, workdir, args.config, not args.no_record)
-        return 0
+        res = run_lockstep(args.lockstep, domain, workdir, args.config, not args.no_record)
+        return 1 if res['cut'] else 0
     if args.soak is not None:
         run_soak(args.soak, domain, workdir, args.config, rates[0], args.sample_s,
                  args.warmup_s, args.leak_mb_per_min, not args.no_record)
