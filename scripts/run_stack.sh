@@ -299,6 +299,10 @@ elif [ -e "$bag_dir" ] || [ -L "$bag_dir" ]; then
   echo "run_stack.sh: --bag $bag_dir exists: every run gets its own bag" >&2
   rmdir "$out/logs" "$out" 2>/dev/null || true
   exit 2
+elif [ ! -d "$(dirname "$bag_dir")" ]; then
+  echo "run_stack.sh: --bag $bag_dir: its folder $(dirname "$bag_dir") does not exist" >&2
+  rmdir "$out/logs" "$out" 2>/dev/null || true
+  exit 2
 else
   bag_dir=$(cd "$(dirname "$bag_dir")" && pwd)/$(basename "$bag_dir")
 fi

@@ -39,7 +39,11 @@
 - Writing: :class:`~los_mpc_guidance.bag.writer.BagWriter` - zstd chunks of at most
   ``chunk_size_kb`` that are closed at least every ``chunk_interval_s`` (steady clock), so
   ``kill -9`` loses at most that much; SIGINT/SIGTERM finish the bag (summary +
-  metadata.yaml). Optional split by size or duration.
+  metadata.yaml). Optional split by size or duration. A write error (disk full, the bag
+  removed) ends the run: the recorder logs ``disk full at t = T s: ...`` (``bag unwritable at
+  ...`` for other errors; T the simulated log time of the message it could not write), finishes
+  what it can and exits :data:`EXIT_BAG_UNWRITABLE` (5), as it does when the bag cannot be
+  created; ``scripts/run_stack.sh`` then stops the stack (docs/running.md).
 """
 
 from __future__ import annotations
@@ -727,8 +731,8 @@ def main(args: Sequence[str] | None = None) -> int:
             if isinstance(err, BagError) and isinstance(err.__cause__, OSError) \
                     and not isinstance(err.__cause__, FileExistsError):
                 # the bag cannot be created (disk full, read-only, no permission)
-                print(f'mcap_recorder: {unwritable_line(0.0, err.__cause__, "cannot create the bag")}',
-                      file=sys.stderr, flush=True)
+                line = unwritable_line(0.0, err.__cause__, 'cannot create the bag')
+                print(f'mcap_recorder: {line}', file=sys.stderr, flush=True)
                 return EXIT_BAG_UNWRITABLE
             return EXIT_BAD_PARAMETERS
         except RCLError:

@@ -18,8 +18,11 @@ clock; each step integrates ``1 / odom_rate`` simulated seconds, publishes ``/cl
 - lockstep (``lockstep.enabled``): the next step happens when ``cmd/stamped`` for the current
   odometry stamp has arrived and, at each multiple of ``lockstep.mu_period``, that tick's
   ``guidance/mu_stamped`` (``with_planner``). A node that does not answer is named in the log and
-  in ``/diagnostics``; after ``lockstep.timeout`` wall s the run stops (exit 1) or goes on
-  free-running (``on_timeout``). With the recorder in ``wait_for_ready``, each planner instant
+  in ``/diagnostics``; after ``lockstep.timeout`` wall s without an answer the run stops
+  (exit 1, one line: ``run cut at t = T of D s: <node> answered no step for <timeout> s ...``)
+  or goes on free-running (``on_timeout``; ``lockstep left at t = ...``). Stopped by
+  SIGINT/SIGTERM, the plant writes ``run end: stopped by a signal at t = T of D s``: every end
+  names the simulated time reached (:mod:`los_mpc_guidance.runend`). With the recorder in ``wait_for_ready``, each planner instant
   also waits until the recorder has written the run up to one period before
   (``stack/recorded``): a slow recorder slows the run instead of losing messages (after
   ``lockstep.timeout`` the run goes on without it, and the bag audit says what is missing).
