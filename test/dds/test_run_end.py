@@ -176,12 +176,12 @@ def _umount(where: Path) -> None:
 @pytest.mark.lockstep
 def test_a_full_disk_under_the_bag_ends_the_run_with_its_code(ros_env: dict[str, str],
                                                               tmp_path: Path) -> None:
-    """The bag on a 1-MB tmpfs and a run of 1000 simulated s (about 20 MB of bag): the recorder
+    """The bag on a 512-KB tmpfs and a run of 1000 simulated s (about 20 MB of bag): the recorder
     cannot write, ends the run; run_stack.sh exits 5 and its last line says `disk full at
     t = ...`; the report says what it can without a traceback. (Without root - no mount - the
     bag's folder is unwritable instead: the recorder cannot create the bag, the same code.)"""
     small = tmp_path / 'small'
-    mounted = _mount_tmpfs(small, '1m')
+    mounted = _mount_tmpfs(small, '512k')
     try:
         if not mounted:
             small.chmod(0o555)
