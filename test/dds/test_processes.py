@@ -78,7 +78,8 @@ def test_run_stack_script(ros_env: dict[str, str], tmp_path: Path) -> None:
                         '--no-record', '--out', str(out_dir)], env=env, capture_output=True,
                        text=True, timeout=120, start_new_session=True)
     assert p.returncode == 0, p.stdout + p.stderr
-    assert f'output: {out_dir}' in p.stdout and 'simulated 20 s' in p.stdout
+    assert f'output: {out_dir}' in p.stdout
+    assert p.stdout.strip().splitlines()[-1] == '[run_stack] simulated 20.0 of 20.0 s'
     for name in ('vessel_plant', 'autopilot', 'mpc_planner'):
         log = (out_dir / 'logs' / f'{name}.log').read_text()
         assert 'Traceback' not in log and 'ERROR' not in log, log
