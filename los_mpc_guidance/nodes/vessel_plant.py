@@ -18,8 +18,11 @@ clock; each step integrates ``1 / odom_rate`` simulated seconds, publishes ``/cl
 - lockstep (``lockstep.enabled``): the next step happens when ``cmd/stamped`` for the current
   odometry stamp has arrived and, at each multiple of ``lockstep.mu_period``, that tick's
   ``guidance/mu_stamped`` (``with_planner``). A node that does not answer is named in the log and
-  in ``/diagnostics``; after ``lockstep.timeout`` wall s the run stops (exit 1) or goes on
-  free-running (``on_timeout``). With the recorder in ``wait_for_ready``, each planner instant
+  in ``/diagnostics``; after ``lockstep.timeout`` wall s without an answer the run stops
+  (exit 1, one line: ``run cut at t = T of D s: <node> answered no step for <timeout> s ...``)
+  or goes on free-running (``on_timeout``; ``lockstep left at t = ...``). Stopped by
+  SIGINT/SIGTERM, the plant writes ``run end: stopped by a signal at t = T of D s``: every end
+  names the simulated time reached (:mod:`los_mpc_guidance.runend`). With the recorder in ``wait_for_ready``, each planner instant
   also waits until the recorder has written the run up to one period before
   (``stack/recorded``): a slow recorder slows the run instead of losing messages (after
   ``lockstep.timeout`` the run goes on without it, and the bag audit says what is missing).
@@ -51,6 +54,7 @@ from ..core.lockstep import StepGate, barrier_missing, on_grid
 from ..core.model import VesselModel, VesselParams
 from ..core.plant import CommandHold, Plant
 from ..errors import InputError, ParameterError
+from ..runend import cut_line, fmt_s, left_lockstep_line, signalled_line
 from .common import (ERROR, LATEST_QOS, LOCKSTEP_PUB_QOS, LOCKSTEP_QOS, OK, PROGRESS_QOS, PUB_QOS,
                      READY_SUB_QOS, WARN, DiagnosticsWatch,
                      NodeFinished, Outputs, RunFailed, Trust, diagnostic_array, now_seconds,
@@ -301,6 +305,13 @@ class VesselPlant(Node):
             return timebase.ns_seconds(self._sim_ns)
         return now_seconds(self)
 
+    def signal_note(self) -> str | None:
+        """The end line after SIGINT/SIGTERM: the simulated time reached (as the plant is the
+        clock; nothing when it follows another clock or had finished)."""
+        if not self._settings.publish_clock or self._finished:
+            return None
+        return signalled_line(self.sim_time(), self._settings.duration)
+
     def _on_ready(self, msg: String) -> None:
         r = c.parse_ready(msg.data)
         if r is not None:
@@ -329,7 +340,8 @@ class VesselPlant(Node):
             if not ready:
                 self.get_logger().warning(
                     f'starting after {waited:.1f} s with {n} of {s.wait_for_subscribers} '
-                    f'odom subscribers; missing nodes: {missing}; not ready: {not_ready}')
+                    f'odom subscribers; missing nodes: {missing}; not ready: {not_ready}: '
+                    'simulated time starts')
             else:
                 self.get_logger().info(
                     f'{n} odom subscribers ({", ".join(sorted(present))}); ready: '
@@ -432,20 +444,30 @@ class VesselPlant(Node):
             self.get_logger().warning(f'lockstep: waiting {waited:.1f} s for {who}')
             self._diagnostics(self.sim_time(), waiting=who)
         if waited > self._ls.timeout:
-            text = (f'lockstep: no answer from {who} within lockstep.timeout = '
-                    f'{self._ls.timeout} s (wall)')
+            topic = c.CMD_STAMPED if missing == 'commands' else c.MU_STAMPED
+            why = (f'{self._names_of(topic)} answered no step for {fmt_s(self._ls.timeout)} s '
+                   f'(lockstep.timeout; no {topic} for t = {stamp:.2f} s'
+                   + ('; it has left the graph)' if 'left the graph' in who else ')'))
             self._diagnostics(self.sim_time(), waiting=who, level=ERROR)
+            d = self._settings.duration
             if self._ls.on_timeout == 'stop':
                 self._finished = True
                 self._timer.cancel()
-                raise RunFailed(text + ': stopping the run')
-            self.get_logger().error(text + ': running on freely (zero commands after '
-                                    f'cmd_timeout = {self._settings.cmd_timeout} s)')
+                raise RunFailed(cut_line(self.sim_time(), d, why))
+            self.get_logger().error(
+                left_lockstep_line(self.sim_time(), d, why) + ' (zero commands after '
+                f'cmd_timeout = {self._settings.cmd_timeout} s)')
             self._lockstep_on = False
             self._waiting = False
             self.destroy_timer(self._timer)
             period = 1.0 / (self._settings.odom_rate * self._settings.real_time_factor)
             self._timer = self.create_timer(period, self._tick_clock, clock=self._steady)
+
+    def _names_of(self, topic: str) -> str:
+        """The node(s) that answer on ``topic`` (the last seen, if they have left the graph)."""
+        self._node_of(topic, '')
+        known = self._known_pubs.get(topic)
+        return ', '.join(known) if known else f'the publisher of {topic} (none seen)'
 
     def _node_of(self, topic: str, what: str) -> str:
         """Who publishes ``topic`` (the last publishers seen, if they have left the graph)."""
