@@ -16,6 +16,9 @@ setup(
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/config/tuning', glob('config/tuning/*.yaml')),
         ('share/' + package_name + '/config/campaigns', glob('config/campaigns/*.yaml')),
+        ('share/' + package_name + '/config/routes', glob('config/routes/*.yaml')),
+        ('share/' + package_name + '/config/foxglove', glob('config/foxglove/*.json')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -23,7 +26,9 @@ setup(
     maintainer_email='maintainers@los-mpc-guidance.invalid',
     description='MPC-based optimal LOS path following for underactuated vessels (ROS 2 Jazzy).',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    # colcon test runs pytest when the package has a test dependency on it; setuptools >= 72
+    # no longer knows `tests_require`, colcon also reads the `test` extra
+    extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
             # ROS 2 nodes (ros2 run los_mpc_guidance <name>)

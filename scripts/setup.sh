@@ -20,7 +20,7 @@ fi
 # a stamp file of its own (a regular file: install/.../package.xml is a symlink to the tracked
 # package.xml under --symlink-install, so touching it made every start look out of date)
 stamp_build=install/.lmg_build_stamp
-newest_src=$(find setup.py setup.cfg package.xml resource config los_mpc_guidance examples -type f \
+newest_src=$(find setup.py setup.cfg package.xml resource config launch los_mpc_guidance examples -type f \
   -not -path "*/__pycache__/*" -not -name "*.pyc" \
   -newer "$stamp_build" 2>/dev/null | head -n 1 || true)
 if [ ! -f install/los_mpc_guidance/share/los_mpc_guidance/package.xml ] || [ ! -f "$stamp_build" ] \

@@ -18,6 +18,6 @@ setup(
     maintainer_email='maintainers@los-mpc-guidance.invalid',
     description='Example user stack of los_mpc_guidance: a cross-track error alarm.',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},  # colcon test runs pytest
     entry_points={'console_scripts': ['xte_monitor = lmg_monitor.monitor_node:main']},
 )
