@@ -9,9 +9,13 @@ Written next to ``results.csv`` (over the rows of the scenarios asked for):
   step (totals and runs with any), MPC solve times and statuses; where convergence fails (the
   converged fraction per quantile bin of each random factor); the error messages;
 - ``summary.md``: the same as tables;
-- ``yp_plane.png``: trajectories of the kept traces in the (y, psi - chi_p) plane, per group;
-- ``settle_times.png``: settle-time histograms and empirical CDFs, the groups overlaid;
-- ``convergence.png``: each scenario at its (y0, psi0), coloured by settle time, failures marked.
+- ``yp_plane.png``: trajectories of the kept traces in the (y, psi - chi_p) plane, one panel per
+  group (small multiples; the first :data:`MAX_PANELS` groups of a larger grid, said in the title);
+- ``settle_times.png``: settle-time histograms and empirical CDFs; up to :data:`MAX_LEGEND`
+  groups overlaid with a legend, more: one pooled histogram and a CDF per group coloured along
+  a colour bar;
+- ``convergence.png``: only when both ``y0`` and ``psi0`` are factors: each scenario at its
+  (y0, psi0), coloured by settle time, failures marked, one panel per group as ``yp_plane.png``.
 """
 
 from __future__ import annotations
@@ -227,6 +231,34 @@ def format_summary(doc: dict[str, Any]) -> str:
     return '\n'.join(lines)
 
 
+#: panels at most in the per-group figures (yp_plane.png, convergence.png); a larger grid shows
+#: its first groups (in the order of summary.md) and says so in the figure's title
+MAX_PANELS = 48
+#: groups at most with a legend of their own in settle_times.png; more: a colour bar
+MAX_LEGEND = 10
+#: the colour map of the groups beyond the 10 colours of tab10
+GROUP_CMAP = 'viridis'
+
+
+def panel_grid(n: int) -> tuple[int, int]:
+    """(rows, columns) of small multiples for ``n`` panels: one row up to 4, else about
+    square (at most 8 columns)."""
+    if n <= 4:
+        return 1, max(n, 1)
+    ncols = min(8, math.ceil(math.sqrt(n)))
+    return math.ceil(n / ncols), ncols
+
+
+def group_colours(names: Sequence[str]) -> dict[str, Any]:
+    """A colour per group: tab10's up to 10 groups, else ``GROUP_CMAP`` sampled evenly."""
+    import matplotlib
+    if len(names) <= 10:
+        cmap = matplotlib.colormaps['tab10']
+        return {g: cmap(i) for i, g in enumerate(names)}
+    cmap = matplotlib.colormaps[GROUP_CMAP]
+    return {g: cmap(i / (len(names) - 1)) for i, g in enumerate(names)}
+
+
 def write_figures(store: Store, spec: CampaignSpec,
                   groups: dict[str, list[dict[str, Any]]]) -> list[Path]:
     import matplotlib
@@ -235,17 +267,32 @@ def write_figures(store: Store, spec: CampaignSpec,
 
     paths: list[Path] = []
     names = sorted(groups)
-    colours = dict(zip(names, ('tab:blue', 'tab:red', 'tab:green', 'tab:purple', 'tab:orange',
-                               'tab:brown', 'tab:gray', 'tab:olive')))
+    colours = group_colours(names)
+    shown = names[:MAX_PANELS]
+    more = (f' - the first {len(shown)} of {len(names)} groups (all in summary.md)'
+            if len(shown) < len(names) else '')
+    nrows, ncols = panel_grid(len(shown))
+    few = len(shown) <= 4  # few panels: a zoom inset and a colour bar each, tight_layout
+    w, h = (5.5, 4.8) if few else (4.2, 3.6)
+
+    def finish(fig: Any) -> None:
+        # tight_layout over many panels took minutes on a busy machine: fixed margins instead
+        if few:
+            fig.tight_layout()
+        else:
+            fig.subplots_adjust(left=0.06, right=0.97, bottom=0.06, top=0.93, wspace=0.3,
+                                hspace=0.45)
 
     # trajectories in the (y, psi) plane
-    fig, axes = plt.subplots(1, len(names), figsize=(5.5 * len(names), 4.8), squeeze=False,
+    fig, axes = plt.subplots(nrows, ncols, figsize=(w * ncols, h * nrows), squeeze=False,
                              sharey=True)
-    for ax, g in zip(axes[0], names):
+    for ax in axes.flat[len(shown):]:
+        ax.set_visible(False)
+    for ax, g in zip(axes.flat, shown):
         ids = [str(r['id']) for r in groups[g] if r['status'] == 'ok']
         traces = store.load_traces(ids)
         conv = {str(r['id']): bool(r['converged']) for r in groups[g]}
-        zoom = ax.inset_axes((0.04, 0.04, 0.34, 0.3))  # near the equilibrium
+        zoom = ax.inset_axes((0.04, 0.04, 0.34, 0.3)) if few else None  # near the equilibrium
         for sid, tr in traces.items():
             psi = np.array(tr['psi'], dtype=float)
             y = np.array(tr['y'], dtype=float)
@@ -255,23 +302,26 @@ def write_figures(store: Store, spec: CampaignSpec,
             colour = colours[g] if conv.get(sid, False) else 'k'
             ax.plot(y, psi, lw=0.6, alpha=0.6, color=colour)
             ax.plot(y[:1], psi[:1], '.', ms=3, color='gray')
-            zoom.plot(y, psi, lw=0.6, alpha=0.6, color=colour)
-            zoom.plot(y[-1:], psi[-1:], '.', ms=3, color=colour)
-        for a in (ax, zoom):
+            if zoom is not None:
+                zoom.plot(y, psi, lw=0.6, alpha=0.6, color=colour)
+                zoom.plot(y[-1:], psi[-1:], '.', ms=3, color=colour)
+        for a in (ax, zoom) if zoom is not None else (ax,):
             a.plot([0.0], [0.0], '*', ms=12 if a is ax else 8, color='gold', mec='k',
                    zorder=5, label='equilibrium (0, 0)')
-        zoom.set_xlim(-3.0, 3.0)
-        zoom.set_ylim(-0.6, 0.6)
-        zoom.tick_params(labelsize=6)
-        zoom.set_title('|y| < 3 m (dots: end)', fontsize=7)
-        zoom.grid(True, alpha=0.3)
+        if zoom is not None:
+            zoom.set_xlim(-3.0, 3.0)
+            zoom.set_ylim(-0.6, 0.6)
+            zoom.tick_params(labelsize=6)
+            zoom.set_title('|y| < 3 m (dots: end)', fontsize=7)
+            zoom.grid(True, alpha=0.3)
         ax.set_title(f'{g}: {len(traces)} trajectories (black: not converged)', fontsize=9)
         ax.set_xlabel('cross-track error y [m]')
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7, loc='upper right')
-    axes[0][0].set_ylabel('heading psi - chi_p [rad]')
-    fig.suptitle(f'{spec.name}: trajectories in the (y, psi) plane (dots: start)')
-    fig.tight_layout()
+    for row in axes:
+        row[0].set_ylabel('heading psi - chi_p [rad]')
+    fig.suptitle(f'{spec.name}: trajectories in the (y, psi) plane (dots: start){more}')
+    finish(fig)
     paths.append(store.out / 'yp_plane.png')
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
@@ -279,20 +329,31 @@ def write_figures(store: Store, spec: CampaignSpec,
     # settle-time distributions
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
     all_t = [r[SETTLE] for g in names for r in groups[g] if r['status'] == 'ok' and r['converged']]
+    overlay = len(names) <= MAX_LEGEND  # one histogram per group; else all groups pooled
     if all_t:
         bins = np.linspace(0.0, max(all_t) * 1.02, 40)
+        if not overlay:
+            ax1.hist(all_t, bins=bins, alpha=0.7, color='tab:blue',
+                     label=f'all {len(names)} groups (n={len(all_t)})')
         for g in names:
             t = np.sort([r[SETTLE] for r in groups[g] if r['status'] == 'ok' and r['converged']])
             if not t.size:
                 continue
-            ax1.hist(t, bins=bins, alpha=0.5, color=colours[g], label=f'{g} (n={t.size})')
+            if overlay:
+                ax1.hist(t, bins=bins, alpha=0.5, color=colours[g], label=f'{g} (n={t.size})')
             ax2.step(t, np.arange(1, t.size + 1) / len(groups[g]), where='post',
                      color=colours[g], label=g)
     ax1.set_xlabel('settle time into |y| < 0.05 m [s]')
     ax1.set_ylabel('runs')
     if all_t:
         ax1.legend(fontsize=8)
-        ax2.legend(fontsize=8)
+        if overlay:
+            ax2.legend(fontsize=8)
+    if not overlay:  # a colour per group: the colour bar gives its place in summary.md
+        import matplotlib.cm as cm
+        import matplotlib.colors as mcolors
+        sm = cm.ScalarMappable(norm=mcolors.Normalize(1, len(names)), cmap=GROUP_CMAP)
+        fig.colorbar(sm, ax=ax2, label='group (its row in summary.md)')
     ax1.grid(True, alpha=0.3)
     ax2.set_xlabel('settle time [s]')
     ax2.set_ylabel('fraction of runs settled (of all runs)')
@@ -306,9 +367,11 @@ def write_figures(store: Store, spec: CampaignSpec,
 
     # where it converges, over the initial (y0, psi0)
     if 'y0' in spec.factor_names and 'psi0' in spec.factor_names:
-        fig, axes = plt.subplots(1, len(names), figsize=(5.5 * len(names), 4.5), squeeze=False)
+        fig, axes = plt.subplots(nrows, ncols, figsize=(w * ncols, h * nrows), squeeze=False)
+        for ax in axes.flat[len(shown):]:
+            ax.set_visible(False)
         vmax = max(all_t) if all_t else 1.0
-        for ax, g in zip(axes[0], names):
+        for ax, g in zip(axes.flat, shown):
             rs = groups[g]
             good = [r for r in rs if r['status'] == 'ok' and r['converged']]
             bad = [r for r in rs if not (r['status'] == 'ok' and r['converged'])]
@@ -322,8 +385,14 @@ def write_figures(store: Store, spec: CampaignSpec,
             ax.set_title(f'{g}: {len(good)}/{len(rs)} converged', fontsize=9)
             ax.set_xlabel('y(0) [m]')
             ax.set_ylabel('psi(0) - chi_p [rad]')
-            fig.colorbar(sc, ax=ax, label='settle time [s]')
-        fig.tight_layout()
+            if few:
+                fig.colorbar(sc, ax=ax, label='settle time [s]')
+        if more:
+            fig.suptitle(f'{spec.name}: convergence over (y0, psi0){more}')
+        finish(fig)
+        if not few:  # one colour bar for all panels (the same scale: 0 to the latest settle)
+            fig.colorbar(sc, ax=axes.ravel().tolist(), label='settle time [s]', fraction=0.02,
+                         pad=0.01)
         paths.append(store.out / 'convergence.png')
         fig.savefig(paths[-1], dpi=110)
         plt.close(fig)

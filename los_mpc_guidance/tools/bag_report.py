@@ -464,12 +464,29 @@ def plot_run(run: Run, out: Path) -> list[Path]:
         ax.plot(run.odom_xy[:, 0], run.odom_xy[:, 1], color='tab:blue', zorder=3,
                 label='track')
         ax.plot(run.odom_xy[:1, 0], run.odom_xy[:1, 1], 'go', label='start', zorder=4)
-        ax.set(xlabel='x (east) [m]', ylabel='y (north) [m]', title=f'{run.name}: path (odom)')
-        ax.axis('equal')
+        (x0, x1), (y0, y1) = track_frame(run.odom_xy, pred)
+        ax.set_aspect('equal', adjustable='datalim')  # the frame grows on one axis, never clips
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+        ax.set(xlabel='x (east) [m]', ylabel='y (north) [m]',
+               title=f'{run.name}: path (odom), framed on the track')
         ax.grid(True, alpha=0.3)
         ax.legend()
         save(fig, 'path.png')
     return paths
+
+
+def track_frame(track: np.ndarray, predicted: Sequence[np.ndarray] = (),
+                margin: float = 0.1, min_pad_m: float = 1.0
+                ) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The ((x_min, x_max), (y_min, y_max)) of ``path.png``, odom m: the bounding box of the
+    vessel's track and the MPC's predicted paths, padded by ``margin`` of its larger side (at
+    least ``min_pad_m``); a route reaching beyond it is cut at the frame."""
+    pts = np.vstack([track[:, :2], *[p[:, :2] for p in predicted if p.size]])
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    pad = max(margin * float(np.max(hi - lo)), min_pad_m)
+    return (float(lo[0]) - pad, float(hi[0]) + pad), (float(lo[1]) - pad, float(hi[1]) + pad)
 
 
 def write_metrics(runs: Sequence[Run], path: Path) -> Path:

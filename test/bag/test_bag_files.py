@@ -541,6 +541,24 @@ def test_sqlite3_bag_is_refused_clearly(tmp_path: Path) -> None:
         open_bag(path)
 
 
+def test_bag_info_exits_2_on_what_it_cannot_read(tmp_path: Path) -> None:
+    """The installed ``los_mpc_bag info`` (what a shell or ros2 run sees): a sqlite3 bag and a
+    missing folder exit 2 with one line naming the path and why, and print no table."""
+    db = tmp_path / 'db'
+    with RosbagsWriter(db, version=9, storage_plugin=StoragePlugin.SQLITE3) as w:
+        c = w.add_connection('/y', F64_TYPE, typestore=TS)
+        w.write(c, 1, TS.serialize_cdr(TS.types[F64_TYPE](data=1.0), F64_TYPE))
+    for path, why in ((db, "storage 'sqlite3' is not supported (MCAP bags only"),
+                      (tmp_path / 'nope', 'no such bag (file or directory)')):
+        for extra in ([], ['--json']):
+            out = subprocess.run([str(LIB / 'los_mpc_bag'), 'info', str(path), *extra],
+                                 capture_output=True, text=True, timeout=120)
+            assert out.returncode == 2, (path, extra, out.stdout, out.stderr)
+            assert out.stdout == ''
+            lines = out.stderr.strip().splitlines()
+            assert len(lines) == 1 and lines[0].startswith(f'los_mpc_bag: error: {path}: {why}')
+
+
 def test_report_namespaces(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     path = tmp_path / 'two'
     with BagWriter(path) as w:
@@ -553,3 +571,17 @@ def test_report_namespaces(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     assert bag_cli.main(['report', str(path), '--out', str(tmp_path / 'b'), '--ns',
                          'vessel2']) == 0
     assert 'y(0) = 3.000 m' in capsys.readouterr().out
+
+
+def test_path_png_is_framed_on_the_track_not_on_the_route() -> None:
+    """A 16-m track beside a 100-m route: path.png's frame is the track (and the MPC's
+    predictions) padded by 10 % of its larger side, at least 1 m; the route is cut at it."""
+    import numpy as np
+    from los_mpc_guidance.tools.bag_report import track_frame
+    track = np.column_stack([np.linspace(0.0, 14.0, 50), np.linspace(-4.0, -0.2, 50)])
+    pred = [np.array([[14.0, -0.2], [16.0, -0.1]])]
+    (x0, x1), (y0, y1) = track_frame(track, pred)
+    assert (x0, x1, y0, y1) == pytest.approx((-1.6, 17.6, -5.6, 1.5))
+    # a vessel holding station: the pad is 1 m, not 0
+    (x0, x1), (y0, y1) = track_frame(np.array([[2.0, 3.0], [2.0, 3.0]]))
+    assert (x0, x1, y0, y1) == pytest.approx((1.0, 3.0, 2.0, 4.0))
