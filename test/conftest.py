@@ -14,13 +14,14 @@ from typing import Iterator
 
 import pytest
 
+from lmg_install import LIB
 from los_mpc_guidance.testing.domains import leased_domain
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 
 REPO = Path(__file__).resolve().parents[1]
-INSTALL_LIB = REPO / 'install' / 'los_mpc_guidance' / 'lib' / 'los_mpc_guidance'
+INSTALL_LIB = LIB
 CONFIG_DIR = REPO / 'config'
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

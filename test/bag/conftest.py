@@ -12,11 +12,11 @@ from typing import Callable, Iterator, Sequence
 
 import pytest
 
+from lmg_install import LIB
 from los_mpc_guidance.testing.processes import ProcessGroup, wait_for as shared_wait_for
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
-LIB = REPO / 'install' / 'los_mpc_guidance' / 'lib' / 'los_mpc_guidance'
 FAKE_STACK = HERE / 'fake_stack.py'
 GOLDEN = REPO / 'test' / 'data' / 'golden_bag'
 F64_TYPE = 'std_msgs/msg/Float64'

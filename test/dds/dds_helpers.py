@@ -20,11 +20,11 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64, Float64MultiArray
 
+from lmg_install import LIB
 from los_mpc_guidance.core import frames
 from los_mpc_guidance.testing.processes import ProcessGroup, wait_for  # noqa: F401 (re-export)
 
 REPO = Path(__file__).resolve().parents[2]
-LIB = REPO / 'install' / 'los_mpc_guidance' / 'lib' / 'los_mpc_guidance'
 CONFIG = REPO / 'config' / 'guidance.yaml'
 
 

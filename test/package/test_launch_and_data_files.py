@@ -16,11 +16,11 @@ from typing import Any
 
 import pytest
 import setuptools
+from lmg_install import PREFIX
 
 REPO = Path(__file__).resolve().parents[2]
 LAUNCH_FILE = REPO / 'launch' / 'los_mpc_guidance.launch.py'
 SHARE = 'share/los_mpc_guidance'
-PREFIX = REPO / 'install' / 'los_mpc_guidance'
 NODES = {'vessel_plant', 'autopilot', 'mpc_planner', 'mcap_recorder'}
 
 

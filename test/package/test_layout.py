@@ -8,9 +8,9 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
+from lmg_install import PREFIX
 
 REPO = Path(__file__).resolve().parents[2]
-PREFIX = REPO / 'install' / 'los_mpc_guidance'
 EXECUTABLES = ('vessel_plant', 'autopilot', 'mpc_planner', 'mcap_recorder', 'los_mpc_paper',
                'los_mpc_benchmark', 'los_mpc_bag', 'los_mpc_recorder_bench', 'los_mpc_tune',
                'los_mpc_campaign', 'los_mpc_route_study')
