@@ -42,7 +42,7 @@
     plausibility:      # odometry the vessel cannot have is dropped (core/plausibility.py)
       max_position: 100000.0  # m, |x|, |y| from the odom origin
       max_speed: 3.0          # m/s, through the water and between two fixes (incl. current)
-      max_yaw_rate: 5.0       # rad/s
+      max_yaw_rate: 15.0      # rad/s, above the model's top yaw rate at max_thrust_r (11.0)
       jump_tolerance: 1.0     # m, on top of max_speed * dt
       jump_reset: 5.0         # s without an accepted fix: the next one is a new reference
     lockstep:          # scripts/run_stack.sh turns it on (its default mode); README, "Two modes"

@@ -58,6 +58,7 @@ from .guidance import Autopilot, GuidanceParams, StraightPath, los_error
 from .model import VesselModel
 from .plausibility import OdometryGate, PlausibilityParams
 from .route import Route, RouteTracker
+from .rules import require_bool
 from .stability import DeltaIntegrator, StabilitySet
 
 
@@ -79,6 +80,7 @@ class ControllerSettings:
     mu_period: float | None = None
 
     def __post_init__(self) -> None:
+        require_bool('clamp_per_step', self.clamp_per_step)
         for name in ('period', 'mu_timeout', 'odom_timeout'):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and v > 0.0 and not math.isnan(v)):

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 from ..errors import InputError, ParameterError
 from .guidance import StraightPath, wrap_angle
+from .rules import finite_angle
 
 #: a quaternion whose norm differs from 1 by more than this is rejected (not renormalised)
 QUATERNION_NORM_TOL = 1e-3
@@ -112,17 +113,27 @@ def enu_odometry_to_ned(x_enu: float, y_enu: float, qx: float, qy: float, qz: fl
 @dataclass(frozen=True)
 class EnuPath:
     """A straight path as given on the wire: a point ``(x0, y0)`` in ``odom`` (ENU, m) and a
-    ``course`` (rad, ENU yaw: counter-clockwise from the odom +x axis)."""
+    ``course`` (rad, ENU yaw: counter-clockwise from the odom +x axis).
+
+    Rules: ``x0``, ``y0`` finite with ``|x0|, |y0| <= 1e150`` m (squares representable; a node
+    also asks for them inside ``plausibility.max_position``:
+    :func:`~.plausibility.check_point`); ``course`` a finite angle in ``[-2 pi, 2 pi]``
+    (:func:`~.rules.finite_angle`), wrapped to [-pi, pi) by :meth:`to_ned`.
+    """
 
     x0: float = 0.0
     y0: float = 0.0
     course: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ('x0', 'y0', 'course'):
+        for name in ('x0', 'y0'):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value)):
-                raise ParameterError(f'path.{name} = {value!r} must be a finite number')
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool)
+                    and math.isfinite(value) and abs(value) <= 1e150):
+                raise ParameterError(
+                    f'path.{name} = {value!r} must be a finite number of m within 1e150 of '
+                    'the odom origin')
+        finite_angle('path.course', self.course)
 
     def to_ned(self) -> StraightPath:
         """The same line as the core's :class:`StraightPath` (NED, course clockwise from north):

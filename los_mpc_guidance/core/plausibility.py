@@ -22,6 +22,13 @@ dropped and counted, like a NaN):
    :meth:`OdometryGate.forget` drops the reference (a new time base).
 
 A fix that is dropped never becomes the reference.
+
+The gate must never drop genuine odometry, so its bounds are checked against the vessel
+(:func:`check_vessel`: ``max_speed`` at least the top speed of (2) at full surge thrust,
+``max_yaw_rate`` at least :data:`YAW_RATE_MARGIN` times the top yaw rate :func:`top_yaw_rate`
+under the actuator limits), and the plant's initial state and current against the gate
+(:func:`check_state`, :func:`check_current`); a path's point must lie inside
+``max_position`` (:func:`check_point`).
 """
 
 from __future__ import annotations
@@ -30,8 +37,11 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from ..errors import InputError, ParameterError
 from .frames import NedState
+from .model import VesselModel, VesselParams
 
 
 @dataclass(frozen=True)
@@ -46,14 +56,17 @@ class PlausibilityParams:
       (``vessel.max_thrust_u / d11 = 2.0 / 0.72 = 2.8`` m/s with the linear damping of (2); a
       real Cybership II is slower). It also bounds the speed over ground between two fixes,
       so it must include any current;
-    - ``max_yaw_rate = 5.0`` rad/s (the paper's run peaks at 0.79 rad/s);
+    - ``max_yaw_rate = 15.0`` rad/s: above what the plant model can reach under its actuator
+      limits (:func:`check_vessel`: ``YAW_RATE_MARGIN * top_yaw_rate`` = 1.05 x 10.49 =
+      11.0 rad/s for the calibrated Cybership II at ``vessel.max_thrust_r = 20`` N m, 12.6 rad/s
+      for the published identification); the paper's run peaks at 0.79 rad/s;
     - ``jump_tolerance = 1.0`` m (measurement noise and stamp jitter on top of the speed rule);
     - ``jump_reset = 5.0`` s (see the module docstring).
     """
 
     max_position: float = 1.0e5
     max_speed: float = 3.0
-    max_yaw_rate: float = 5.0
+    max_yaw_rate: float = 15.0
     jump_tolerance: float = 1.0
     jump_reset: float = 5.0
 
@@ -72,6 +85,153 @@ class PlausibilityParams:
             raise ParameterError(
                 f'plausibility.max_speed = {self.max_speed!r} must be <= 1e150 m/s (the '
                 'squares of speeds must stay representable)')
+        if self.max_yaw_rate > 1e150:
+            raise ParameterError(
+                f'plausibility.max_yaw_rate = {self.max_yaw_rate!r} must be <= 1e150 rad/s')
+
+
+#: ``max_yaw_rate`` must be at least this many times :func:`top_yaw_rate`: the steady state is
+#: not the largest yaw rate of a transient. Simulated (RK4, 5 ms) from states inside the default
+#: gate with the moment at its limit and the surge force switched at random or at the
+#: lightly damped mode's frequency (10.5 rad/s), |r| reached at most 1.021 times the steady
+#: state.
+YAW_RATE_MARGIN = 1.05
+
+
+def top_speed(vessel: VesselParams) -> float:
+    """The steady surge speed at full thrust, ``max_thrust_u / d11`` (m/s; linear damping
+    of (2), no turn)."""
+    return vessel.max_thrust_u / vessel.d11
+
+
+def steady_state(model: VesselModel, t_u: float, t_r: float) -> tuple[float, float, float]:
+    """``(u, v, r)`` (m/s, m/s, rad/s) where the full model (2) is at rest under the constant
+    inputs ``T = [t_u, t_r]``: Newton's method on ``B_P T - C_P(nu) nu - D_P nu = 0``, continued
+    from rest along ``T = s [t_u, t_r]``, ``s`` from 0 to 1 in 40 steps (the turn's Coriolis
+    terms move the steady state far from the solution without them).
+
+    Raises:
+        ParameterError: it does not converge (the vessel has no steady turn under these
+            inputs: its damping does not hold it).
+    """
+    mp, dp = model.M_P, model.D_P
+    m11, m22, m23 = float(mp[0, 0]), float(mp[1, 1]), float(mp[1, 2])
+    full = model.B_P @ np.array([t_u, t_r])
+    tol = 1e-11 * max(1.0, float(np.max(np.abs(full))))
+
+    def resid(nu: np.ndarray, bt: np.ndarray) -> np.ndarray:
+        u, v, r = nu
+        cor = np.array([-(m22 * v + m23 * r) * r, m11 * u * r,
+                        (m22 - m11) * u * v + m23 * u * r])
+        return bt - cor - dp @ nu
+
+    def jac(nu: np.ndarray) -> np.ndarray:
+        u, v, r = nu
+        jc = np.array([[0.0, -m22 * r, -m22 * v - 2.0 * m23 * r],
+                       [m11 * r, 0.0, m11 * u],
+                       [(m22 - m11) * v + m23 * r, (m22 - m11) * u, m23 * u]])
+        return -jc - dp
+
+    nu = np.zeros(3)
+    for s in np.linspace(0.0, 1.0, 41)[1:]:
+        bt = s * full
+        for _ in range(50):
+            f = resid(nu, bt)
+            if not np.all(np.isfinite(f)):
+                break
+            if float(np.max(np.abs(f))) <= tol:
+                break
+            try:
+                nu = nu - np.linalg.solve(jac(nu), f)
+            except np.linalg.LinAlgError:
+                break
+        else:
+            continue
+        if not (np.all(np.isfinite(f)) and float(np.max(np.abs(f))) <= tol):
+            break
+    else:
+        return float(nu[0]), float(nu[1]), float(nu[2])
+    raise ParameterError(
+        f'vessel: no steady state of (2) under T_u = {t_u:g} N, T_r = {t_r:g} N m (the '
+        'damping does not hold a turn at the actuator limits): the top yaw rate is unknown')
+
+
+def top_yaw_rate(vessel: VesselParams) -> float:
+    """The largest steady yaw rate of the model (2) under the actuator limits, rad/s: ``|r|``
+    at rest under the full moment ``T_r = max_thrust_r`` with ``T_u`` in ``{-max_thrust_u, 0,
+    max_thrust_u}`` (the model is symmetric in ``(v, r, T_r)``, so ``-max_thrust_r`` gives the
+    same). 10.49 rad/s for the default Cybership II at 20 N m."""
+    model = VesselModel(vessel)
+    return max(abs(steady_state(model, t_u, vessel.max_thrust_r)[2])
+               for t_u in (-vessel.max_thrust_u, 0.0, vessel.max_thrust_u))
+
+
+def check_vessel(vessel: VesselParams, params: PlausibilityParams) -> None:
+    """The gate lets the vessel's own motion through: ``max_speed >= top_speed(vessel)`` and
+    ``max_yaw_rate >= YAW_RATE_MARGIN * top_yaw_rate(vessel)``.
+
+    Raises:
+        ParameterError: naming the bound, the vessel's figure and the actuator limit.
+    """
+    top = top_speed(vessel)
+    if params.max_speed < top:
+        raise ParameterError(
+            f"plausibility.max_speed = {params.max_speed} m/s is below the vessel's top "
+            f'speed vessel.max_thrust_u / vessel.d11 = {top:.4g} m/s: odometry of the vessel at '
+            'full thrust would be dropped')
+    r_top = top_yaw_rate(vessel)
+    if params.max_yaw_rate < YAW_RATE_MARGIN * r_top:
+        raise ParameterError(
+            f'plausibility.max_yaw_rate = {params.max_yaw_rate} rad/s is below '
+            f'{YAW_RATE_MARGIN} x the top yaw rate of the vessel under its actuator limits '
+            f'(steady state of (2) at vessel.max_thrust_r = {vessel.max_thrust_r} N m: '
+            f'{r_top:.4g} rad/s), {YAW_RATE_MARGIN * r_top:.4g} rad/s: odometry of the vessel '
+            'turning at full moment would be dropped (raise max_yaw_rate or lower '
+            'vessel.max_thrust_r)')
+
+
+def check_point(prefix: str, x: float, y: float, params: PlausibilityParams) -> None:
+    """A position parameter ``(prefix.x, prefix.y)`` (m, either frame: the bound is on each
+    coordinate) inside the gate's ``max_position`` (``prefix`` names the two fields, e.g.
+    ``'path.x0/y0'`` or ``'initial.x/y'``)."""
+    for v in (x, y):
+        if not (isinstance(v, (int, float)) and math.isfinite(v)
+                and abs(v) <= params.max_position):
+            raise ParameterError(
+                f'{prefix} = ({x!r}, {y!r}) m must lie within plausibility.max_position = '
+                f'{params.max_position:g} m of the odom origin (|x|, |y|; odometry there would '
+                'be dropped)')
+
+
+def check_state(prefix: str, u: float, v: float, r: float, params: PlausibilityParams) -> None:
+    """Body velocities ``prefix.u, .v`` (m/s) and ``prefix.r`` (rad/s) the gate accepts:
+    ``sqrt(u^2 + v^2) <= max_speed``, ``|r| <= max_yaw_rate``."""
+    speed = math.hypot(u, v)
+    if not speed <= params.max_speed:
+        raise ParameterError(
+            f'{prefix}.u, {prefix}.v = ({u!r}, {v!r}) m/s: the speed sqrt(u^2 + v^2) = '
+            f'{speed:.6g} m/s must be at most plausibility.max_speed = {params.max_speed:g} m/s '
+            '(odometry that fast would be dropped)')
+    if not abs(r) <= params.max_yaw_rate:
+        raise ParameterError(
+            f'{prefix}.r = {r!r} rad/s must be at most plausibility.max_yaw_rate = '
+            f'{params.max_yaw_rate:g} rad/s in magnitude (odometry turning that fast would be '
+            'dropped)')
+
+
+def check_current(prefix: str, cx: float, cy: float, vessel: VesselParams,
+                  params: PlausibilityParams) -> None:
+    """A constant current ``(prefix.x, prefix.y)`` (m/s) whose speed, on top of the vessel's
+    top speed, stays within ``max_speed``: the jump rule bounds the speed over ground by
+    ``max_speed``, and over ground the vessel at full thrust makes ``top_speed + |current|``."""
+    speed = math.hypot(cx, cy)
+    room = params.max_speed - top_speed(vessel)
+    if not speed <= room:
+        raise ParameterError(
+            f'{prefix}.x, {prefix}.y = ({cx!r}, {cy!r}) m/s: the current speed {speed:.6g} m/s '
+            f'must be at most plausibility.max_speed - vessel.max_thrust_u / vessel.d11 = '
+            f'{params.max_speed:g} - {top_speed(vessel):.4g} = {room:.4g} m/s (the speed over '
+            'ground of the vessel at full thrust must stay within the gate)')
 
 
 class OdometryGate:

@@ -48,6 +48,7 @@ from .plant import Plant
 from .planner import AnytimeMpc, Planner
 from .plausibility import PlausibilityParams
 from .route import Route
+from .rules import require_bool
 from .stability import StabilityParams
 
 Progress = Callable[[float, float], None]
@@ -109,6 +110,8 @@ class SimConfig:
         return SimConfig(**args)  # type: ignore[arg-type]
 
     def __post_init__(self) -> None:
+        require_bool('sim.clamp_per_step', self.clamp_per_step)
+        require_bool('sim.wire_frames', self.wire_frames)
         if not (math.isfinite(self.duration) and self.duration > 0.0):
             raise ParameterError(f'sim.duration = {self.duration} must be > 0')
         if not (math.isfinite(self.dt) and self.dt > 0.0):

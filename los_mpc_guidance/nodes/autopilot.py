@@ -57,6 +57,7 @@ from ..core.guidance import GuidanceParams, StraightPath
 from ..core.route import Route, RouteParams
 from ..core.model import VesselModel, VesselParams
 from ..core.plausibility import PlausibilityParams
+from ..core.rules import require_bool
 from ..core.stability import StabilityParams, StabilitySet
 from ..errors import InputError, ParameterError
 from .common import (ERROR, LATCHED_QOS, LATEST_QOS, LOCKSTEP_PUB_QOS, LOCKSTEP_QOS, OK,
@@ -93,6 +94,7 @@ class AutopilotSettings:
     viz_rate: float = 10.0
 
     def __post_init__(self) -> None:
+        require_bool('clamp_per_step', self.clamp_per_step)
         for name in ('control_rate', 'delta0', 'mu_timeout', 'odom_timeout', 'odom_max_age',
                      'odom_max_future', 'diagnostics_period', 'viz_rate'):
             finite_positive(name, getattr(self, name))
@@ -174,13 +176,14 @@ def _build(get: Any) -> AutopilotConfig:
     settings = get(AUTOPILOT)
     sset = check_theorem1(vessel, guidance, stability)
     plausibility = get(PLAUSIBILITY)
-    check_plausibility(vessel, plausibility)
+    path = get(PATH)
+    check_plausibility(vessel, plausibility, path)
     lockstep = get(LOCKSTEP)
     if lockstep.enabled and not settings.commands:
         raise ParameterError(
             f'output = {settings.output!r} with lockstep.enabled: lockstep steps the plant on '
             "this node's cmd/stamped; use output 'commands' or 'both', or run free")
-    return AutopilotConfig(vessel, guidance, stability, get(PATH), settings, lockstep,
+    return AutopilotConfig(vessel, guidance, stability, path, settings, lockstep,
                            plausibility, sset, get(TRUSTED), get(ROUTE))
 
 

@@ -60,6 +60,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
+from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
@@ -74,7 +75,9 @@ from los_mpc_guidance.bag.audit import (
 from los_mpc_guidance.bag.logtime import StampRule, log_time_ns, stamp_rule
 from los_mpc_guidance.bag.metadata import INFINITE_TIME, QosDict
 from los_mpc_guidance.bag.writer import BagWriter
+from los_mpc_guidance.core.rules import require_bool
 from los_mpc_guidance.errors import BagError, ParameterError
+from los_mpc_guidance.nodes.params import RefusalLog, type_rule
 
 #: what is recorded without a ``topics`` parameter (relative names: a namespace moves them)
 DEFAULT_TOPICS: tuple[str, ...] = contract.RECORDED
@@ -110,6 +113,7 @@ class RecorderConfig:
     qos_depth: int = 10000
 
     def __post_init__(self) -> None:
+        require_bool('mcap_recorder.all', self.all)
         rules: list[tuple[bool, str]] = [
             (self.chunk_size_kb >= 1, f'mcap_recorder.chunk_size_kb = {self.chunk_size_kb} '
                                       'must be >= 1'),
@@ -232,6 +236,8 @@ class McapRecorder(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('mcap_recorder', **kwargs)
+        #: every refused live parameter change logged (all are read-only); use_sim_time too
+        self.refusals = RefusalLog(self)
         self.config = self._declare()
         out = self.config.output_dir or default_output_dir()
         self.bag_dir = Path(out).expanduser().resolve()
@@ -290,14 +296,17 @@ class McapRecorder(Node):
         d = RecorderConfig()
 
         def get(name: str, default: Any, desc: str) -> Any:
-            return self.declare_parameter(
-                name, default, ParameterDescriptor(description=desc, read_only=True)).value
+            try:
+                return self.declare_parameter(
+                    name, default, ParameterDescriptor(description=desc, read_only=True)).value
+            except InvalidParameterTypeException as err:
+                raise ParameterError(f'mcap_recorder.{name} {type_rule(default)}: {err}') from err
         topics = get('topics', list(d.topics), 'topics to record (relative names resolve in '
                      'the node namespace)')
         exclude = get('exclude', list(d.exclude), 'topics never recorded with all: true')
         return RecorderConfig(
             topics=tuple(topics or ()),
-            all=bool(get('all', d.all, 'record every discovered topic, also later ones')),
+            all=get('all', d.all, 'record every discovered topic, also later ones'),
             exclude=tuple(exclude or ()),
             output_dir=str(get('output_dir', d.output_dir, 'bag directory to create (empty: '
                                'runs/bags/los_mpc_<UTC time>)')),
@@ -696,7 +705,7 @@ def main(args: Sequence[str] | None = None) -> int:
         try:
             node = McapRecorder()
         except (ParameterError, BagError) as err:
-            print(f'mcap_recorder: {err}', file=sys.stderr)
+            rclpy.logging.get_logger('mcap_recorder').error(f'refusing to start: {err}')
             return EXIT_BAD_PARAMETERS
         except RCLError:
             # Ctrl-C while it starts: the signal handler has shut the context down, and the

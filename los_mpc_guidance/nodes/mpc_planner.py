@@ -55,6 +55,7 @@ from ..core.model import VesselModel, VesselParams
 from ..core.mpc import LosMpc, MpcParams, MpcResult, MpcStatus
 from ..core.plausibility import OdometryGate, PlausibilityParams
 from ..core.planner import AnytimeMpc, Planner, PlannerTimeouts, PlanRequest, zero_result
+from ..core.rules import require_bool
 from ..core.stability import StabilityParams, StabilitySet
 from ..errors import InputError, ParameterError, SolverError
 from .common import (ERROR, LATEST_QOS, LOCKSTEP_PUB_QOS, LOCKSTEP_QOS, OK, PUB_QOS, WARN,
@@ -83,6 +84,7 @@ class PlannerSettings:
     tick_on_first_state: bool = True
 
     def __post_init__(self) -> None:
+        require_bool('tick_on_first_state', self.tick_on_first_state)
         for name in ('deadline', 'odom_timeout', 'delta_timeout', 'odom_max_age',
                      'odom_max_future'):
             finite_positive(name, getattr(self, name))
@@ -154,8 +156,9 @@ def _build(get: Any) -> PlannerConfig:
             f'lockstep.mu_period = {lockstep.mu_period} s must equal mpc.sample_time = '
             f'{mpc.sample_time} s (the autopilot and plant wait for the planner at its period)')
     plausibility = get(PLAUSIBILITY)
-    check_plausibility(vessel, plausibility)
-    return PlannerConfig(vessel, guidance, stability, mpc, get(PATH), settings, get(TEST),
+    path = get(PATH)
+    check_plausibility(vessel, plausibility, path)
+    return PlannerConfig(vessel, guidance, stability, mpc, path, settings, get(TEST),
                          lockstep, plausibility, check_theorem1(vessel, guidance, stability),
                          get(TRUSTED))
 

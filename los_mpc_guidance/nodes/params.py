@@ -14,7 +14,9 @@ parameter and the rule. :class:`NodeParameters` turns that into a refusal to sta
 (``SetParametersResult(successful=False, reason=...)``). Every refused live change is logged
 with its reason (a warning ``rejected parameter change: ...``) - the rule failures of the
 dataclasses and also rclpy's own refusals from the descriptors (read-only, type, range), which
-a pre-set callback finds first with the same checks.
+a pre-set callback finds first with the same checks (:class:`RefusalLog`, which every node,
+the recorder included, installs). ``use_sim_time``, which rclpy declares itself, is made
+read-only there: a node's clock source is fixed once it runs (docs/parameters.md).
 """
 
 from __future__ import annotations
@@ -34,7 +36,8 @@ from ..core.frames import EnuPath
 from ..core.guidance import GuidanceParams
 from ..core.model import VesselModel, VesselParams
 from ..core.mpc import MpcParams
-from ..core.plausibility import PlausibilityParams
+from ..core.plausibility import PlausibilityParams, check_point, check_vessel
+from ..core.rules import TURN, require_bool
 from ..core.route import Route, RouteParams
 from ..core.stability import StabilityParams, StabilitySet
 from ..errors import ParameterError
@@ -130,7 +133,9 @@ PLAUSIBILITY = Group('plausibility', PlausibilityParams, {
     'max_speed': _M('odometry faster than this through the water (sqrt(u^2 + v^2)), or whose '
                     'position moved faster than this since the last accepted fix, is dropped, '
                     'm/s (include any current)', 0.0, 1e150),
-    'max_yaw_rate': _M('odometry with |r| above this is dropped, rad/s', 0.0, 1e150),
+    'max_yaw_rate': _M('odometry with |r| above this is dropped, rad/s (at least 1.05 x the '
+                       "vessel's top yaw rate under vessel.max_thrust_r: core/plausibility.py)",
+                       0.0, 1e150),
     'jump_tolerance': _M('allowed on top of max_speed * dt between two fixes, m', 0.0, 1e150),
     'jump_reset': _M('after this long without an accepted fix the next one in bounds becomes '
                      'the new jump reference, s', 0.0, 1e9),
@@ -174,10 +179,12 @@ def declare_route(node: Node, params: RouteParams) -> Route | None:
 
 
 PATH = Group('path', EnuPath, {
-    'x0': _M('a point of the straight path, odom x (east), m'),
-    'y0': _M('a point of the straight path, odom y (north), m'),
-    'course': _M('path direction, rad, ENU yaw (counter-clockwise from odom +x); '
-                 'NED course = pi/2 - course'),
+    'x0': _M('a point of the straight path, odom x (east), m (|x0| <= '
+             'plausibility.max_position)'),
+    'y0': _M('a point of the straight path, odom y (north), m (|y0| <= '
+             'plausibility.max_position)'),
+    'course': _M('path direction, rad, ENU yaw (counter-clockwise from odom +x), in '
+                 '[-2 pi, 2 pi] and wrapped; NED course = pi/2 - course', -TURN, TURN),
 })
 
 
@@ -231,14 +238,22 @@ def declare_group(node: Node, group: Group) -> None:
         try:
             node.declare_parameter(name, default, desc)
         except InvalidParameterTypeException as err:
-            raise ParameterError(
-                f'{name} must be of type {_param_type(default).name.lower()} '
-                f'(e.g. {default!r}; write 10.0, not 10, for a floating-point number): {err}'
-            ) from err
+            raise ParameterError(f'{name} {type_rule(default)}: {err}') from err
         except InvalidParameterValueException as err:
             raise ParameterError(
                 f'{name} is outside its range [{meta.low}, {meta.high}] ({meta.description}): '
                 f'{err}') from err
+
+
+def type_rule(default: Any) -> str:
+    """The type rule of a parameter whose default is ``default``, as a refusal states it."""
+    if isinstance(default, bool):
+        return 'must be a boolean, true or false (in YAML write false, not "false")'
+    if isinstance(default, (list, tuple)):
+        return 'must be a list of strings (e.g. [odom, /clock])'
+    hint = ('; write 10.0, not 10, for a floating-point number'
+            if isinstance(default, float) else '')
+    return f'must be of type {_param_type(default).name.lower()} (e.g. {default!r}{hint})'
 
 
 def build_group(group: Group, values: Mapping[str, Any]) -> Any:
@@ -259,16 +274,93 @@ def check_theorem1(vessel: VesselParams, guidance: GuidanceParams,
     return StabilitySet(VesselModel(vessel), guidance.u_d, stability)
 
 
-def check_plausibility(vessel: VesselParams, plausibility: PlausibilityParams) -> None:
-    """The speed gate must let the vessel's own top speed through: ``plausibility.max_speed``
-    >= ``max_thrust_u / d11`` (the steady surge speed at full thrust with the linear damping of
-    (2)), or the gate would drop odometry of a vessel at full thrust."""
-    top = vessel.max_thrust_u / vessel.d11
-    if plausibility.max_speed < top:
-        raise ParameterError(
-            f'plausibility.max_speed = {plausibility.max_speed} m/s is below the vessel\'s top '
-            f'speed vessel.max_thrust_u / vessel.d11 = {top:.4g} m/s: odometry of the vessel at '
-            'full thrust would be dropped')
+def check_plausibility(vessel: VesselParams, plausibility: PlausibilityParams,
+                       path: EnuPath | None = None) -> None:
+    """The gate must let the vessel's own motion through (core/plausibility.py
+    :func:`~..core.plausibility.check_vessel`): ``plausibility.max_speed >= max_thrust_u / d11``
+    (the steady surge speed at full thrust with the linear damping of (2)) and
+    ``plausibility.max_yaw_rate >= 1.05 x`` the top yaw rate under ``max_thrust_r``; with
+    ``path``, its point ``(path.x0, path.y0)`` must lie inside ``plausibility.max_position``."""
+    check_vessel(vessel, plausibility)
+    if path is not None:
+        check_point('path.x0, path.y0', path.x0, path.y0, plausibility)
+
+
+#: the parameter rclpy declares on every node (its clock source: ``/clock`` or the system clock)
+USE_SIM_TIME = 'use_sim_time'
+
+
+class RefusalLog:
+    """Every refused live parameter change of ``node`` logged, and ``use_sim_time`` read-only.
+
+    A pre-set callback finds rclpy's own refusals from the descriptors (read-only, type, range:
+    :meth:`descriptor_refusal`, the checks of ``Node._apply_descriptor``) before rclpy makes
+    them, and logs each as a warning ``rejected parameter change: <reason>``; rule refusals of
+    an on-set callback go through :meth:`refuse`. :attr:`refused` counts them,
+    :attr:`last_refusal` is the reason of the last one.
+
+    ``use_sim_time`` gets a read-only descriptor: a node that leaves simulated time while the
+    plant holds ``/clock`` (a lockstep run) stalls the run, and one that enters it stops at the
+    clock's time; its value is fixed at start-up (``-p use_sim_time:=true``, a parameter file).
+    """
+
+    def __init__(self, node: Node) -> None:
+        self._node = node
+        self.refused = 0
+        self.last_refusal = ''
+        if node.has_parameter(USE_SIM_TIME) and not node.describe_parameter(
+                USE_SIM_TIME).read_only:
+            node.set_descriptor(USE_SIM_TIME, ParameterDescriptor(
+                name=USE_SIM_TIME, type=Parameter.Type.BOOL.value, read_only=True,
+                description='follow /clock (simulated time) instead of the system clock; '
+                            'read-only: fixed when the node starts'))
+        node.add_pre_set_parameters_callback(self._pre_set)
+
+    def refuse(self, reason: str) -> None:
+        """Count and log one refusal."""
+        self.refused += 1
+        self.last_refusal = reason
+        self._node.get_logger().warning(f'rejected parameter change: {reason}')
+
+    def _pre_set(self, params: list[Parameter]) -> list[Parameter]:
+        """Log the refusals rclpy makes itself from the descriptors (read-only, type, range),
+        before its own check and with the same outcome; the list is passed on unchanged."""
+        for p in params:
+            reason = self.descriptor_refusal(p)
+            if reason:
+                self.refuse(reason)
+        return list(params)
+
+    def descriptor_refusal(self, p: Parameter) -> str:
+        """Why rclpy's descriptor check refuses ``p`` ('' if it does not): what
+        ``Node._apply_descriptor`` checks - declared, read-only, type, range."""
+        node = self._node
+        if not node.has_parameter(p.name):
+            return f'{p.name} is not a parameter of this node'
+        d = node.describe_parameter(p.name)
+        shown = f'{p.name} = {p.value!r}'
+        if d.read_only:
+            why = ('the clock source of a running node is fixed' if p.name == USE_SIM_TIME
+                   else 'it cannot change while the node runs')
+            return (f'{shown}: {p.name} is read-only ({why}; restart the node with the new '
+                    'value)')
+        if not d.dynamic_typing:
+            if p.type_ == Parameter.Type.NOT_SET:
+                return f'{p.name} cannot be undeclared'
+            if p.type_.value != d.type:
+                want = Parameter.Type(d.type)
+                hint = (' (write 10.0, not 10, for a floating-point number)'
+                        if want == Parameter.Type.DOUBLE else
+                        ' (true or false, not a string)' if want == Parameter.Type.BOOL else '')
+                return (f'{shown} has type {p.type_.name.lower()}, expected '
+                        f'{want.name.lower()}{hint}')
+        rng = (d.floating_point_range if p.type_ == Parameter.Type.DOUBLE
+               else d.integer_range if p.type_ == Parameter.Type.INTEGER else [])
+        if rng:
+            lo, hi = sorted((rng[0].from_value, rng[0].to_value))
+            if not lo <= p.value <= hi:
+                return f'{shown} is outside its range [{lo}, {hi}]'
+        return ''
 
 
 T = TypeVar('T')
@@ -298,54 +390,24 @@ class NodeParameters(Generic[T]):
         self.config: T = self._make({n: node.get_parameter(n).value for n in self._names})
         self.generation = 0
         self._pending: T | None = None
-        #: refused live changes (descriptor and rule refusals) and the reason of the last one
-        self.refused = 0
-        self.last_refusal = ''
-        node.add_pre_set_parameters_callback(self._pre_set)
+        #: refused live changes (descriptor and rule refusals), logged; use_sim_time read-only
+        self.refusals = RefusalLog(node)
         node.add_on_set_parameters_callback(self._on_set)
         node.add_post_set_parameters_callback(self._post_set)
 
-    def _refuse(self, reason: str) -> None:
-        self.refused += 1
-        self.last_refusal = reason
-        self._node.get_logger().warning(f'rejected parameter change: {reason}')
+    @property
+    def refused(self) -> int:
+        """Refused live changes (descriptor and rule refusals)."""
+        return self.refusals.refused
 
-    def _pre_set(self, params: list[Parameter]) -> list[Parameter]:
-        """Log the refusals rclpy makes itself from the descriptors (read-only, type, range),
-        before its own check and with the same outcome; the list is passed on unchanged."""
-        for p in params:
-            reason = self.descriptor_refusal(p)
-            if reason:
-                self._refuse(reason)
-        return list(params)
+    @property
+    def last_refusal(self) -> str:
+        """The reason of the last refused change ('' if none)."""
+        return self.refusals.last_refusal
 
     def descriptor_refusal(self, p: Parameter) -> str:
-        """Why rclpy's descriptor check refuses ``p`` ('' if it does not): what
-        ``Node._apply_descriptor`` checks - declared, read-only, type, range."""
-        node = self._node
-        if not node.has_parameter(p.name):
-            return f'{p.name} is not a parameter of this node'
-        d = node.describe_parameter(p.name)
-        shown = f'{p.name} = {p.value!r}'
-        if d.read_only:
-            return (f'{shown}: {p.name} is read-only (it cannot change while the node runs; '
-                    'restart the node with the new value)')
-        if not d.dynamic_typing:
-            if p.type_ == Parameter.Type.NOT_SET:
-                return f'{p.name} cannot be undeclared'
-            if p.type_.value != d.type:
-                want = Parameter.Type(d.type)
-                hint = (' (write 10.0, not 10, for a floating-point number)'
-                        if want == Parameter.Type.DOUBLE else '')
-                return (f'{shown} has type {p.type_.name.lower()}, expected '
-                        f'{want.name.lower()}{hint}')
-        rng = (d.floating_point_range if p.type_ == Parameter.Type.DOUBLE
-               else d.integer_range if p.type_ == Parameter.Type.INTEGER else [])
-        if rng:
-            lo, hi = sorted((rng[0].from_value, rng[0].to_value))
-            if not lo <= p.value <= hi:
-                return f'{shown} is outside its range [{lo}, {hi}]'
-        return 
+        """:meth:`RefusalLog.descriptor_refusal`."""
+        return self.refusals.descriptor_refusal(p)
 
     def _make(self, values: Mapping[str, Any]) -> T:
         def get(group: Group) -> Any:
@@ -366,7 +428,7 @@ class NodeParameters(Generic[T]):
             if self._live_check is not None:
                 self._live_check(cfg)
         except ParameterError as err:
-            self._refuse(str(err))
+            self.refusals.refuse(str(err))
             return SetParametersResult(successful=False, reason=str(err))
         self._pending = cfg
         return SetParametersResult(successful=True)
@@ -410,6 +472,8 @@ class LockstepParams:
     on_timeout: str = 'stop'
 
     def __post_init__(self) -> None:
+        require_bool('lockstep.enabled', self.enabled)
+        require_bool('lockstep.with_planner', self.with_planner)
         finite_positive('lockstep.mu_period', self.mu_period)
         finite_positive('lockstep.timeout', self.timeout)
         if self.on_timeout not in ('stop', 'free_run'):

@@ -50,6 +50,9 @@ from ..core.integrators import STEPPERS
 from ..core.lockstep import StepGate, barrier_missing, on_grid
 from ..core.model import VesselModel, VesselParams
 from ..core.plant import CommandHold, Plant
+from ..core.plausibility import (PlausibilityParams, check_current, check_point, check_state,
+                                 check_vessel)
+from ..core.rules import TURN, finite_angle, require_bool
 from ..errors import InputError, ParameterError
 from .common import (ERROR, LATEST_QOS, LOCKSTEP_PUB_QOS, LOCKSTEP_QOS, OK, PROGRESS_QOS, PUB_QOS,
                      READY_SUB_QOS, WARN, DiagnosticsWatch,
@@ -57,6 +60,7 @@ from .common import (ERROR, LATEST_QOS, LOCKSTEP_PUB_QOS, LOCKSTEP_QOS, OK, PROG
                      run_node, time_msg, wait_for_acks)
 from .params import (LOCKSTEP, TRUSTED, VESSEL, Group, LockstepParams, Meta, NodeParameters,
                      TrustedParams, finite_nonneg, finite_positive)
+from .params import PLAUSIBILITY
 
 NODE_NAME = 'vessel_plant'
 
@@ -81,6 +85,7 @@ class PlantSettings:
     duration: float = 0.0
 
     def __post_init__(self) -> None:
+        require_bool('publish_clock', self.publish_clock)
         finite_nonneg('duration', self.duration)
         for name in ('dt', 'odom_rate', 'cmd_timeout', 'real_time_factor', 'diagnostics_period',
                      'wait_timeout'):
@@ -109,7 +114,11 @@ class PlantSettings:
 
 @dataclass(frozen=True)
 class InitialState:
-    """Initial pose (odom, ENU: m, rad) and body velocity (FLU: m/s, rad/s)."""
+    """Initial pose (odom, ENU: m, rad) and body velocity (FLU: m/s, rad/s).
+
+    Each finite, ``yaw`` within one turn either way (:func:`~..core.rules.finite_angle`); the
+    node also asks for a state its own odometry gate accepts (:func:`check_initial`).
+    """
 
     x: float = 0.0
     y: float = -4.0
@@ -122,6 +131,20 @@ class InitialState:
         for name in ('x', 'y', 'yaw', 'u', 'v', 'r'):
             if not math.isfinite(getattr(self, name)):
                 raise ParameterError(f'initial.{name} = {getattr(self, name)!r} must be finite')
+        finite_angle('initial.yaw', self.yaw)
+
+
+def check_initial(vessel: VesselParams, initial: InitialState, current: Current,
+                  plausibility: PlausibilityParams) -> None:
+    """The plant's start and current inside the odometry gate of ``plausibility`` (the same
+    ``plausibility.*`` the autopilot and the planner apply, shared under ``/**``): ``initial.x,
+    y`` within ``max_position``, the initial speed within ``max_speed`` and ``|initial.r|``
+    within ``max_yaw_rate``, and ``|current|`` within ``max_speed`` minus the vessel's top
+    speed (core/plausibility.py). Raises :class:`ParameterError` naming the rule."""
+    check_vessel(vessel, plausibility)
+    check_point('initial.x, initial.y', initial.x, initial.y, plausibility)
+    check_state('initial', initial.u, initial.v, initial.r, plausibility)
+    check_current('current', current.x, current.y, vessel, plausibility)
 
 
 @dataclass(frozen=True)
@@ -167,15 +190,19 @@ PLANT = Group('', PlantSettings, {
                    0.0, 1e9, read_only=True),
 })
 INITIAL = Group('initial', InitialState, {
-    'x': _M('initial odom x (east), m', read_only=True),
-    'y': _M('initial odom y (north), m', read_only=True),
-    'yaw': _M('initial yaw, rad, ENU (counter-clockwise from odom +x)', read_only=True),
-    'u': _M('initial surge speed (forward), m/s', read_only=True),
+    'x': _M('initial odom x (east), m (|x| <= plausibility.max_position)', read_only=True),
+    'y': _M('initial odom y (north), m (|y| <= plausibility.max_position)', read_only=True),
+    'yaw': _M('initial yaw, rad, ENU (counter-clockwise from odom +x), in [-2 pi, 2 pi]',
+              -TURN, TURN, read_only=True),
+    'u': _M('initial surge speed (forward), m/s (sqrt(u^2 + v^2) <= plausibility.max_speed)',
+            read_only=True),
     'v': _M('initial sway speed, FLU (positive to the left), m/s', read_only=True),
-    'r': _M('initial yaw rate, FLU (positive counter-clockwise), rad/s', read_only=True),
+    'r': _M('initial yaw rate, FLU (positive counter-clockwise), rad/s (|r| <= '
+            'plausibility.max_yaw_rate)', read_only=True),
 })
 CURRENT = Group('current', Current, {
-    'x': _M('ocean current, odom x (east) component, m/s'),
+    'x': _M('ocean current, odom x (east) component, m/s (its speed <= plausibility.max_speed '
+            '- vessel.max_thrust_u / vessel.d11)'),
     'y': _M('ocean current, odom y (north) component, m/s'),
 })
 
@@ -188,6 +215,14 @@ class PlantConfig:
     current: Current
     lockstep: LockstepParams
     trusted: TrustedParams = TrustedParams()
+    plausibility: PlausibilityParams = PlausibilityParams()
+
+
+def _build(get: Any) -> PlantConfig:
+    cfg = PlantConfig(get(VESSEL), get(PLANT), get(INITIAL), get(CURRENT), get(LOCKSTEP),
+                      get(TRUSTED), get(PLAUSIBILITY))
+    check_initial(cfg.vessel, cfg.initial, cfg.current, cfg.plausibility)
+    return cfg
 
 
 #: the recorder's node name (its ``stack/recorded`` back-pressures a lockstep run)
@@ -202,9 +237,7 @@ class VesselPlant(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._params = NodeParameters(
-            self, [VESSEL, PLANT, INITIAL, CURRENT, LOCKSTEP, TRUSTED],
-            lambda get: PlantConfig(get(VESSEL), get(PLANT), get(INITIAL), get(CURRENT),
-                                    get(LOCKSTEP), get(TRUSTED)))
+            self, [VESSEL, PLANT, INITIAL, CURRENT, LOCKSTEP, TRUSTED, PLAUSIBILITY], _build)
         cfg = self._params.config
         s = self._settings = cfg.settings
         self._ls = cfg.lockstep

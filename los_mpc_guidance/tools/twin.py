@@ -81,7 +81,7 @@ def twin_config(files: Iterable[Path], duration: float) -> SimConfig:
         route=route,
         duration=duration, dt=float(plant.get('dt', 0.005)),
         plant_integrator=str(plant.get('integrator', 'euler')), control_rate=odom_rate,
-        delta0=float(ap.get('delta0', 6.0)), clamp_per_step=bool(ap.get('clamp_per_step', True)),
+        delta0=float(ap.get('delta0', 6.0)), clamp_per_step=ap.get('clamp_per_step', True),
         mu_timeout=float(ap.get('mu_timeout', 2.5)), odom_timeout=float(ap.get('odom_timeout', 0.5)),
         initial_ned=(x, y, psi, u, v, r), path=path,
         vessel=_group(VesselParams, ap.get('vessel')),

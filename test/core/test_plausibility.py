@@ -38,7 +38,7 @@ def state(y: float = 4.0, x: float = 0.0, u: float = 0.2, v: float = 0.0,
     (state(u=5.0), 'speed'),
     (state(u=2.5, v=-2.5), 'speed'),  # each below 3 m/s, together 3.5 m/s
     (state(v=1e155), 'speed'),
-    (state(r=-6.0), 'yaw_rate'),
+    (state(r=-16.0), 'yaw_rate'),  # beyond max_yaw_rate = 15 rad/s
 ])
 def test_out_of_bounds_odometry_is_dropped_naming_the_rule(bad: NedState, rule: str) -> None:
     gate = OdometryGate()
