@@ -194,7 +194,8 @@ class AutopilotNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         self._params = NodeParameters(self, [VESSEL, GUIDANCE, STABILITY, PATH, AUTOPILOT,
                                              LOCKSTEP, PLAUSIBILITY, TRUSTED, ROUTE], _build,
-                                      live_check=self._live_check)
+                                      live_check=self._live_check,
+                                      cli_args=kwargs.get('cli_args'))
         cfg = self._cfg = self._params.config
         #: the route followed (route.waypoints, then guidance/route); None: the path.* line
         self._route: Route | None = declare_route(self, cfg.route)

@@ -77,7 +77,7 @@ from los_mpc_guidance.bag.metadata import INFINITE_TIME, QosDict
 from los_mpc_guidance.bag.writer import BagWriter
 from los_mpc_guidance.core.rules import require_bool
 from los_mpc_guidance.errors import BagError, ParameterError
-from los_mpc_guidance.nodes.params import RefusalLog, type_rule
+from los_mpc_guidance.nodes.params import RefusalLog, check_parameter_files, type_rule
 
 #: what is recorded without a ``topics`` parameter (relative names: a namespace moves them)
 DEFAULT_TOPICS: tuple[str, ...] = contract.RECORDED
@@ -239,6 +239,7 @@ class McapRecorder(Node):
         #: every refused live parameter change logged (all are read-only); use_sim_time too
         self.refusals = RefusalLog(self)
         self.config = self._declare()
+        check_parameter_files(self, kwargs.get('cli_args'))
         out = self.config.output_dir or default_output_dir()
         self.bag_dir = Path(out).expanduser().resolve()
         self._writer = BagWriter(

@@ -180,7 +180,8 @@ class MpcPlanner(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._params = NodeParameters(self, [VESSEL, GUIDANCE, STABILITY, MPC, PATH, PLANNER,
-                                             TEST, LOCKSTEP, PLAUSIBILITY, TRUSTED], _build)
+                                             TEST, LOCKSTEP, PLAUSIBILITY, TRUSTED], _build,
+                                      cli_args=kwargs.get('cli_args'))
         cfg = self._cfg = self._params.config
         self._generation = 0
         self._anytime = self._build_mpc(cfg)

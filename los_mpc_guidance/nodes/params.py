@@ -23,7 +23,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Callable, Generic, Mapping, Sequence, TypeVar
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -31,6 +33,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+import yaml
 
 from ..core.frames import EnuPath
 from ..core.guidance import GuidanceParams
@@ -363,6 +366,78 @@ class RefusalLog:
         return ''
 
 
+def params_files(argv: Sequence[str]) -> list[str]:
+    """The ``--params-file`` paths of the ROS arguments in ``argv``, in order."""
+    out, ros = [], False
+    for i, a in enumerate(argv):
+        if a == '--ros-args':
+            ros = True
+        elif a == '--':
+            ros = False
+        elif ros and a == '--params-file' and i + 1 < len(argv):
+            out.append(argv[i + 1])
+    return out
+
+
+def _flatten(prefix: str, d: Mapping[str, Any], out: dict[str, Any]) -> None:
+    for k, v in d.items():
+        name = f'{prefix}.{k}' if prefix else str(k)
+        if isinstance(v, dict):
+            _flatten(name, v, out)
+        else:
+            out[name] = v
+
+
+_YAML_TYPE = {bool: Parameter.Type.BOOL, int: Parameter.Type.INTEGER,
+              float: Parameter.Type.DOUBLE, str: Parameter.Type.STRING}
+_TYPE_RULE = {Parameter.Type.BOOL: 'must be a boolean, true or false (in YAML write false, '
+                                   'not "false")',
+              Parameter.Type.DOUBLE: 'must be a floating-point number (write 10.0, not 10)',
+              Parameter.Type.INTEGER: 'must be an integer',
+              Parameter.Type.STRING: 'must be a string'}
+
+
+def check_parameter_files(node: Node, cli_args: Sequence[str] | None = None) -> None:
+    """Refuse a value of the wrong type in a ``--params-file`` (of the process or the node's
+    ``cli_args``) for a parameter the node has declared.
+
+    rcl merges the files before the node sees them, and when a later file gives a parameter of
+    an earlier one another type (``clamp_per_step: "false"`` over ``clamp_per_step: true``) it
+    keeps the earlier value without a word: the node would run with the value the user meant
+    to change. So the files are read again here (plain YAML: the node's own block by name,
+    fully qualified name or ``/**``) and each scalar compared with the declared type.
+
+    Raises:
+        ParameterError: naming the parameter, the file and the type rule.
+    """
+    files = params_files(list(sys.argv) + list(cli_args or ()))
+    blocks = {'/**', node.get_name(), '/' + node.get_name(), node.get_fully_qualified_name(),
+              node.get_fully_qualified_name().lstrip('/')}
+    for f in files:
+        try:
+            doc = yaml.safe_load(Path(f).read_text())
+        except (OSError, yaml.YAMLError):
+            continue  # rcl has read (or refused) it already
+        if not isinstance(doc, dict):
+            continue
+        for block, body in doc.items():
+            if block not in blocks or not isinstance(body, dict):
+                continue
+            flat: dict[str, Any] = {}
+            _flatten('', body.get('ros__parameters') or {}, flat)
+            for name, value in flat.items():
+                got = _YAML_TYPE.get(type(value))
+                if got is None or not node.has_parameter(name):
+                    continue
+                d = node.describe_parameter(name)
+                want = Parameter.Type(d.type)
+                if d.dynamic_typing or want not in _TYPE_RULE or got == want:
+                    continue
+                raise ParameterError(
+                    f'{name} = {value!r} in {f} {_TYPE_RULE[want]} (the file gives it type '
+                    f'{got.name.lower()})')
+
+
 T = TypeVar('T')
 Builder = Callable[[Callable[[Group], Any]], T]
 
@@ -379,13 +454,15 @@ class NodeParameters(Generic[T]):
     """
 
     def __init__(self, node: Node, groups: Sequence[Group], build: Builder[T],
-                 live_check: Callable[[T], None] | None = None) -> None:
+                 live_check: Callable[[T], None] | None = None,
+                 cli_args: Sequence[str] | None = None) -> None:
         self._node = node
         self._groups = list(groups)
         self._build = build
         self._live_check = live_check
         for g in self._groups:
             declare_group(node, g)
+        check_parameter_files(node, cli_args)
         self._names = [g.name(f.name) for g in self._groups for f in dataclasses.fields(g.cls)]
         self.config: T = self._make({n: node.get_parameter(n).value for n in self._names})
         self.generation = 0

@@ -237,7 +237,8 @@ class VesselPlant(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._params = NodeParameters(
-            self, [VESSEL, PLANT, INITIAL, CURRENT, LOCKSTEP, TRUSTED, PLAUSIBILITY], _build)
+            self, [VESSEL, PLANT, INITIAL, CURRENT, LOCKSTEP, TRUSTED, PLAUSIBILITY], _build,
+            cli_args=kwargs.get('cli_args'))
         cfg = self._params.config
         s = self._settings = cfg.settings
         self._ls = cfg.lockstep

@@ -23,6 +23,13 @@ pytestmark = pytest.mark.dds
     ('mpc_planner', {'stability': {'alpha': 1.0}}, 'stability.alpha = 1.0 breaks Theorem 1: '
                                                    'alpha must be in (0, 1)'),
     ('vessel_plant', {'odom_rate': -5.0}, 'odom_rate is outside its range'),
+    # a string boolean over the config's true: rcl would keep the true without a word
+    ('autopilot', {'clamp_per_step': 'false'},
+     "clamp_per_step = 'false' in {overlay} must be a boolean, true or false"),
+    ('mcap_recorder', {'all': 'false'}, "all = 'false' in {overlay} must be a boolean"),
+    ('vessel_plant', {'initial': {'u': 1.0e200}},
+     'initial.u, initial.v = (1e+200, 0.0) m/s: the speed sqrt(u^2 + v^2) = 1e+200 m/s must be '
+     'at most plausibility.max_speed = 3 m/s'),
 ])
 def test_bad_parameter_file_refuses_start_naming_the_rule(
         ros_env: dict[str, str], tmp_path: Path, exe: str, params: dict[str, object],
@@ -32,7 +39,7 @@ def test_bad_parameter_file_refuses_start_naming_the_rule(
                          capture_output=True, text=True, timeout=30)
     text = out.stdout + out.stderr
     assert out.returncode == 2, text
-    assert match in text and 'refusing to start' in text
+    assert match.format(overlay=overlay) in text and 'refusing to start' in text
     assert 'Traceback' not in text
 
 

@@ -16,6 +16,7 @@ from los_mpc_guidance.core.model import VesselParams
 from los_mpc_guidance.core.mpc import MpcParams
 from los_mpc_guidance.errors import ParameterError
 from los_mpc_guidance.nodes.autopilot import AutopilotNode
+from los_mpc_guidance.nodes.mcap_recorder import McapRecorder
 from los_mpc_guidance.nodes.mpc_planner import MpcPlanner
 from los_mpc_guidance.nodes.vessel_plant import VesselPlant
 
@@ -80,6 +81,27 @@ def test_every_dataclass_field_is_a_parameter_with_its_default(ros_context: Cont
     (MpcPlanner, [('mpc.substep', 0.3)], r'mpc\.substep = 0\.3 must divide'),
     (VesselPlant, [('odom_rate', 30.0)], r'whole number of integration steps'),
     (VesselPlant, [('real_time_factor', 5.0)], r'needs publish_clock: true'),
+    # physical ranges (docs/parameters.md)
+    (VesselPlant, [('initial.u', 1.0e200)], r'initial\.u, initial\.v = \(1e\+200, 0\.0\) m/s: '
+                                            r'the speed .* at most plausibility\.max_speed'),
+    (VesselPlant, [('initial.x', 100001.0)], r'initial\.x, initial\.y = \(100001\.0, -4\.0\) m '
+                                             r'must lie within plausibility\.max_position'),
+    (VesselPlant, [('initial.r', 15.5)], r'initial\.r = 15\.5 rad/s must be at most '
+                                         r'plausibility\.max_yaw_rate = 15'),
+    (VesselPlant, [('initial.yaw', 7.0)], r'initial\.yaw is outside its range'),
+    (VesselPlant, [('current.y', 0.3)], r'current\.x, current\.y = \(0\.0, 0\.3\) m/s: the current '
+                                        r'speed 0\.3 m/s must be at most plausibility\.max_speed'),
+    (VesselPlant, [('plausibility.max_yaw_rate', 11.0)],
+     r'plausibility\.max_yaw_rate = 11\.0 rad/s is below 1\.05 x the top yaw rate'),
+    (AutopilotNode, [('plausibility.max_yaw_rate', 5.0)],
+     r'plausibility\.max_yaw_rate = 5\.0 rad/s is below 1\.05 x the top yaw rate .* '
+     r'vessel\.max_thrust_r = 20\.0 N m: 10\.49 rad/s'),
+    (MpcPlanner, [('path.x0', 1e308)], r'path\.x0 = 1e\+308 must be a finite number of m'),
+    (MpcPlanner, [('path.y0', 100001.0)], r'path\.x0, path\.y0 = \(0\.0, 100001\.0\) m must lie '
+                                          r'within plausibility\.max_position = 100000 m'),
+    (AutopilotNode, [('path.course', 7.0)], r'path\.course is outside its range'),
+    (AutopilotNode, [('clamp_per_step', 'false')],
+     r'clamp_per_step must be a boolean, true or false \(in YAML write false, not "false"\)'),
 ])
 def test_bad_parameters_refuse_start_naming_the_rule(ros_context: Context, cls: type,
                                                      overrides: list[tuple[str, object]],
@@ -158,3 +180,111 @@ def test_every_refused_change_is_logged_with_its_reason(ros_context: Context,
         assert 'rejected' not in capfd.readouterr().err
     finally:
         node.destroy_node()
+
+
+def test_a_string_boolean_in_a_parameter_file_refuses_start(ros_context: Context,
+                                                            tmp_path: Path) -> None:
+    """``clamp_per_step: "false"`` (a string) in a --params-file after config/guidance.yaml:
+    rcl keeps the earlier ``true`` without a word when a later file changes a parameter's type,
+    so the node reads the files again and refuses to start naming the parameter, the file and
+    the rule; the recorder's ``all`` likewise (before it creates its bag). Alone (no earlier
+    value), and for a float written as an integer, the descriptor refuses it."""
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('autopilot:\n  ros__parameters:\n    clamp_per_step: "false"\n'
+                   'mcap_recorder:\n  ros__parameters:\n    all: "false"\n')
+    args = FILE_ARGS + ['--params-file', str(bad)]
+    with pytest.raises(ParameterError, match=rf"^clamp_per_step = 'false' in {bad} must be a "
+                                             r'boolean, true or false \(in YAML write false, '
+                                             r'not "false"\) \(the file gives it type string\)'):
+        AutopilotNode(context=ros_context, cli_args=args)
+    with pytest.raises(ParameterError, match=r'^clamp_per_step must be a boolean, true or false'):
+        AutopilotNode(context=ros_context, cli_args=['--ros-args', '--params-file', str(bad)])
+    with pytest.raises(ParameterError,
+                       match=rf"^mcap_recorder\.all must be a boolean|^all = 'false' in {bad}"):
+        McapRecorder(context=ros_context, cli_args=args + ['-p', f'output_dir:={tmp_path / "b"}'])
+    assert not (tmp_path / 'b').exists()  # refused before the bag is created
+    ints = tmp_path / 'int.yaml'
+    ints.write_text('autopilot:\n  ros__parameters:\n    delta0: 7\n')
+    with pytest.raises(ParameterError, match=r'^delta0 must be of type double \(e\.g\. 6\.0; '
+                                             r'write 10\.0, not 10'):
+        AutopilotNode(context=ros_context, cli_args=FILE_ARGS + ['--params-file', str(ints)])
+
+
+def _make(cls: type, ctx: Context, tmp: Path, params: list[Parameter]) -> object:
+    if cls is McapRecorder:
+        params = params + [Parameter('output_dir', value=str(tmp / 'bag'))]
+        return McapRecorder(context=ctx, parameter_overrides=params)
+    return cls(context=ctx, cli_args=FILE_ARGS, parameter_overrides=params)
+
+
+def _close(node: object) -> None:
+    if isinstance(node, McapRecorder):
+        node.close()
+    node.destroy_node()  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize('cls', [VesselPlant, AutopilotNode, MpcPlanner, McapRecorder])
+@pytest.mark.parametrize('start', [False, True])
+def test_use_sim_time_is_read_only_once_a_node_runs(ros_context: Context, tmp_path: Path,
+                                                    capfd: pytest.CaptureFixture[str],
+                                                    cls: type, start: bool) -> None:
+    """Set at start-up; a live change either way is refused, logged, and changes neither the
+    parameter nor the node's clock (a lockstep run would stall on a node that left /clock)."""
+    node = _make(cls, ros_context, tmp_path, [Parameter('use_sim_time', value=start)])
+    try:
+        assert node.get_parameter('use_sim_time').value is start
+        assert node.get_clock().ros_time_is_active is start
+        assert node.describe_parameter('use_sim_time').read_only
+        capfd.readouterr()
+        res = node.set_parameters([Parameter('use_sim_time', value=not start)])[0]
+        assert not res.successful and 'use_sim_time' in res.reason
+        assert 'read-only' in res.reason
+        assert node.get_parameter('use_sim_time').value is start
+        assert node.get_clock().ros_time_is_active is start
+        err = capfd.readouterr().err
+        lines = [ln for ln in err.splitlines() if 'rejected parameter change' in ln]
+        assert len(lines) == 1, err
+        assert (f'use_sim_time = {not start}: use_sim_time is read-only (the clock source of a '
+                'running node is fixed') in lines[0]
+        refusals = node.refusals if cls is McapRecorder else node._params.refusals  # noqa: SLF001
+        assert refusals.refused == 1
+    finally:
+        _close(node)
+
+
+@pytest.mark.parametrize('cls, param, value, logged', [
+    (AutopilotNode, 'path.x0', 1e308, r'path\.x0 = 1e\+308 must be a finite number of m within '
+                                      r'1e150'),
+    (AutopilotNode, 'path.y0', 100001.0, r'path\.x0, path\.y0 = \(0\.0, 100001\.0\) m must lie '
+                                         r'within plausibility\.max_position = 100000 m'),
+    (AutopilotNode, 'path.course', 1e308, r'path\.course = 1e\+308 is outside its range '
+                                          r'\[-6\.28318'),
+    (MpcPlanner, 'path.course', -7.0, r'path\.course = -7\.0 is outside its range'),
+    (MpcPlanner, 'plausibility.max_yaw_rate', 5.0,
+     r'plausibility\.max_yaw_rate = 5\.0 rad/s is below 1\.05 x the top yaw rate'),
+    (VesselPlant, 'current.x', 1e308, r'current\.x, current\.y = \(1e\+308, 0\.0\) m/s: the '
+                                      r'current speed 1e\+308 m/s must be at most'),
+    (VesselPlant, 'current.y', 'fast', r"current\.y = 'fast' has type string, expected double"),
+    (VesselPlant, 'initial.u', 1.0e200, r'initial\.u = 1e\+200: initial\.u is read-only'),
+    (McapRecorder, 'chunk_size_kb', 1_000_000_000, r'chunk_size_kb = 1000000000: chunk_size_kb '
+                                                   r'is read-only'),
+    (McapRecorder, 'all', 'false', r"all = 'false': all is read-only"),
+])
+def test_every_node_logs_every_run_time_refusal(ros_context: Context, tmp_path: Path,
+                                                capfd: pytest.CaptureFixture[str], cls: type,
+                                                param: str, value: object, logged: str) -> None:
+    """What ``ros2 param set`` of an out-of-range, huge or string value meets on each node:
+    refused (the reason in the SetParametersResult), one warning with the rule, value kept."""
+    node = _make(cls, ros_context, tmp_path, [])
+    try:
+        before = node.get_parameter(param).value
+        capfd.readouterr()
+        res = node.set_parameters([Parameter(param, value=value)])[0]
+        assert not res.successful and res.reason
+        assert param.split('.')[-1] in res.reason
+        err = capfd.readouterr().err
+        lines = [ln for ln in err.splitlines() if 'rejected parameter change' in ln]
+        assert len(lines) == 1 and re.search(logged, lines[0]), err
+        assert node.get_parameter(param).value == before
+    finally:
+        _close(node)
