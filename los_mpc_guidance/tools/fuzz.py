@@ -14,6 +14,16 @@ cmd         ``cmd/surge``, ``cmd/rudder``, ``cmd/stamped``              plant
 state       ``guidance/state``                                          planner
 ==========  =========================================================  =========================
 
+Then the ``params`` phase: on every node, every parameter it declares is set at run time (one
+``SetParameters`` call each) to values it must refuse: NaN, +/-inf, +/-1e308, a string
+``"false"``, a bool or an integer for a floating-point parameter, a string or number for a
+boolean, a fraction, 2^62 or a string for an integer, a number for a string, the other value of
+``use_sim_time`` (read-only once a node runs), and values of the right type that break a rule
+(``path.x0`` outside ``plausibility.max_position``, a current above the speed gate's room,
+``plausibility.max_yaw_rate = 5`` below the model's top yaw rate, ``stability.delta1 = 3``
+against Theorem 1; docs/parameters.md). Each must be refused with a reason, leave the value as it
+was, and be logged by the node (one ``rejected parameter change`` line each); the run goes on.
+
 The values: NaN, +/-inf, +/-1e308, subnormals, -0.0, 1e155, random; odometry also with 1 km
 jumps, wrong ``frame_id`` / ``child_frame_id``, stamps 100 s in the past and the future, at 0 and
 at the largest second, zero and non-unit quaternions; the ``Float64MultiArray`` records also
@@ -33,9 +43,10 @@ phase; then the fuzzer stops the stack itself (SIGINT; the plant's ``duration`` 
 At the end it prints crashes (a node that exited early, exit code != 0, or a ``Traceback``),
 the bad outputs, the drops each node counted (a ``/diagnostics`` status sent after the fuzz) and
 whether the vessel still settled (abs(y) over the last 10 simulated seconds received below
-``--settle-m``). Exit code 0 if all holds, 1 otherwise. ``--trusted`` runs the stack with
-``trusted.*`` set (then every fuzzed topic is refused while the fuzzer publishes on it: README,
-"Who may command").
+``--settle-m``, by default the paper's 0.05-m band), and the params phase's counts (sets,
+refusals, logged refusals per node). Exit code 0 if all holds, 1 otherwise. ``--trusted`` runs
+the stack with ``trusted.*`` set (then every fuzzed topic is refused while the fuzzer publishes
+on it: README, "Who may command").
 """
 
 from __future__ import annotations
@@ -86,6 +97,13 @@ class Report:
     #: when (monotonic s) each node's latest status arrived
     diag_at: dict[str, float] = field(default_factory=dict)
     y_tail: list[tuple[float, float]] = field(default_factory=list)
+    #: the params phase, per node (fully qualified): sets sent, refused with a reason
+    param_sets: dict[str, int] = field(default_factory=dict)
+    param_refused: dict[str, int] = field(default_factory=dict)
+    #: sets accepted, unanswered or that changed the value (must stay empty)
+    param_bad: list[str] = field(default_factory=list)
+    #: 'rejected parameter change' lines in each node's log
+    param_logged: dict[str, int] = field(default_factory=dict)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -97,7 +115,11 @@ def main(argv: list[str] | None = None) -> int:
                     help='simulated s of the run after the last phase, at least')
     ap.add_argument('--quiet', type=float, default=10.0, help='simulated s before the fuzzing')
     ap.add_argument('--rtf', type=float, default=2.0, help='real-time factor of the run')
-    ap.add_argument('--settle-m', type=float, default=0.2, help='abs(y) bound of "settled", m')
+    ap.add_argument('--settle-m', type=float, default=0.05,
+                    help='abs(y) bound of "settled", m (the paper\'s 0.05-m band)')
+    ap.add_argument('--param-sets', type=int, default=0,
+                    help='run-time parameter sets per node in the params phase (0: all; the '
+                         'use_sim_time and rule-breaking ones always)')
     ap.add_argument('--seed', type=int, default=1)
     ap.add_argument('--trusted', action='store_true', help='run the stack with trusted.* set')
     ap.add_argument('--workdir', type=Path, default=None, help='logs (default: a temp folder)')
@@ -337,6 +359,8 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
             with gate.paused():
                 for p in pubs.values():
                     node.destroy_publisher(p)
+        state['phase'] = 'params'
+        _fuzz_parameters(node, gate, rep, rng, lambda: plant.alive(), args.param_sets)
         state['phase'] = ''
         # the run's end: --duration, and --after simulated s of odometry *received* after the
         # fuzz (so the settle check has its data however far this process lags behind)
@@ -364,6 +388,8 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
                 code_n = stack[n].stop()
                 if code_n != 0:
                     crashes.append(f'{n} (exit {code_n} on SIGINT)')
+        for n in NODE_NAMES:
+            rep.param_logged['/' + n] = stack[n].log_text().count('rejected parameter change')
         logs = stack.logs()
         if 'Traceback' in logs:
             crashes.append('a Traceback in the logs')
@@ -425,6 +451,111 @@ def _wait(cond: Callable[[], bool], timeout: float) -> None:
 
 NODE_NAMES = ('vessel_plant', 'autopilot', 'mpc_planner')
 
+#: values of the right type that break a rule (docs/parameters.md), where a node has them
+RULE_BREAKS: dict[str, tuple[Any, ...]] = {
+    'path.x0': (100001.0,), 'path.y0': (-100001.0,),
+    'current.x': (0.3,), 'current.y': (-0.23,),
+    'plausibility.max_yaw_rate': (5.0,), 'plausibility.max_speed': (2.0,),
+    'stability.delta1': (3.0,),
+}
+
+
+def bad_values(ptype: int, current: Any = None) -> list[Any]:
+    """Values a parameter of type ``ptype`` (``rcl_interfaces/ParameterType``) must refuse."""
+    from rcl_interfaces.msg import ParameterType as T
+    if ptype == T.PARAMETER_DOUBLE:
+        return [math.nan, math.inf, -math.inf, 1e308, -1e308, 'false', True, 7]
+    if ptype == T.PARAMETER_BOOL:
+        return ['false', 'true', 1, 0.0]
+    if ptype == T.PARAMETER_INTEGER:
+        return [1.5, 2 ** 62, -(2 ** 62), 'x']
+    if ptype == T.PARAMETER_STRING:
+        return [1.0, True]
+    return ['x', 1.0]  # arrays
+
+
+def _fuzz_parameters(node: Any, gate: '_SpinGate', rep: Report, rng: random.Random,
+                     alive: Callable[[], bool], limit: int = 0) -> None:
+    """The ``params`` phase (module docstring), node after node, through the parameter
+    services (at most ``limit`` sets per node, 0: all; ``use_sim_time`` and
+    :data:`RULE_BREAKS` always); results in ``rep.param_*``."""
+    from rcl_interfaces.msg import ParameterType
+    from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter, parameter_value_to_python
+
+    def call(client: Any, req: Any) -> Any:
+        done = threading.Event()
+        fut = client.call_async(req)
+        fut.add_done_callback(lambda _f: done.set())
+        end = time.monotonic() + 20.0
+        while not done.wait(0.5) and alive() and time.monotonic() < end:
+            pass
+        return fut.result() if fut.done() else None
+
+    for n in NODE_NAMES:
+        fq = '/' + n
+        with gate.paused():
+            clients = {k: node.create_client(t, f'{fq}/{k}') for k, t in (
+                ('list_parameters', ListParameters), ('describe_parameters', DescribeParameters),
+                ('get_parameters', GetParameters), ('set_parameters', SetParameters))}
+        try:
+            if not all(cl.wait_for_service(timeout_sec=20.0) for cl in clients.values()):
+                rep.param_bad.append(f'{fq}: its parameter services did not appear')
+                continue
+            listed = call(clients['list_parameters'], ListParameters.Request())
+            names = sorted(listed.result.names) if listed is not None else []
+            if not names:
+                rep.param_bad.append(f'{fq}: list_parameters gave nothing')
+                continue
+            desc = call(clients['describe_parameters'], DescribeParameters.Request(names=names))
+            if desc is None or len(desc.descriptors) != len(names):
+                rep.param_bad.append(f'{fq}: describe_parameters unanswered')
+                continue
+
+            def values() -> dict[str, Any]:
+                # one by one: get_parameters answers nothing at all when one of the names has no
+                # value (route.waypoints, declared with its type only)
+                out = {}
+                for nm in names:
+                    got = call(clients['get_parameters'], GetParameters.Request(names=[nm]))
+                    if got is not None and got.values:
+                        out[nm] = parameter_value_to_python(got.values[0])
+                return out
+            before = values()
+            first: list[tuple[str, Any]] = []
+            sets: list[tuple[str, Any]] = []
+            for nm, d in zip(names, desc.descriptors):
+                if d.type == ParameterType.PARAMETER_NOT_SET:
+                    continue
+                if nm == 'use_sim_time':
+                    first.append((nm, not before.get(nm)))
+                first += [(nm, v) for v in RULE_BREAKS.get(nm, ())]
+                sets += [(nm, v) for v in bad_values(d.type, before.get(nm))]
+            rng.shuffle(sets)
+            sets = first + (sets[:max(0, limit - len(first))] if limit > 0 else sets)
+            for nm, value in sets:
+                if not alive():
+                    break
+                msg = Parameter(nm, value=value).to_parameter_msg()
+                res = call(clients['set_parameters'], SetParameters.Request(parameters=[msg]))
+                rep.param_sets[fq] = rep.param_sets.get(fq, 0) + 1
+                if res is None:
+                    rep.param_bad.append(f'{fq}: set {nm} = {value!r} unanswered')
+                elif res.results[0].successful:
+                    rep.param_bad.append(f'{fq}: set {nm} = {value!r} ACCEPTED')
+                elif not res.results[0].reason:
+                    rep.param_bad.append(f'{fq}: set {nm} = {value!r} refused without a reason')
+                else:
+                    rep.param_refused[fq] = rep.param_refused.get(fq, 0) + 1
+            for nm, v in values().items():
+                if nm in before and v != before[nm]:
+                    rep.param_bad.append(f'{fq}: {nm} changed from {before[nm]!r} to {v!r}')
+        finally:
+            with gate.paused():
+                for cl in clients.values():
+                    node.destroy_client(cl)
+
 DROP_KEYS = ('odom_dropped', 'odom_implausible', 'mu_dropped', 'cmd_dropped', 'cmd_saturated',
              'foreign_dropped', 'unusable_states', 'rejected_mu', 'fallbacks')
 
@@ -450,11 +581,22 @@ def _print(args: argparse.Namespace, rep: Report, crashes: list[str], settled: b
         drops = ', '.join(f'{k} {values[k]}' for k in DROP_KEYS if k in values)
         by = values.get('foreign_dropped_by', '-')
         print(f'drops {name}: {drops}' + (f' (by {by})' if by != '-' else ''))
+    for name in sorted(rep.param_sets):
+        print(f'parameters {name}: {rep.param_sets[name]} run-time sets, '
+              f'{rep.param_refused.get(name, 0)} refused with a reason, '
+              f'{rep.param_logged.get(name, 0)} refusals logged')
+    params_ok = (not rep.param_bad and bool(rep.param_sets)
+                 and all(rep.param_refused.get(n, 0) == k == rep.param_logged.get(n, -1)
+                         for n, k in rep.param_sets.items()))
+    print(f'parameter sets accepted, unanswered or changing a value: {len(rep.param_bad)}'
+          + ('' if params_ok or rep.param_bad else ' (but a refusal was not logged)'))
+    for line in rep.param_bad[:10]:
+        print(f'  {line}')
     ymax = max(tail) if tail else math.nan
     print(f'settled: {"yes" if settled else "NO"} (max abs(y) over the last 10 s = {ymax:.4f} m, '
           f'bound {args.settle_m} m)')
     print(f'logs: {args.workdir}')
-    ok = not crashes and not rep.bad and in_range and settled
+    ok = not crashes and not rep.bad and in_range and settled and params_ok
     return 0 if ok else 1
 
 

@@ -1,6 +1,7 @@
 """``los_mpc_fuzz`` (a short run): no crash, no bad output, Delta in [Delta1, Delta2], drops
 counted; with ``--trusted`` the fuzzer is named as a foreign publisher over DDS and its
-messages dropped (``foreign_dropped``), from separate processes."""
+messages dropped (``foreign_dropped``), from separate processes. Its params phase: every
+run-time set of a bad value on every node refused with a reason and logged, the run going on."""
 
 from __future__ import annotations
 
@@ -23,9 +24,11 @@ def test_fuzz_short_run(tmp_path: Path, trusted: bool) -> None:
     # counters cannot stay 0 by chance (a 17.5 % share of NaN/inf); the trusted run drops every
     # fuzzed message whatever the count, and was the slow one on a loaded machine
     messages = '100' if trusted else '300'
+    # every parameter of every node in the untrusted run (about 380 sets per node); a sample of
+    # 60 per node (use_sim_time and the rule breaks among them) in the trusted, slower one
     argv = [sys.executable, '-m', 'los_mpc_guidance.tools.fuzz', '--messages', messages,
             '--duration', '30', '--after', '15', '--quiet', '5', '--rtf', '3',
-            '--workdir', str(tmp_path)]
+            '--param-sets', '60' if trusted else '0', '--workdir', str(tmp_path)]
     # (a wall-clock bound only against a hang: 47 s idle; with 300 messages per topic a trusted
     # run beside two busy loops took 295 s)
     p = subprocess.run(argv + (['--trusted'] if trusted else []), capture_output=True, text=True,
@@ -35,6 +38,13 @@ def test_fuzz_short_run(tmp_path: Path, trusted: bool) -> None:
     assert 'crashes: 0' in out, out + p.stderr
     assert 'non-finite or out-of-limit outputs: 0' in out, out
     assert 'always in [Delta1, Delta2]' in out, out
+    params = {m.group(1): (int(m.group(2)), int(m.group(3)), int(m.group(4))) for m in re.finditer(
+        r'^parameters (\S+): (\d+) run-time sets, (\d+) refused with a reason, (\d+) refusals '
+        r'logged$', out, re.M)}
+    assert set(params) == {'/autopilot', '/mpc_planner', '/vessel_plant'}, out
+    for node, (sets, refused, logged) in params.items():
+        assert sets == refused == logged and sets >= (60 if trusted else 300), (node, out)
+    assert 'parameter sets accepted, unanswered or changing a value: 0\n' in out, out
     drops = {m.group(1): m.group(2) for m in re.finditer(r'^drops (\S+): (.*)$', out, re.M)}
     assert set(drops) == {'/autopilot', '/mpc_planner', '/vessel_plant'}, out
     if trusted:
