@@ -34,6 +34,7 @@ under the actuator limits), and the plant's initial state and current against th
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
@@ -156,6 +157,7 @@ def steady_state(model: VesselModel, t_u: float, t_r: float) -> tuple[float, flo
         'damping does not hold a turn at the actuator limits): the top yaw rate is unknown')
 
 
+@functools.lru_cache(maxsize=64)  # every parameter change rebuilds the check (40 ms)
 def top_yaw_rate(vessel: VesselParams) -> float:
     """The largest steady yaw rate of the model (2) under the actuator limits, rad/s: ``|r|``
     at rest under the full moment ``T_r = max_thrust_r`` with ``T_u`` in ``{-max_thrust_u, 0,

@@ -67,7 +67,7 @@ def spec_with(path: str, value: Any) -> dict[str, Any]:
                                         r'divide mpc\.sample_time = 0\.7.*\(scenario 5-0000'),
     # plant mismatch that leaves M indefinite
     ('fixed', {'mismatch.m33': 0.01}, r'mass matrix M must be positive definite'),
-    ('random/factors/r0', {'uniform': [-9.0, 9.0]}, r'exceeds what the autopilot accepts'),
+    ('random/factors/r0', {'uniform': [-20.0, 20.0]}, r'exceeds what the autopilot accepts'),
 ])
 def test_bad_specs_name_the_key(path: str, value: Any, message: str) -> None:
     with pytest.raises(SpecError, match=message):
