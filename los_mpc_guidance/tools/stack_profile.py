@@ -74,7 +74,56 @@ def _label(func: tuple[str, int, str]) -> str:
     return f'{Path(file).name}:{line} {name}'
 
 
-def summarise_profile(path: Path, steps: int, top: int = 18) -> list[str]:
+def breakdown(path: Path, steps: int) -> list[str]:
+    """Where one node's main thread spends a step (ms per step, calls per step): blocked in
+    rcl's wait, the executor's Python around it, each callback (the package's functions called
+    by the executor), ``Publisher.publish``, the recorder's bag write, graph queries."""
+    st = pstats.Stats(str(path))
+    raw: dict[Any, Any] = st.stats  # type: ignore[attr-defined]
+
+    def find(file_end: str, name: str) -> tuple[float, float, float]:
+        nc = tt = ct = 0.0
+        for (file, _line, fname), (_cc, n, t, c, _callers) in raw.items():
+            if fname == name and file.replace('\\', '/').endswith(file_end):
+                nc, tt, ct = nc + n, tt + t, ct + c
+        return nc, tt, ct
+
+    wait = find('~', "<built-in method rclpy._rclpy_pybind11.wait>")
+    spin = find('rclpy/executors.py', 'spin_once')
+    handler = find('rclpy/executors.py', 'handler')
+    pub = find('rclpy/publisher.py', 'publish')
+    write = find('los_mpc_guidance/bag/writer.py', 'write')
+    graph = [find('rclpy/node.py', n) for n in ('get_publishers_info_by_topic',
+                                                 'get_subscriptions_info_by_topic',
+                                                 'count_subscribers', 'count_publishers',
+                                                 'get_topic_names_and_types')]
+    g_calls, g_ms = sum(g[0] for g in graph), sum(g[2] for g in graph)
+
+    def ms(x: float) -> str:
+        return f'{1e3 * x / steps:.3f}'
+
+    out = [f'  blocked in rcl wait: {ms(wait[2])} ms/step ({wait[0] / steps:.2f} waits/step); '
+           f'executor around it (spin_once - wait - callbacks): '
+           f'{ms(spin[2] - wait[2] - handler[2])} ms/step ({spin[0] / steps:.2f} '
+           'spin_once/step)',
+           f'  callbacks in all: {ms(handler[2])} ms/step; Publisher.publish: {ms(pub[2])} '
+           f'ms/step, {pub[0] / steps:.2f} publishes/step'
+           + (f'; bag write: {ms(write[2])} ms/step, {write[0] / steps:.2f}/step'
+              if write[0] else '')
+           + (f'; graph queries: {ms(g_ms)} ms/step, {g_calls / steps:.2f}/step'
+              if g_calls else '')]
+    cbs = []
+    for (file, line, fname), (_cc, n, _t, c, callers) in raw.items():
+        if 'los_mpc_guidance' not in file:
+            continue
+        if any(cf.replace('\\', '/').endswith('rclpy/executors.py') for cf, _l, _n in callers):
+            cbs.append((c, n, _label((file, line, fname))))
+    for c, n, label in sorted(cbs, reverse=True)[:8]:
+        out.append(f'    callback {label}: {1e3 * c / steps:.3f} ms/step, {n / steps:.2f}/step')
+    return out
+
+
+def summarise_profile(path: Path, steps: int, top: int = 12) -> list[str]:
     """The heaviest functions of one node's profile (cumulative ms per step, calls per step),
     leaving out the start-up's imports."""
     st = pstats.Stats(str(path))
@@ -127,6 +176,7 @@ def run_profile(sim_s: float, workdir: Path, domain_id: int | None) -> list[str]
         raise PerfError(f'no profile was written in {out} (did the nodes run Python?)')
     for p in profiles:
         lines.append(f'== {p.name.split(".")[0]}')
+        lines += breakdown(p, span.steps)
         lines += summarise_profile(p, span.steps)
     if result.bag is not None:
         lines.append('== topics in the bag')
