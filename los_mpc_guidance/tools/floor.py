@@ -16,7 +16,9 @@ to the last answer) and the per-trip times (ms: p50, p99, max), measured with
 ``time.perf_counter``.
 
 ``--executor events`` runs both processes on ``rclpy.experimental.EventsExecutor`` instead
-(a probe; see docs/performance.md).
+(a probe). Both processes spin with a timeout (``spin_once(timeout_sec=...)`` in a loop): spun
+without one, the EventsExecutor of this rclpy dispatches nothing and ignores SIGINT and SIGTERM
+(docs/performance.md, "Where a lockstep step's time goes").
 """
 
 from __future__ import annotations

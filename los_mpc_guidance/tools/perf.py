@@ -139,15 +139,17 @@ class CpuSampler:
 
     def _run(self) -> None:
         import psutil
-        names: dict[int, str | None] = {}
+        names: dict[int, str] = {}
         while not self._stop.is_set():
             for p in self._me.children(recursive=True):
                 try:
-                    if p.pid not in names:
-                        names[p.pid] = _node_name(p.cmdline())
-                    name = names[p.pid]
-                    if name is None:
-                        continue
+                    name = names.get(p.pid)
+                    if name is None:  # (not cached while unknown: a child just forked still
+                        # has this process's command line until it execs)
+                        name = _node_name(p.cmdline())
+                        if name is None:
+                            continue
+                        names[p.pid] = name
                     t = p.cpu_times()
                     self.samples.setdefault(name, []).append((time.time(), t.user + t.system))
                 except (psutil.NoSuchProcess, psutil.AccessDenied, psutil.ZombieProcess):
@@ -197,7 +199,13 @@ def run_lockstep(sim_s: float, record: bool, workdir: Path, domain_id: int | Non
             raise PerfError(f'lockstep run (recorder {"on" if record else "off"}) failed: '
                             f'{err}') from err
     span = plant_span(result.log('vessel_plant'))
-    return Lockstep(record, span, cpu.per_step_ms(span))
+    cpu_ms = cpu.per_step_ms(span)
+    expected = [n for n in NODES if record or n != 'mcap_recorder']
+    missing = [n for n in expected if n not in cpu_ms]
+    if missing:
+        raise PerfError(f'no CPU samples of {", ".join(missing)} inside the lockstep phase '
+                        f'(recorder {"on" if record else "off"})')
+    return Lockstep(record, span, cpu_ms)
 
 
 @dataclass(frozen=True)
