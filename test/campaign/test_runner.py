@@ -98,10 +98,12 @@ def test_a_small_campaign_end_to_end(client: Any, tmp_path: Path) -> None:
                  'convergence.png'):
         assert (tmp_path / 'c' / name).stat().st_size > 0, name
     assert len(list((tmp_path / 'c' / 'traces').glob('*.npz'))) == 2  # index < 4, ok runs
-    # the same command again: everything is done, nothing runs
+    # the same command again: everything is done, nothing runs, and every row stays as it was
+    # (the whole results file, byte for byte: ids, order and values)
+    before = (tmp_path / 'c' / 'results.csv').read_bytes()
     again = run_campaign(spec, tmp_path / 'c', client=client, progress=False)
     assert (again.ran, again.skipped) == (0, 12)
-    assert read_ids(tmp_path / 'c') == read_ids(tmp_path / 'c')  # unchanged
+    assert (tmp_path / 'c' / 'results.csv').read_bytes() == before, 'rows changed on a re-run'
     # --retry-errors: the failed scenarios run again (and fail again), each still once
     retried = run_campaign(spec, tmp_path / 'c', client=client, progress=False,
                            retry_errors=True)
