@@ -19,9 +19,13 @@ import numpy as np
 import psutil
 import pytest
 
+from los_mpc_guidance.core.simulation import simulate
 from los_mpc_guidance.testing import (StackError, assert_bag_complete, assert_close_to,
                                       assert_no_violations, assert_settles, first_divergence,
                                       read_run)
+from los_mpc_guidance.testing.run import Series
+from los_mpc_guidance.tools.stack_bench import default_config
+from los_mpc_guidance.tools.twin import twin_config
 
 pytestmark = pytest.mark.dds
 
@@ -56,7 +60,19 @@ def test_lmg_stack_runs_a_complete_lockstep_run(lmg_stack, tmp_path: Path) -> No
     with pytest.raises(AssertionError, match=r'not inside 0\.05 m from 10\.0 s on: it leaves '
                                              r'the band at the end'):
         assert_settles(run, band_m=0.05, by_s=10.0)
-    assert_close_to(run, run)  # a run is inside its own band
+    # the run inside the band of its headless twin (an independent run of the core, from the
+    # same parameter file), and out of it once the twin is moved by twice the band
+    twin = simulate(twin_config([default_config()], 30.0))
+    golden = dataclasses.replace(
+        run, path=Path('twin'), cross_track=Series(twin.t, twin.cross_track),
+        delta=Series(twin.t, twin.delta), surge=Series(np.zeros(0), np.zeros(0)),
+        rudder=Series(np.zeros(0), np.zeros(0)),
+        ticks=dataclasses.replace(run.ticks, t=twin.sample_t, mu=twin.sample_mu))
+    assert_close_to(run, golden)
+    moved = dataclasses.replace(golden, cross_track=Series(twin.t, twin.cross_track + 0.02))
+    with pytest.raises(AssertionError, match=r'cross_track_error \(cross_track\) diverges at '
+                                             r't = 0\.000 s'):
+        assert_close_to(run, moved)
     assert not _leftovers(str(result.workdir))
 
 
@@ -74,7 +90,8 @@ def test_assertions_name_what_and_where(tmp_path: Path) -> None:
     with pytest.raises(AssertionError, match=r'guidance/cross_track_error \(cross_track\) '
                                              r'diverges at t = 4\.000 s'):
         assert_close_to(shifted, run, {'cross_track': 0.01})
-    with pytest.raises(AssertionError, match='no publish counters|INCOMPLETE|complete'):
+    with pytest.raises(AssertionError,
+                       match=r'^\S*/golden_bag: audit: no publish counters in the bag\n'):
         assert_bag_complete(run)  # the synthetic bag has no publish counters to check
 
 
