@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 import pytest
+from paper_bounds import (assert_admissible_by_the_paper, assert_solved_not_worse_than_zero,
+                          zero_sequence_cost)
 
 from los_mpc_guidance.core.guidance import GuidanceParams
 from los_mpc_guidance.core.model import VesselModel
@@ -27,8 +29,10 @@ def mpc(model: VesselModel) -> LosMpc:
     return LosMpc(model, GuidanceParams(), StabilityParams(), MpcParams())
 
 
-def assert_feasible(result, state: MpcState, st: StabilitySet, ts: float = 1.0) -> None:  # type: ignore[no-untyped-def]
-    assert st.check_mu(state.cross_track, state.delta, result.mu, ts)
+def assert_feasible(result, state: MpcState, mpc: LosMpc) -> None:  # type: ignore[no-untyped-def]
+    # (11)-(12) written out from the paper on their own (not the MPC's own gate, check_mu)
+    assert_admissible_by_the_paper(mpc, state, result.mu)
+    st = mpc.stability
     d = result.predicted_delta
     assert np.all(d >= st.params.delta1 - 1e-9) and np.all(d <= st.params.delta2 + 1e-9)
     if result.status is not MpcStatus.FALLBACK_ZERO:
@@ -40,7 +44,7 @@ def assert_feasible(result, state: MpcState, st: StabilitySet, ts: float = 1.0) 
 def test_first_solve_from_the_paper_start(mpc: LosMpc) -> None:
     r = mpc.solve(START)
     assert r.status is MpcStatus.OPTIMAL
-    assert_feasible(r, START, mpc.stability)
+    assert_feasible(r, START, mpc)
     # far from the path the MPC shortens Delta as fast as (12) allows: mu = alpha lambda1
     l1, _ = mpc.stability.lambdas(4.0, 6.0)
     assert r.mu == pytest.approx(mpc.stability.params.alpha * l1, rel=1e-5)
@@ -50,13 +54,22 @@ def test_first_solve_from_the_paper_start(mpc: LosMpc) -> None:
 
 def test_random_states_always_give_admissible_mu(mpc: LosMpc) -> None:
     rng = np.random.default_rng(11)
+    moved = 0
     for _ in range(40):
         st = MpcState(rng.uniform(-60, 60), rng.uniform(-3.0, 3.0), rng.uniform(0.0, 0.5),
                       rng.uniform(-0.2, 0.2), rng.uniform(-0.3, 0.3), rng.uniform(3.2, 10.0),
                       rng.uniform(-0.05, 0.05))
-        r = mpc.solve(st)
+        r = mpc.solve(st)  # warm-started from the previous state's solution
         assert math.isfinite(r.mu)
-        assert_feasible(r, st, mpc.stability)
+        assert_feasible(r, st, mpc)
+        # from no warm start: solved and no worse than mu = 0 over the horizon (feasible)
+        cost0 = zero_sequence_cost(mpc, st)
+        cold = mpc.solve(st)
+        assert_feasible(cold, st, mpc)
+        assert_solved_not_worse_than_zero(mpc, st, cold, cost0)
+        moved += cold.mu != 0.0 and cold.cost < cost0
+    # the MPC chose (these seeded states are far from the path's equilibrium: y up to 60 m)
+    assert moved >= 30, f'only {moved} of 40 solves improved on mu = 0'
 
 
 def test_deadline_returns_best_feasible_or_zero(mpc: LosMpc) -> None:
@@ -69,7 +82,7 @@ def test_deadline_returns_best_feasible_or_zero(mpc: LosMpc) -> None:
     r = mpc.solve(nxt, budget_s=1.0, clock=clock)
     assert r.deadline_hit and r.iterations == 1
     assert r.status in (MpcStatus.BEST_FEASIBLE, MpcStatus.FALLBACK_ZERO)
-    assert_feasible(r, nxt, mpc.stability)
+    assert_feasible(r, nxt, mpc)
     assert mpc.incumbent is not None and mpc.incumbent[0] == pytest.approx(r.mu)
 
 
@@ -103,7 +116,7 @@ def test_delta_exactly_on_delta1_is_solved_not_dropped(mpc: LosMpc) -> None:
         st = MpcState(y, 0.0, 0.2, 0.0, 0.0, mpc.stability.params.delta1)
         r = mpc.solve(st)
         assert r.status is MpcStatus.OPTIMAL, r.message
-        assert_feasible(r, st, mpc.stability)
+        assert_feasible(r, st, mpc)
 
 
 def test_bad_state_falls_back_to_zero(mpc: LosMpc) -> None:
@@ -121,7 +134,7 @@ def test_backends_and_discretisations_agree(model: VesselModel) -> None:
         solver = LosMpc(model, GuidanceParams(), StabilityParams(), prm)
         st = MpcState(2.0, 0.05, 0.2, 0.01, 0.0, 4.0)
         results[name] = solver.solve(st)
-        assert_feasible(results[name], st, solver.stability)
+        assert_feasible(results[name], st, solver)
     for name in ('osqp', 'rk4', 'paper'):
         assert results[name].mu == pytest.approx(results['default'].mu, abs=2e-3), name
         assert results[name].predicted_y == pytest.approx(results['default'].predicted_y, abs=2e-2)

@@ -7,6 +7,8 @@ import math
 
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from paper_bounds import (assert_admissible_by_the_paper, assert_solved_not_worse_than_zero,
+                          zero_sequence_cost)
 
 from los_mpc_guidance.core.guidance import Autopilot, GuidanceParams
 from los_mpc_guidance.core.model import VesselModel
@@ -44,11 +46,18 @@ def test_mpc_mu_is_always_admissible(data: st.DataObject) -> None:
     mpc = LosMpc(MODEL, gp, sp, MpcParams(max_iter=8))
     for _ in range(3):
         s = data.draw(states(sp))
+        # warm-started from the previous state's solution: admissible by the paper's (11)-(12),
+        # written out on their own (paper_bounds), not by the gate the MPC itself applies
         r = mpc.solve(s)
-        assert math.isfinite(r.mu)
-        assert mpc.stability.check_mu(s.cross_track, s.delta, r.mu, 1.0), (s, r)
+        assert_admissible_by_the_paper(mpc, s, r.mu)
         if r.status is MpcStatus.FALLBACK_ZERO:
             assert r.mu == 0.0
+        # from no warm start: solved (mu = 0 over the horizon is feasible, so the zero
+        # fallback would be a failure here), and no worse than that zero sequence
+        cost0 = zero_sequence_cost(mpc, s)
+        cold = mpc.solve(s)
+        assert_admissible_by_the_paper(mpc, s, cold.mu)
+        assert_solved_not_worse_than_zero(mpc, s, cold, cost0)
 
 
 @settings(max_examples=300, deadline=None)
