@@ -54,11 +54,17 @@ def test_wrap_angle_is_in_minus_pi_pi(a: float) -> None:
 @example(y=1e155, delta=6.0, y_dot=0.2, mu=0.0, y_ddot=0.0, mu_dot=0.0)
 @example(y=5e-324, delta=5e-324, y_dot=0.0, mu=0.0, y_ddot=0.0, mu_dot=0.0)
 @example(y=0.0, delta=0.0, y_dot=0.0, mu=0.0, y_ddot=0.0, mu_dot=0.0)
+@example(y=1e308, delta=1e-50, y_dot=1e100, mu=-1e100, y_ddot=1e100, mu_dot=1e100)
+@example(y=4.0, delta=6.0, y_dot=0.1, mu=-0.5, y_ddot=0.01, mu_dot=0.0)
 def test_los_reference_finite_or_input_error(y: float, delta: float, y_dot: float, mu: float,
                                              y_ddot: float, mu_dot: float) -> None:
     try:
         ref = los_reference(y, delta, y_dot, mu, y_ddot, mu_dot)
     except InputError:
+        # accepted, whatever y: Delta >= 1e-50 m and rates within 1e100 (then |psi_d_dot| <=
+        # 2e150 and |psi_d_ddot| <= 1e301: every derivative representable)
+        assert not (delta >= 1e-50 and max(abs(y_dot), abs(mu), abs(y_ddot), abs(mu_dot))
+                    <= 1e100), 'a representable LOS reference was refused'
         return
     assert delta > 0.0
     assert _finite(*ref)
@@ -151,11 +157,17 @@ def test_delta_integrator_finite_and_in_its_boxes(clamp: bool, delta0: float,
        mu=ANY, course=ANY)
 @example(y=1e155, psi=0.0, u=0.2, v=0.0, r=0.0, delta=6.0, mu=0.0, course=0.0)
 @example(y=0.0, psi=0.0, u=1e155, v=1e155, r=1e155, delta=6.0, mu=0.0, course=0.0)
+@example(y=4.0, psi=0.1, u=0.2, v=0.0, r=0.0, delta=6.0, mu=-0.5, course=0.3)
+@example(y=-1e6, psi=1e308, u=-100.0, v=100.0, r=-100.0, delta=1e-3, mu=100.0, course=-1e308)
 def test_autopilot_finite_or_input_error(y: float, psi: float, u: float, v: float, r: float,
                                          delta: float, mu: float, course: float) -> None:
     try:
         out = Autopilot(MODEL, GUIDANCE).compute(y, psi, u, v, r, delta, mu, course)
     except InputError:
+        # accepted: any finite heading and course, |y| <= 1e6 m, speeds within 100 m/s and
+        # 100 rad/s, 1e-3 <= Delta <= 1e6 m, |mu| <= 100 m/s (commands far from overflow)
+        assert not (abs(y) <= 1e6 and max(abs(u), abs(v), abs(r), abs(mu)) <= 100.0
+                    and 1e-3 <= delta <= 1e6), 'a representable state was refused'
         return
     assert _finite(*out)
     assert -math.pi <= out.heading_error < math.pi and -math.pi <= out.psi_d < math.pi
