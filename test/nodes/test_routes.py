@@ -83,12 +83,27 @@ def test_a_bad_route_parameter_refuses_start_naming_the_rule(ros_context: Contex
             Parameter('route.waypoints', value=[0, 0, 20, 0])])
 
 
-def test_ilos_mode_starts_on_the_nodes(ros_context: Context) -> None:
+def test_ilos_mode_starts_on_the_nodes(ros_context: Context, spinner: Spinner) -> None:
+    """Both nodes start in ILOS mode, and the autopilot runs it: 4 m to starboard, its integral
+    state y_int (guidance/state) grows from 0 (y_int_dot > 0 for y > 0), where LOS keeps it 0."""
     over = [Parameter('guidance.mode', value='ilos')]
-    nodes = [AutopilotNode(context=ros_context, parameter_overrides=over),
-             MpcPlanner(context=ros_context, parameter_overrides=over)]
-    for n in nodes:
-        n.destroy_node()
+    planner = MpcPlanner(context=ros_context, parameter_overrides=over)
+    try:
+        assert planner.get_parameter('guidance.mode').value == 'ilos'
+        assert planner._cfg.guidance.mode == 'ilos'
+    finally:
+        planner.destroy_node()
+    ap = spinner.add(AutopilotNode(context=ros_context, parameter_overrides=over))
+    assert ap.get_parameter('guidance.mode').value == 'ilos'
+    peer = spinner.add(Peer(ros_context))
+    wait_for(lambda: peer.odom.get_subscription_count() > 0, 10.0, 'the autopilot on odom')
+    for _ in range(6):
+        peer.odom.publish(odometry(peer))
+        wait_for(lambda k=len(peer.states): len(peer.states) > k, 5.0, 'guidance/state')
+    y_int = [st[6] for st in peer.states]
+    assert peer.states[-1][3] == pytest.approx(4.0)
+    assert y_int[0] >= 0.0 and y_int[-1] > 0.0, y_int
+    assert all(b >= a for a, b in zip(y_int, y_int[1:])), y_int
 
 
 def test_route_file_is_followed_and_a_path_replaces_it_a_bad_one_is_rejected(
