@@ -8,7 +8,6 @@ The wall-clock bounds are only the waits' timeouts (generous: a loaded 2-core ma
 
 from __future__ import annotations
 
-import math
 import os
 import signal
 import subprocess
@@ -164,7 +163,7 @@ def test_lockstep_run_equals_its_headless_twin(procs: Processes, spin: Spin,
     err = np.abs(y - twin.cross_track)
     print(f'lockstep vs twin: max |y - y_twin| = {err.max():.3e} m over {len(t)} odometry; '
           f'{int(np.count_nonzero(err))} not bit-identical')
-    assert err.max() <= 1e-6
+    assert err.max() == 0.0, 'lockstep is bit-identical to its twin'
     mu = np.array([list(m.data[:2]) for m in obs.decoded(c.MU_STAMPED)])
     # the stack also ticks on the last odometry (t = SIM_S), which the twin does not step past
     assert len(mu) == len(twin.sample_t) + 1 and mu[-1, 0] == SIM_S
@@ -172,14 +171,14 @@ def test_lockstep_run_equals_its_headless_twin(procs: Processes, spin: Spin,
     assert np.array_equal(mu[:, 0], twin.sample_t), (mu[:5, 0], twin.sample_t[:5])
     dmu = np.abs(mu[:, 1] - twin.sample_mu)
     print(f'mu at {len(mu)} ticks: max |mu - mu_twin| = {dmu.max():.3e} m/s')
-    assert dmu.max() <= 1e-6
+    assert dmu.max() == 0.0, 'lockstep is bit-identical to its twin'
     assert np.any(mu[:, 1] < -0.1)  # the run did something: Delta shortened first
 
 
 def test_two_lockstep_runs_are_byte_identical_also_beside_busy_loops(
         procs: Processes, spin: Spin, tmp_path: Path) -> None:
-    first = _run(procs, spin, tmp_path / 'a', BYTE_S) if (tmp_path / 'a').mkdir() is None else None
-    assert first is not None
+    (tmp_path / 'a').mkdir()
+    first = _run(procs, spin, tmp_path / 'a', BYTE_S)
     busy = [subprocess.Popen(['sh', '-c', 'while :; do :; done'], start_new_session=True)
             for _ in range(2)]
     try:
@@ -227,10 +226,20 @@ def test_killed_autopilot_is_named_and_the_outcome_follows(
     else:
         wait_for(lambda: 'running on freely' in log(), 30.0, 'the plant to run on')
         n = len(obs.raw[c.ODOM])
-        wait_for(lambda: len(obs.raw[c.ODOM]) > n + 100, 30.0, 'odometry after the timeout')
+        # 4 s of simulated time after the free run began (200 steps)
+        wait_for(lambda: len(obs.raw[c.ODOM]) > n + 200, 30.0, 'odometry after the timeout')
         assert plant.poll() is None, log()
         assert 'cmd_timeout' in log()
-        assert math.isfinite(len(obs.raw[c.ODOM]))
+        # simulated time goes on in whole 20-ms steps, and with the commands zero after
+        # cmd_timeout (0.5 s) the vessel coasts: its surge speed falls (held at u_d = 0.2 m/s
+        # while commanded; zero thrust: about -0.007 m/s^2 of drag at 0.2 m/s)
+        odom = obs.decoded(c.ODOM)[n:]
+        ts = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in odom])
+        assert np.allclose(np.diff(ts), 0.02, atol=1e-6), np.diff(ts)[:10]
+        # from 1 s on (the last command, stamped at the kill, is held for cmd_timeout)
+        u = np.array([m.twist.twist.linear.x for m in odom])[ts >= ts[0] + 1.0]
+        assert np.all(np.diff(u) < 0.0), 'surge speed not falling without commands'
+        assert u[-1] < u[0] - 0.01, (u[0], u[-1])
 
 
 def test_a_stalled_recorder_slows_the_run_and_loses_nothing(tmp_path: Path,
