@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import os
 import subprocess
 import xml.etree.ElementTree as ET
@@ -11,9 +12,20 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 PREFIX = REPO / 'install' / 'los_mpc_guidance'
-EXECUTABLES = ('vessel_plant', 'autopilot', 'mpc_planner', 'mcap_recorder', 'los_mpc_paper',
-               'los_mpc_benchmark', 'los_mpc_bag', 'los_mpc_recorder_bench', 'los_mpc_tune',
-               'los_mpc_campaign', 'los_mpc_route_study')
+
+
+def _console_scripts() -> tuple[str, ...]:
+    """The executables setup.py declares (``entry_points['console_scripts']``), read from its
+    source without running it."""
+    tree = ast.parse((REPO / 'setup.py').read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.keyword) and node.arg == 'entry_points':
+            entry_points = ast.literal_eval(node.value)
+            return tuple(e.split('=', 1)[0].strip() for e in entry_points['console_scripts'])
+    raise AssertionError('setup.py has no entry_points keyword')
+
+
+EXECUTABLES = _console_scripts()
 
 
 def test_package_xml_is_format_3_ament_python() -> None:
@@ -32,6 +44,9 @@ def test_install_has_the_ament_marker_package_xml_config_and_executables() -> No
     assert (PREFIX / 'share/los_mpc_guidance/package.xml').is_file()
     configs = sorted(p.name for p in (PREFIX / 'share/los_mpc_guidance/config').glob('*.yaml'))
     assert configs == sorted(p.name for p in (REPO / 'config').glob('*.yaml'))
+    # the nodes and the tools the README names, at least (so a parse that found nothing fails)
+    assert {'vessel_plant', 'autopilot', 'mpc_planner', 'mcap_recorder', 'los_mpc_fuzz',
+            'los_mpc_stack_bench'} <= set(EXECUTABLES), EXECUTABLES
     for exe in EXECUTABLES:
         path = PREFIX / 'lib' / 'los_mpc_guidance' / exe
         assert path.is_file() and os.access(path, os.X_OK), exe
