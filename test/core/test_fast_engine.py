@@ -165,8 +165,12 @@ def test_native_code_gives_the_virtual_machines_numbers() -> None:
                   MpcState(2.0, 0.1, 0.2, 0.0, 0.01, 5.0, 0.0)) + [0.0])])]
     for f, args in cases:
         g = fast_engine.native(f)
-        if fast_engine.native_status[f.name()] != 'native':
-            pytest.skip(fast_engine.native_status[f.name()])
+        # never a skip: a C compiler is part of the set-up (this machine, CI), and without one
+        # the native path would go untested without a word
+        status = fast_engine.native_status[f.name()]
+        if status != 'native':
+            pytest.fail(f'{f.name()} was not compiled to native code: {status}; the native '
+                        'path is untested (install a C compiler: cc, or set $CC)')
         vm, nat = fast_engine._Buffered(f), fast_engine._Buffered(g)
         for b in (vm, nat):
             for i, a in enumerate(args):
