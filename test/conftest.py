@@ -43,8 +43,12 @@ def pytest_runtest_setup(item: pytest.Item) -> None:
     t0 = time.monotonic()
     try:
         f = open(lock)  # noqa: SIM115
-    except OSError:
-        return  # no such lock: nothing runs alongside
+    except OSError as e:
+        # the variable says the CPU-bound half runs alongside; without its lock this test
+        # would run beside it unordered, which is what the ordering exists to prevent
+        pytest.fail(f'LMG_CPU_HALF_LOCK={lock}: the lock cannot be opened ({e}), so this '
+                    'realtime test cannot wait for the CPU-bound half of the suite; unset '
+                    'LMG_CPU_HALF_LOCK to run without that ordering', pytrace=False)
     with f:
         fcntl.flock(f, fcntl.LOCK_SH)  # the other half holds LOCK_EX until it exits
     waited = time.monotonic() - t0
