@@ -88,7 +88,9 @@ def test_planner_publishes_admissible_mu_every_tick(spinner: Spinner) -> None:
         assert low - 1e-9 <= mu <= high + 1e-9
     for b in feed.bounds:
         assert b[2] < 0.0 < b[3] and b[2] <= b[0] and b[1] <= b[3] + 1e-12
-    assert all(len(p) == 14 for p in feed.pred) and feed.pred[0][0] == 6.0
+    # (a tick before the feed's first odometry has no state: its prediction is NaN)
+    solved_pred = [p for p in feed.pred if not math.isnan(p[0])]
+    assert all(len(p) == 14 for p in feed.pred) and solved_pred and solved_pred[0][0] == 6.0
     # 4 m off the path: shorten Delta first. The 0.15-s deadline is wall time here (no sim
     # clock): on a loaded machine a tick may end at the deadline with 0 or the best iterate,
     # which is the rule too; the solved ones say optimal.
@@ -99,7 +101,22 @@ def test_planner_publishes_admissible_mu_every_tick(spinner: Spinner) -> None:
     statuses = [s['status'] for s in feed.status]
     assert set(statuses) <= {'optimal', 'best_feasible', 'fallback_zero'}, statuses
     wait_for(lambda: min(r[1] for r in feed.stamped) < 0.0, 60.0, 'a mu < 0 (Delta shortened)')
-    assert planner.deadline_misses == 0 or planner.deadline_misses < planner.ticks
+    # misses counted and handled, whatever their number (the machine's): a tick decided by the
+    # deadline or a busy solver is counted (deadline_misses grew since the status of the tick
+    # before) and published the best feasible iterate or 0 (node time here is wall time, so
+    # when it was published is not asserted)
+    for prev, d in zip(feed.status, feed.status[1:]):
+        if int(d['ticks']) != int(prev['ticks']) + 1:
+            continue  # a status this feed did not get lies between
+        missed = 'deadline' in d['message'] or d['message'] == 'solver busy'
+        if missed:
+            assert int(d['deadline_misses']) >= int(prev['deadline_misses']) + 1, (prev, d)
+            assert d['status'] in ('best_feasible', 'fallback_zero'), d
+            assert d['status'] == 'best_feasible' or float(d['mu']) == 0.0, d
+        elif d['message'].startswith('no fresh'):  # before the feed's first odometry
+            assert d['status'] == 'fallback_zero' and float(d['mu']) == 0.0, d
+        else:
+            assert d['status'] in ('optimal', 'best_feasible') and int(d['iterations']) >= 1, d
     # a live change of the horizon is validated and rebuilds the MPC
     res = planner.set_parameters([Parameter('mpc.horizon', value=6)])[0]
     assert res.successful, res.reason
@@ -118,7 +135,9 @@ def test_planner_without_good_odometry_publishes_zero(spinner: Spinner) -> None:
     assert all(mu == 0.0 for mu in feed.mu)
     assert all(s['status'] == 'fallback_zero' and s['message'] == 'no fresh odometry'
                for s in feed.status)
-    assert math.isfinite(float(feed.status[-1]['no_state_ticks']))
+    # every tick was one without a state, and counted as one
+    assert all(int(s['no_state_ticks']) == int(s['ticks']) >= 1 for s in feed.status), \
+        [(s['ticks'], s['no_state_ticks']) for s in feed.status]
 
 
 @pytest.mark.parametrize('extra', [(0.0, 996.0), (1e12, -4.0), (0.0, 1e155)])
