@@ -55,21 +55,63 @@ def test_stack_100s_at_rtf_5_converges_and_matches_simulation(
     # loops 100-ms stalls were seen (95 of 101 ticks at x10), 200 ms (x5) were not
     t, y, err, obs = run_and_compare(procs, spin, tmp_path, rtf=5.0, duration=100.0)
     assert abs(y[-1]) < 0.05 and np.all(np.abs(y[t > 60.0]) < 0.1)  # converged
-    diag = obs.diagnostics('/mpc_planner')[-1]  # the observer may miss some
-    # vs the headless simulation (stated tolerance), when every tick was solved as in it: a tick
-    # decided by the deadline or a busy solver publishes the rule's mu (test_deadline.py), not
-    # the simulation's, and the runs part (beside two busy loops, once 0.49 m)
-    if int(diag['deadline_misses']) + int(diag['fallbacks']) == 0:
-        assert err.max() < 0.10  # m
+    statuses = obs.diagnostics('/mpc_planner')  # the observer may miss some
+    diag = statuses[-1]
+    ticks_seen = [d for d in statuses if 'idle' not in d]
     # every tick published one mu (the planner's own counters, whatever the load) ...
     assert int(diag[c.published_key('/guidance/mu')]) == int(diag['ticks']), diag
     # ... and it ticked about once per simulated second (+ the one at t = 0); a few skipped
     # periods are the machine (see above), not the rule
     assert int(diag['ticks']) >= 95, diag
-    # 0 on an idle machine; a busy 2-core machine starves some solves
+    # misses are the machine's (0 on an idle machine; beside busy loops a third of the ticks
+    # was seen): not bounded, but each one handled by the deadline rule (test_deadline.py),
+    # from what the planner stamps and counts: counted, the best feasible iterate or 0,
+    # published after the deadline timer (node time)
+    deadline_ms = float(ticks_seen[-1]['deadline_ms'])
+    for prev, d in zip([None] + ticks_seen, ticks_seen):
+        msg, status, mu = d['message'], d['status'], float(d['mu'])
+        node_ms = float(d['publish_delay_node_ms'])
+        counted = prev is not None and int(d['ticks']) == int(prev['ticks']) + 1
+        if 'deadline' in msg:
+            assert status in ('best_feasible', 'fallback_zero') and int(d['iterations']) == -1, d
+            assert status == 'best_feasible' or mu == 0.0, d
+            # after the deadline timer (node clock, exact); how long after is the executor's
+            # pace (beside busy loops the timer ran 160 ms of node time late, 32 ms of wall)
+            assert deadline_ms - 1e-3 <= node_ms, d
+        elif msg == 'solver busy' or msg.startswith('no fresh'):
+            assert status == 'fallback_zero' and mu == 0.0 and node_ms == 0.0, d
+        else:
+            assert status in ('optimal', 'best_feasible') and int(d['iterations']) >= 1, d
+            # (a solve that ends after the deadline but before its timer ran is published by
+            # the solver: seen beside busy loops, 1000 ms of node time for a 900-ms deadline)
+        if counted and ('deadline' in msg or msg == 'solver busy'):
+            assert int(d['deadline_misses']) >= int(prev['deadline_misses']) + 1, (prev, d)
+    # vs the headless simulation (the README's 10 cm), always, over the span where the stack
+    # decided as the simulation does: up to the first tick not solved within its deadline at
+    # its whole second (a tick the deadline or a busy solver decided publishes the rule's mu,
+    # a late one applies mu late: the runs part from there, once by 0.49 m). A status whose
+    # counters are 0 says no tick up to it was a miss; a tick whose status this observer did
+    # not get ends the span at its time.
+    end = float(t[-1])
+    for i, d in enumerate(ticks_seen):
+        tt = float(d['tick_time'])
+        if i == 0 and int(d['deadline_misses']) + int(d['fallbacks']) > 0:
+            end = 0.0  # a miss before the first status seen
+            break
+        if i > 0 and int(d['ticks']) != int(ticks_seen[i - 1]['ticks']) + 1:
+            end = min(end, float(ticks_seen[i - 1]['tick_time']) + 1.0)
+            break
+        solved = 'deadline' not in d['message'] and d['status'] in ('optimal', 'best_feasible')
+        on_time = float(d['publish_delay_node_ms']) <= deadline_ms + 20.0 + 1e-3
+        # at the simulation's instant, a whole second (a starved timer ticks late: 2.4 s seen)
+        if not (solved and on_time and abs(tt - round(tt)) <= 0.021):
+            end = min(end, tt)
+            break
     print(f"planner: {diag['deadline_misses']} deadline misses, {diag['fallbacks']} fallbacks "
-          f"in {diag['ticks']} ticks")
-    assert int(diag['deadline_misses']) + int(diag['fallbacks']) <= 0.25 * int(diag['ticks'])
+          f"in {diag['ticks']} ticks; compared with the simulation over [0, {end:.2f}] s")
+    span = t <= end + 1e-9
+    assert t[0] == 0.0 and span[0]
+    assert err[span].max() < 0.10, (err[span].max(), t[span][err[span].argmax()])  # m
     # this observer's mu subscription may match the planner late (seen: 3 s of wall time on an
     # idle machine); from its first mu on, it must get every tick's
     # (as many as the planner published over that span, which may skip a few periods, above)
