@@ -68,10 +68,13 @@ def test_stack_100s_at_rtf_5_converges_and_matches_simulation(
     # from what the planner stamps and counts: counted, the best feasible iterate or 0,
     # published after the deadline timer (node time)
     deadline_ms = float(ticks_seen[-1]['deadline_ms'])
-    for prev, d in zip([None] + ticks_seen, ticks_seen):
+    # (each status carries the counter as it was when published, and a busy tick's status may
+    # go out before the previous tick's: a miss status's counter covers every miss status
+    # seen up to it, in whatever order)
+    seen_misses = 0
+    for d in ticks_seen:
         msg, status, mu = d['message'], d['status'], float(d['mu'])
         node_ms = float(d['publish_delay_node_ms'])
-        counted = prev is not None and int(d['ticks']) == int(prev['ticks']) + 1
         if 'deadline' in msg:
             assert status in ('best_feasible', 'fallback_zero') and int(d['iterations']) == -1, d
             assert status == 'best_feasible' or mu == 0.0, d
@@ -84,8 +87,9 @@ def test_stack_100s_at_rtf_5_converges_and_matches_simulation(
             assert status in ('optimal', 'best_feasible') and int(d['iterations']) >= 1, d
             # (a solve that ends after the deadline but before its timer ran is published by
             # the solver: seen beside busy loops, 1000 ms of node time for a 900-ms deadline)
-        if counted and ('deadline' in msg or msg == 'solver busy'):
-            assert int(d['deadline_misses']) >= int(prev['deadline_misses']) + 1, (prev, d)
+        if 'deadline' in msg or msg == 'solver busy':
+            seen_misses += 1
+            assert int(d['deadline_misses']) >= seen_misses, (seen_misses, d)
     # vs the headless simulation (the README's 10 cm), always, over the span where the stack
     # decided as the simulation does: up to the first tick not solved within its deadline at
     # its whole second (a tick the deadline or a busy solver decided publishes the rule's mu,
@@ -103,8 +107,10 @@ def test_stack_100s_at_rtf_5_converges_and_matches_simulation(
             break
         solved = 'deadline' not in d['message'] and d['status'] in ('optimal', 'best_feasible')
         on_time = float(d['publish_delay_node_ms']) <= deadline_ms + 20.0 + 1e-3
-        # at the simulation's instant, a whole second (a starved timer ticks late: 2.4 s seen)
-        if not (solved and on_time and abs(tt - round(tt)) <= 0.021):
+        # one period after the tick before (+ one /clock step; a starved timer ticks late:
+        # 2.4, 3.1, 4.1 s seen; the first period starts whenever the timer was created)
+        period_ok = i < 2 or abs(tt - float(ticks_seen[i - 1]['tick_time']) - 1.0) <= 0.021
+        if not (solved and on_time and period_ok):
             end = min(end, tt)
             break
     print(f"planner: {diag['deadline_misses']} deadline misses, {diag['fallbacks']} fallbacks "

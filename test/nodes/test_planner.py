@@ -102,15 +102,16 @@ def test_planner_publishes_admissible_mu_every_tick(spinner: Spinner) -> None:
     assert set(statuses) <= {'optimal', 'best_feasible', 'fallback_zero'}, statuses
     wait_for(lambda: min(r[1] for r in feed.stamped) < 0.0, 60.0, 'a mu < 0 (Delta shortened)')
     # misses counted and handled, whatever their number (the machine's): a tick decided by the
-    # deadline or a busy solver is counted (deadline_misses grew since the status of the tick
-    # before) and published the best feasible iterate or 0 (node time here is wall time, so
-    # when it was published is not asserted)
-    for prev, d in zip(feed.status, feed.status[1:]):
-        if int(d['ticks']) != int(prev['ticks']) + 1:
-            continue  # a status this feed did not get lies between
+    # deadline or a busy solver is counted (each status carries the counter as it was when
+    # published, in whatever order statuses go out: it covers every miss status seen up to
+    # it) and published the best feasible iterate or 0 (node time here is wall time, so when
+    # it was published is not asserted)
+    seen_misses = 0
+    for d in feed.status:
         missed = 'deadline' in d['message'] or d['message'] == 'solver busy'
         if missed:
-            assert int(d['deadline_misses']) >= int(prev['deadline_misses']) + 1, (prev, d)
+            seen_misses += 1
+            assert int(d['deadline_misses']) >= seen_misses, (seen_misses, d)
             assert d['status'] in ('best_feasible', 'fallback_zero'), d
             assert d['status'] == 'best_feasible' or float(d['mu']) == 0.0, d
         elif d['message'].startswith('no fresh'):  # before the feed's first odometry
