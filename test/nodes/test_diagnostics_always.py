@@ -4,8 +4,8 @@ at the start barrier, and with no input at all - at least every 1.5 periods of w
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
@@ -28,14 +28,18 @@ FILE_ARGS = ['--ros-args', '--params-file', str(CONFIG)]
 class Listener(Node):
     def __init__(self, context: object) -> None:
         super().__init__('diag_listener', context=context)
-        self.got: list[tuple[float, str, str]] = []  # (wall s, status name, message)
+        #: (the publisher's DDS source timestamp, wall s; status name, message)
+        self.got: list[tuple[float, str, str]] = []
         self.odom = 0
         self.create_subscription(DiagnosticArray, '/diagnostics', self._on, 100)
         self.create_subscription(Odometry, 'odom', self._on_odom, 100)
 
-    def _on(self, m: DiagnosticArray) -> None:
+    def _on(self, m: DiagnosticArray, info: dict[str, Any]) -> None:
+        # when the node wrote it (its own pace), not when this listener, itself starved on a
+        # loaded machine, took it
+        t = int(info['source_timestamp']) * 1e-9
         for s in m.status:
-            self.got.append((time.monotonic(), s.name, s.message))
+            self.got.append((t, s.name, s.message))
 
     def _on_odom(self, _m: Odometry) -> None:
         self.odom += 1
@@ -48,7 +52,10 @@ def _periodic(listener: Listener, name: str, period: float, n: int = 4) -> None:
     wait_for(lambda: len(listener.of(name)) >= n, 1.5 * period * (n + 2) + 5.0,
              f'{n} statuses of {name}')
     t = [g[0] for g in listener.of(name)]
+    assert all(b > a > 0.0 for a, b in zip(t, t[1:])), t  # stamped, in order
     gaps = [b - a for a, b in zip(t[1:], t[2:])]  # (the first one may come from start-up)
+    # the rule: a status at least every 1.5 periods of wall time, by the publisher's stamps;
+    # + 0.5 s for its own executor on a loaded 2-core machine
     assert max(gaps) <= 1.5 * period + 0.5, gaps
 
 
