@@ -29,6 +29,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from .guidance import GuidanceParams, los_reference, wrap_angle
+from .laws import body_to_ned
 from .model import VesselModel
 
 
@@ -57,7 +58,7 @@ def yv_rhs(y: Any, v: Any, xi_u: Any, xi_psi: Any, xi_r: Any, delta: Any, mu: An
     """``(y_dot, v_dot)`` of the cascade: (1b) and (3b) with psi and r from (6) and xi."""
     u = c.u_d + xi_u
     psi = -lib.atan(y / delta) + xi_psi
-    y_dot = u * lib.sin(psi) + v * lib.cos(psi)
+    y_dot = body_to_ned(u, v, lib.cos(psi), lib.sin(psi))[1]  # (1b)
     psi_d_dot = -(delta * y_dot - y * mu) / (delta * delta + y * y)
     r = psi_d_dot + xi_r
     return y_dot, (c.y1 * u + c.y0) * v + (c.x1 * u + c.x0) * r
@@ -105,9 +106,7 @@ def exp_rk4_step(s: Sequence[Any], mu: Any, h: float, c: ClosedLoopConstants,
 
 def cross_track_rate(s: Sequence[Any], c: ClosedLoopConstants, lib: ModuleType = math) -> Any:
     """``y_dot`` (1b) at cascade state ``s`` (does not depend on mu)."""
-    y, v, xi_u, xi_psi = s[0], s[1], s[2], s[3]
-    psi = -lib.atan(y / s[5]) + xi_psi
-    return (c.u_d + xi_u) * lib.sin(psi) + v * lib.cos(psi)
+    return yv_rhs(s[0], s[1], s[2], s[3], 0.0, s[5], 0.0, c, lib)[0]
 
 
 def xi_r_jump(y: Any, delta: Any, mu_old: Any, mu_new: Any) -> Any:
@@ -122,6 +121,6 @@ def cascade_state(cross_track: float, psi_rel: float, u: float, v: float, r: flo
     ``xi_psi`` is the wrapped heading error, so a vessel pointing backwards starts at |xi_psi|
     <= pi, as the autopilot sees it.
     """
-    y_dot = u * math.sin(psi_rel) + v * math.cos(psi_rel)
+    y_dot = body_to_ned(u, v, math.cos(psi_rel), math.sin(psi_rel))[1]  # (1b)
     ref = los_reference(cross_track, delta, y_dot, mu)
     return [cross_track, v, u - u_d, wrap_angle(psi_rel - ref.psi_d), r - ref.psi_d_dot, delta]

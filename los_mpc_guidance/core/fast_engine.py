@@ -1,4 +1,4 @@
-"""The compiled headless engine: ``simulate(cfg, engine='compiled')`` (issue 12).
+"""The compiled headless engine: ``simulate(cfg, engine='compiled')``.
 
 The reference loop (:mod:`.simulation`) composes the core objects the nodes wrap and calls them
 once per control instant from Python. This engine runs the same closed loop with the Python
@@ -11,10 +11,11 @@ loop taken out:
   as an SX function, ``mapaccum`` over the steps of a sample), built once per structure and
   evaluated through numpy buffers. Every coefficient (the two vessel models, gains, Theorem 1's
   constants, the path, the current) is an input, so one build serves every scenario with the
-  same step sizes. The arithmetic is written out in the order of the Python code it mirrors
-  (:meth:`.guidance.Autopilot.compute`, :meth:`.stability.StabilitySet._roots`,
-  :meth:`.model.VesselModel.nu_dot`, :func:`.model.plant_rhs`), so it agrees with the reference
-  to rounding (CasADi's ``hypot``, ``fmod`` and ``atan2`` against ``math``'s).
+  same step sizes. The step is composed of the laws the reference objects call
+  (:mod:`.laws`: path errors, LOS or ILOS, the admissible interval and its roots, the
+  autopilot, the actuator limits, the vessel model, the wire's heading round trip), evaluated
+  over CasADi instead of floats, so it agrees with the reference to rounding (CasADi's
+  ``hypot``, ``fmod`` and ``atan2`` against ``math``'s).
 - **The MPC** is :class:`BufferedLosMpc`: the same :class:`~.mpc.LosMpc` (same SX residuals,
   constraints and Jacobians, same Gauss-Newton SQP, same qpOASES QPs), called through CasADi
   function buffers instead of keyword calls returning ``DM`` (most of a solve's time was the
@@ -26,11 +27,12 @@ loop taken out:
   on disk under :func:`native_cache_dir`); the same operations, so the same numbers as
   CasADi's virtual machine, which is used when no compiler is found or ``LOS_MPC_NATIVE=0``.
 
-Not supported (a ``ValueError`` names the option): ``wire_frames`` (the ENU/FLU round trip of
-the stack's twin), a ``mu_timeout`` shorter than the MPC's sample time (mu would go stale
-inside a sample), ``mpc.qp_solver = 'osqp'``, an ``mpc`` that is not a
-:class:`BufferedLosMpc`, a ``route`` and ``guidance.mode = 'ilos'`` (issue 11: the reference
-engine runs them). A state the control law cannot represent (non-finite commands: the
+It runs ILOS (the integral state is carried from step to step), currents, model mismatch,
+the paper-faithful mode, a constant Delta and the stack twin (``wire_frames``: the heading the
+nodes receive through the ENU quaternion). Not supported (a ``ValueError`` names the option):
+a ``mu_timeout`` shorter than the MPC's sample time (mu would go stale inside a sample),
+``mpc.qp_solver = 'osqp'``, an ``mpc`` that is not a :class:`BufferedLosMpc` and a ``route``
+(the reference engine runs them). A state the control law cannot represent (non-finite commands: the
 reference then zeroes the commands and counts it) raises
 :class:`~los_mpc_guidance.errors.InputError` here. The plausibility gate on odometry is a flag
 of each compiled step (its rules with a 0.1 % margin); where one is down, the reference's
@@ -45,7 +47,6 @@ import math
 import os
 import shutil
 import subprocess
-import sys
 import tempfile
 import time
 from dataclasses import dataclass
@@ -59,8 +60,9 @@ import numpy as np
 from ..errors import InputError, ParameterError
 from . import timebase
 from .controller import ControllerSettings, GuidanceSnapshot
-from .frames import NedState
-from .guidance import GuidanceParams
+from . import laws
+from .frames import NedState, odometry_fields
+from .guidance import GuidanceParams, los_error
 from .integrators import STEPPERS
 from .model import VesselModel, VesselParams
 from .mpc import LosMpc, MpcParams, MpcResult, _Eval, _QpoasesBackend, _quiet_stdout
@@ -71,8 +73,6 @@ from .stability import StabilityParams, StabilitySet
 
 if TYPE_CHECKING:
     from .simulation import SimConfig, SimResult
-
-_FLOAT_MAX = sys.float_info.max
 
 
 # --- the MPC through function buffers ----------------------------------------------------------
@@ -263,200 +263,110 @@ def cached_mpc(vessel: VesselParams, guidance: GuidanceParams, stability: Stabil
 
 
 # --- the steps between two samples ------------------------------------------------------------
+#: the coefficient blocks of one control step, in order: the autopilot's (nominal) model, the
+#: guidance, Theorem 1's set, the path and the plant's model (:mod:`.laws`)
+_BLOCKS: tuple[tuple[str, type[laws.Coeffs]], ...] = (
+    ('nominal', laws.VesselCoeffs), ('guidance', laws.GuidanceCoeffs),
+    ('stability', laws.StabilityCoeffs), ('path', laws.PathCoeffs), ('plant', laws.VesselCoeffs))
+
+#: the numeric inputs besides the blocks: the current (m/s), the control period and the plant
+#: step (s), the odometry gate (plausibility.py; speeds with a 0.1 % margin, inf: no gate)
+_EXTRA = ('cur_n', 'cur_e', 'period', 'dt', 'gate_position', 'gate_speed', 'gate_yaw_rate',
+          'gate_jump_speed', 'gate_jump_tol')
+
 #: the numeric inputs of one control step, in order (see :func:`_parameters`)
-PARAM_NAMES = (
-    # autopilot's (nominal) model: F_u, F_r, X(u), Y(u), thrust_from_tau, actuator limits
-    'fu_a', 'fu_b', 'fu_c', 'fr_uv', 'fr_ur', 'fr_v', 'fr_r', 'x1', 'x0', 'y1', 'y0',
-    'gi00', 'gi01', 'gi10', 'gi11', 'lim_u', 'lim_r',
-    # guidance (4)-(5)
-    'u_d', 'k_u', 'k_psi', 'k_r',
-    # Theorem 1 (7)-(12)
-    'x_d', 'y_d', 'alpha', 'delta_bar', 'delta1', 'delta2',
-    # path
-    'path_x0', 'path_y0', 'path_c', 'path_s', 'course',
-    # plant model (2): M_P, D_P, B_P, M_P^-1 (row-major), its limits, current, steps
-    *[f'mp{i}{j}' for i in range(3) for j in range(3)],
-    *[f'dp{i}{j}' for i in range(3) for j in range(3)],
-    *[f'bp{i}{j}' for i in range(3) for j in range(2)],
-    *[f'mi{i}{j}' for i in range(3) for j in range(3)],
-    'plim_u', 'plim_r', 'cur_n', 'cur_e', 'period', 'dt',
-    # the odometry gate (plausibility.py), speeds with a 0.1 % margin (inf: no gate)
-    'gate_position', 'gate_speed', 'gate_yaw_rate', 'gate_jump_speed', 'gate_jump_tol',
-)
+PARAM_NAMES = tuple(f'{b}.{n}' for b, c in _BLOCKS for n in c.names()) + _EXTRA
+
+#: the carry from one control step to the next: the plant state at t_k, Delta at t_k, the mu
+#: applied before and the ILOS integral state (s; 0 in LOS mode)
+CARRY = ('x', 'y_ned', 'psi', 'u', 'v', 'r', 'delta', 'mu_prev', 'y_int')
 
 #: per-step outputs (rows of the record block): the state at the step, what the autopilot
-#: computed there, whether mu left the admissible interval, and whether the gate's rules hold
-#: (with a margin) for this step's fix and for the move to the next one
+#: computed there, whether mu left the admissible interval, whether the gate's rules hold
+#: (with a margin) for this step's fix and for the move to the next one, and y_int
 RECORD = ('x', 'y_ned', 'psi', 'u', 'v', 'r', 'cross_track', 'delta', 'mu', 'thrust_u',
-          'thrust_r', 'violation', 'plausible')
+          'thrust_r', 'violation', 'plausible', 'y_int')
 
 
 def _parameters(cfg: 'SimConfig', nominal: VesselModel, plant: VesselModel,
                 stability: StabilitySet | None) -> np.ndarray:
-    """The values of :data:`PARAM_NAMES` for one run, computed by the same Python code the
-    reference objects use (so the same floats)."""
-    g, path = cfg.guidance, cfg.path
-    fu, fr, gi = nominal._fu, nominal._fr, nominal._gi
-    vp, pp = nominal.params, plant.params
+    """The values of :data:`PARAM_NAMES` for one run: the coefficients the reference objects
+    hold (so the same floats)."""
     if stability is not None:
-        sp_ = stability.params
-        st = [stability.x_d, stability.y_d, sp_.alpha, sp_.delta_bar, sp_.delta1, sp_.delta2]
-    else:
-        st = [1.0, 1.0, 0.5, 1.0, 1.0, 2.0]  # unused in constant mode
+        st = stability.coeffs
+    else:  # unused in constant mode
+        st = laws.StabilityCoeffs(1.0, 1.0, cfg.guidance.u_d, 0.5, 1.0, 1.0, 2.0)
     cur = cfg.current_ned if cfg.current_ned is not None else (0.0, 0.0)
     gp = cfg.plausibility
     inf = math.inf
     gate = ([gp.max_position, 0.999 * gp.max_speed, gp.max_yaw_rate, 0.999 * gp.max_speed,
              0.999 * gp.jump_tolerance] if gp is not None else [inf, inf, inf, inf, inf])
-    vals = [*fu, *fr, nominal.x1, nominal.x0, nominal.y1, nominal.y0,
-            gi[0][0], gi[0][1], gi[1][0], gi[1][1], vp.max_thrust_u, vp.max_thrust_r,
-            g.u_d, g.k_u, g.k_psi, g.k_r, *st,
-            path.x0, path.y0, math.cos(path.course), math.sin(path.course), path.course,
-            *[x for row in plant._mp for x in row], *[x for row in plant._dp for x in row],
-            *[x for row in plant._bp for x in row], *[x for row in plant._mi for x in row],
-            pp.max_thrust_u, pp.max_thrust_r, float(cur[0]), float(cur[1]),
-            cfg.control_period, cfg.dt, *gate]
+    vals = [*nominal.coeffs.vector(), *cfg.guidance.coeffs().vector(), *st.vector(),
+            *cfg.path.coeffs.vector(), *plant.coeffs.vector(),
+            float(cur[0]), float(cur[1]), cfg.control_period, cfg.dt, *gate]
     assert len(vals) == len(PARAM_NAMES)
     return np.array(vals, dtype=float)
 
 
-def _wrap(a: Any) -> Any:
-    """:func:`.guidance.wrap_angle` in CasADi: Python's float ``%`` (fmod, then + 2 pi when
-    negative), minus pi, and the 2-pi correction."""
-    two_pi = 2.0 * math.pi
-    m = ca.fmod(a + math.pi, two_pi)
-    m = ca.if_else(m < 0.0, m + two_pi, m)
-    w = m - math.pi
-    return ca.if_else(w >= math.pi, w - two_pi, w)
+def _split(par: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The coefficient blocks (name -> :class:`.laws.Coeffs`) and the extra inputs (name ->
+    value) of a parameter vector."""
+    blocks: dict[str, Any] = {}
+    i = 0
+    for name, cls in _BLOCKS:
+        n = len(cls.names())
+        blocks[name] = cls.from_vector([par[j] for j in range(i, i + n)])
+        i += n
+    return blocks, {name: par[i + j] for j, name in enumerate(_EXTRA)}
 
 
-def _clip(x: Any) -> Any:
-    return ca.fmin(ca.fmax(x, -_FLOAT_MAX), _FLOAT_MAX)
+def _step_function(n_sub: int, integrator: str, constant: bool, clamp: bool,
+                   ilos: bool = False, wire: bool = False) -> ca.Function:
+    """One control step as an SX function ``(carry, dt_next, mu_cmd, par) -> (carry', rec)``,
+    composed of the laws the reference objects call (:mod:`.laws`).
 
+    ``carry`` (:data:`CARRY`) at t_k with Delta already at t_k. Order (as
+    :meth:`.controller.GuidanceController.control` and :meth:`.plant.Plant.advance`, then
+    :meth:`~.controller.GuidanceController.advance` at t_{k+1})::
 
-def _roots(y: Any, delta: Any, p: dict[str, Any]) -> tuple[Any, Any]:
-    """:meth:`.stability.StabilitySet._roots`: the roots lambda1 < 0 < lambda2 of q (7) with
-    kappa (8), scaled by p = hypot(Delta, y), same operations."""
-    xd, yd, ud = p['x_d'], p['y_d'], p['u_d']
-    pp = ca.hypot(delta, y)
-    t = delta / pp
-    k = delta * delta * (2.0 * delta * yd - 3.0 * xd) / (xd * xd * ud)  # (8)
-    kp = 6.0 * delta * (delta * yd - xd) / (xd * xd * ud)
-    kx = k * xd
-    a2 = delta - kx * ud * (t / pp)
-    big_a = kx * kx
-    b = -2.0 * ud * kp + 2.0 * a2 * (kx / pp) / pp
-    c = 4.0 * ud * k * (yd - xd * t * (t / pp)) - a2 * (a2 / pp)
-    disc = b * b + 4.0 * (big_a / pp / pp) * (c / pp)
-    s = ca.sqrt(disc)
-    den_n = s - b
-    f_n = den_n / (2.0 * big_a)
-    den_p = b + s
-    f_p = den_p / (2.0 * big_a)
-    neg = b <= 0.0
-    l1 = ca.if_else(neg, -(((f_n * pp) * pp) * pp), -2.0 * c / den_p)
-    l2 = ca.if_else(neg, 2.0 * c / den_n, ((f_p * pp) * pp) * pp)
-    return l1, l2
-
-
-def _step_function(n_sub: int, integrator: str, constant: bool, clamp: bool) -> ca.Function:
-    """One control step as an SX function ``(carry, dt_next, mu_cmd, par) -> (carry', rec)``.
-
-    ``carry = [x, y, psi, u, v, r, Delta, mu_prev]`` at t_k with Delta already at t_k.
-    Order (as :meth:`.controller.GuidanceController.control` and :meth:`.plant.Plant.advance`,
-    then :meth:`~.controller.GuidanceController.advance` at t_{k+1})::
-
-        y = -(x - x0) sin chi_p + (y - y0) cos chi_p,  psi_rel = wrap(psi - chi_p)
-        mu = clamp(mu_cmd, admissible interval at (y, Delta) for one period)   (11)-(12)
-        (T_u, T_r) = saturate((4)-(6) at (y, psi_rel, u, v, r, Delta, mu))
-        n_sub plant steps of (1)-(2) with T held
+        odometry: the plant state (``wire``: its heading through the wire's ENU quaternion)
+        y = path error, psi_rel = wrap(psi - chi_p), e = y (+ sigma y_int in ILOS mode)
+        mu = clamp(mu_cmd, admissible interval at (e, Delta) for one period)   (11)-(12)
+        (T_u, T_r) = saturate((4)-(5) with LOS (6) or ILOS at (y, psi_rel, u, v, r, Delta, mu))
+        n_sub plant steps of (1)-(2) with T held (saturated to the plant's limits)
         Delta <- clamp(Delta + dt_next mu, Delta1, Delta2)                     (22b), (11)
+        y_int <- y_int + dt_next y_int_dot
     """
-    carry = ca.SX.sym('carry', 8)
+    ops = laws.SX
+    carry = ca.SX.sym('carry', len(CARRY))
     dt_next = ca.SX.sym('dt_next')
     mu_cmd = ca.SX.sym('mu_cmd')
     par = ca.SX.sym('par', len(PARAM_NAMES))
-    p = {name: par[i] for i, name in enumerate(PARAM_NAMES)}
-    x, yn, psi, u, v, r, delta = (carry[i] for i in range(7))
-    # path errors and relative heading (guidance.StraightPath)
-    dx, dy = x - p['path_x0'], yn - p['path_y0']
-    y = -dx * p['path_s'] + dy * p['path_c']
-    psi_rel = _wrap(psi - p['course'])
+    b, p = _split(par)
+    nom, g, st, path, plant = (b[k] for k, _ in _BLOCKS)
+    x, yn, psi, u, v, r, delta, _, y_int = (carry[i] for i in range(len(CARRY)))
+    psi_odom = laws.wire_heading(psi, ops) if wire else psi
+    _, y = laws.path_errors(x, yn, path)
+    psi_rel = laws.wrap(psi_odom - path.course, ops)
+    e = laws.los_error(y, y_int, g.sigma) if ilos else y
     viol = ca.SX(0.0)
     if constant:
         mu = ca.SX(0.0)
     else:
-        # DeltaIntegrator.choose with StabilitySet.admissible_mu(y, Delta, period)
-        l1, l2 = _roots(y, delta, p)
-        l1 = ca.fmax(l1, -_FLOAT_MAX)
-        l2 = ca.fmin(l2, _FLOAT_MAX)
-        low = p['alpha'] * l1
-        high = p['alpha'] * l2
-        low = ca.fmax(low, -p['delta_bar'])
-        high = ca.fmin(high, p['delta_bar'])
-        low = ca.fmax(low, _clip((p['delta1'] - delta) / p['period']))
-        high = ca.fmin(high, _clip((p['delta2'] - delta) / p['period']))
-        mu = ca.fmin(ca.fmax(mu_cmd, low), high) if clamp else mu_cmd
-        mu = ca.fmin(ca.fmax(mu, -p['delta_bar']), p['delta_bar'])
+        # DeltaIntegrator.choose with StabilitySet.admissible_mu(e, Delta, period)
+        low, high, _, _ = laws.admissible_interval(*laws.roots(e, delta, st, ops), delta,
+                                                   p['period'], st, ops)
+        mu = laws.choose_mu(mu_cmd, low, high, st.delta_bar, clamp, ops)
         inside = ca.logic_and(low - 1e-9 <= mu, mu <= high + 1e-9)
         viol = ca.if_else(inside, 0.0, 1.0)
-    # Autopilot.compute: (1b), (3a) under (4), (3b), LOS (6), (4), (5)
-    s, c = ca.sin(psi_rel), ca.cos(psi_rel)
-    y_dot = u * s + v * c  # (1b)
-    u_err = u - p['u_d']
-    f_u = p['fu_a'] * v * r + p['fu_b'] * r * r + p['fu_c'] * u
-    tau_u = -f_u - p['k_u'] * u_err  # (4)
-    u_dot = -p['k_u'] * u_err
-    v_dot = (p['y1'] * u + p['y0']) * v + (p['x1'] * u + p['x0']) * r  # (3b)
-    y_ddot = u_dot * s + u * c * r + v_dot * c - v * s * r
-    sc = ca.fmax(ca.fabs(y), delta)  # los_reference, scaled
-    yh, dh = y / sc, delta / sc
-    sd = sc * (dh * dh + yh * yh)
-    rate = (dh * y_dot - yh * mu) / sd
-    drate = 2.0 * (dh * mu + yh * y_dot) / sd
-    psi_d_dot = -rate
-    psi_d_ddot = -(dh * y_ddot - yh * 0.0) / sd + rate * drate
-    psi_d = -ca.atan2(y, delta)
-    err = _wrap(psi_rel - psi_d)
-    f_r = p['fr_uv'] * u * v + p['fr_ur'] * u * r + p['fr_v'] * v + p['fr_r'] * r
-    tau_r = -f_r + psi_d_ddot - p['k_psi'] * err - p['k_r'] * (r - psi_d_dot)  # (5)
-    t_u = p['gi00'] * tau_u + p['gi01'] * tau_r
-    t_r = p['gi10'] * tau_u + p['gi11'] * tau_r
-    t_u = ca.fmin(ca.fmax(t_u, -p['lim_u']), p['lim_u'])  # the autopilot's saturation
-    t_r = ca.fmin(ca.fmax(t_r, -p['lim_r']), p['lim_r'])
-    pt_u = ca.fmin(ca.fmax(t_u, -p['plim_u']), p['plim_u'])  # the plant's
-    pt_r = ca.fmin(ca.fmax(t_r, -p['plim_r']), p['plim_r'])
-
-    def mp(i: int, j: int) -> Any:
-        return p[f'mp{i}{j}']
-
-    def dp(i: int, j: int) -> Any:
-        return p[f'dp{i}{j}']
-
-    def bp(i: int, j: int) -> Any:
-        return p[f'bp{i}{j}']
-
-    def mi(i: int, j: int) -> Any:
-        return p[f'mi{i}{j}']
+    ref = laws.ilos_reference_law(g.sigma, ops) if ilos else laws.los_reference_law(ops)
+    out = laws.autopilot(nom, g, ref, y, psi_rel, u, v, r, delta, mu, path.course, y_int, ops)
+    t_u, t_r = laws.saturate(out[2], out[3], nom.lim_u, nom.lim_r, ops)  # the autopilot's
+    pt_u, pt_r = laws.saturate(t_u, t_r, plant.lim_u, plant.lim_r, ops)  # the plant's
+    current = (p['cur_n'], p['cur_e'])
 
     def rhs(xv: Any) -> Any:
-        """plant_rhs: (1) with the current, and VesselModel.nu_dot (2)."""
-        ps, uu, vv, rr = xv[2], xv[3], xv[4], xv[5]
-        cp, sp_ = ca.cos(ps), ca.sin(ps)
-        x_dot = uu * cp - vv * sp_ + p['cur_n']
-        y_dot_ = uu * sp_ + vv * cp + p['cur_e']
-        c13 = -mp(1, 1) * vv - mp(1, 2) * rr
-        c23 = mp(0, 0) * uu
-        f0 = (bp(0, 0) * pt_u + bp(0, 1) * pt_r - c13 * rr - dp(0, 0) * uu - dp(0, 1) * vv
-              - dp(0, 2) * rr)
-        f1 = (bp(1, 0) * pt_u + bp(1, 1) * pt_r - c23 * rr - dp(1, 0) * uu - dp(1, 1) * vv
-              - dp(1, 2) * rr)
-        f2 = (bp(2, 0) * pt_u + bp(2, 1) * pt_r + c13 * uu + c23 * vv
-              - dp(2, 0) * uu - dp(2, 1) * vv - dp(2, 2) * rr)
-        return ca.vertcat(x_dot, y_dot_, rr,
-                          mi(0, 0) * f0 + mi(0, 1) * f1 + mi(0, 2) * f2,
-                          mi(1, 0) * f0 + mi(1, 1) * f1 + mi(1, 2) * f2,
-                          mi(2, 0) * f0 + mi(2, 1) * f1 + mi(2, 2) * f2)
+        return ca.vertcat(*laws.plant_rhs(plant, ca.vertsplit(xv), pt_u, pt_r, current, ops))
 
     xs = carry[:6]
     stepper = STEPPERS[integrator]
@@ -465,8 +375,9 @@ def _step_function(n_sub: int, integrator: str, constant: bool, clamp: bool) -> 
     if constant:
         new_delta = delta
     else:
-        new_delta = ca.fmin(ca.fmax(delta + dt_next * mu, p['delta1']), p['delta2'])
-    out_carry = ca.vertcat(xs, new_delta, mu)
+        new_delta = ca.fmin(ca.fmax(delta + dt_next * mu, st.delta1), st.delta2)
+    new_y_int = y_int + dt_next * out[7] if ilos else y_int
+    out_carry = ca.vertcat(xs, new_delta, mu, new_y_int)
     # OdometryGate's rules on this fix (position, speed, yaw rate) and on the move to the
     # next one (the jump rule, between fixes one control period apart); NaN fails them all
     moved = ca.hypot(xs[0] - x, xs[1] - yn)
@@ -475,23 +386,24 @@ def _step_function(n_sub: int, integrator: str, constant: bool, clamp: bool) -> 
                       ca.logic_and(ca.hypot(u, v) <= p['gate_speed'],
                                    ca.fabs(r) <= p['gate_yaw_rate']))
     ok = ca.logic_and(ok, moved <= p['gate_jump_speed'] * dt_next + p['gate_jump_tol'])
-    rec = ca.vertcat(carry[:6], y, delta, mu, t_u, t_r, viol, ca.if_else(ok, 1.0, 0.0))
+    rec = ca.vertcat(carry[:6], y, delta, mu, t_u, t_r, viol, ca.if_else(ok, 1.0, 0.0), y_int)
     return ca.Function('los_step', [carry, dt_next, mu_cmd, par], [out_carry, rec])
 
 
 @lru_cache(maxsize=32)
 def _sample_function(n_steps: int, n_sub: int, integrator: str, constant: bool,
-                     clamp: bool) -> ca.Function:
+                     clamp: bool, ilos: bool = False, wire: bool = False) -> ca.Function:
     """``n_steps`` control steps as one function (``mapaccum`` of :func:`_step_function`):
-    ``(carry0, dt_next[1 x n], mu_cmd, par) -> (carries[8 x n], records[6 x n])``."""
-    step = _step_function(n_sub, integrator, constant, clamp)
+    ``(carry0, dt_next[1 x n], mu_cmd, par) -> (carries[CARRY x n], records[RECORD x n])``."""
+    step = _step_function(n_sub, integrator, constant, clamp, ilos, wire)
     acc = step.mapaccum('los_sample_acc', n_steps)
-    carry = ca.MX.sym('carry', 8)
+    carry = ca.MX.sym('carry', len(CARRY))
     dts = ca.MX.sym('dt_next', 1, n_steps)
     mu_cmd = ca.MX.sym('mu_cmd')
     par = ca.MX.sym('par', len(PARAM_NAMES))
     outs = acc(carry, dts, ca.repmat(mu_cmd, 1, n_steps), ca.repmat(par, 1, n_steps))
-    name = f'los_sample_{n_steps}_{n_sub}_{integrator}_{int(constant)}{int(clamp)}'
+    name = (f'los_sample_{n_steps}_{n_sub}_{integrator}_'
+            f'{int(constant)}{int(clamp)}{int(ilos)}{int(wire)}')
     return native(ca.Function(name, [carry, dts, mu_cmd, par], outs))
 
 
@@ -504,8 +416,8 @@ class SampleStepper:
     """
 
     def __init__(self, n_sub: int, integrator: str, constant: bool, clamp: bool,
-                 par: np.ndarray) -> None:
-        self._key = (n_sub, integrator, constant, clamp)
+                 par: np.ndarray, ilos: bool = False, wire: bool = False) -> None:
+        self._key = (n_sub, integrator, constant, clamp, ilos, wire)
         self._par = par
         self._bufs: dict[int, _Buffered] = {}
 
@@ -519,7 +431,7 @@ class SampleStepper:
 
     def run(self, carry: np.ndarray, dt_next: np.ndarray, mu_cmd: float
             ) -> tuple[np.ndarray, np.ndarray]:
-        """``(carries (n, 8), records (n, len(RECORD)))``: the state after each step (Delta
+        """``(carries (n, len(CARRY)), records (n, len(RECORD)))``: the state after each step (Delta
         advanced to the next instant) and each step's :data:`RECORD`."""
         n = len(dt_next)
         b = self._buffer(n)
@@ -527,7 +439,7 @@ class SampleStepper:
         b.args[1][:] = dt_next
         b.args[2][0] = mu_cmd
         b()
-        return b.res[0].reshape(n, 8), b.res[1].reshape(n, len(RECORD))
+        return b.res[0].reshape(n, len(CARRY)), b.res[1].reshape(n, len(RECORD))
 
 
 # --- the run -----------------------------------------------------------------------------------
@@ -547,12 +459,6 @@ def check_supported(cfg: 'SimConfig', mpc: LosMpc | None) -> None:
         raise ValueError("engine='compiled' does not support sim.route (a route of waypoints: "
                          "leg switches and the planner tick at a switch); use "
                          "engine='reference'")
-    if cfg.guidance.mode != 'los':
-        raise ValueError(f"engine='compiled' does not support guidance.mode = "
-                         f"{cfg.guidance.mode!r} (only 'los'); use engine='reference'")
-    if cfg.wire_frames:
-        raise ValueError("engine='compiled' does not support sim.wire_frames = True (the "
-                         "stack's ENU/FLU round trip); use engine='reference'")
     if cfg.delta_mode == 'mpc' and not cfg.mu_timeout > cfg.mpc.sample_time + 1e-6:
         raise ValueError(f"engine='compiled' does not support sim.mu_timeout = "
                          f'{cfg.mu_timeout} <= mpc.sample_time = {cfg.mpc.sample_time} (mu '
@@ -609,7 +515,8 @@ def simulate_compiled(cfg: 'SimConfig', progress: Any = None, mpc: LosMpc | None
             mpc = cached_mpc(cfg.vessel, cfg.guidance, cfg.stability, cfg.mpc)
         mpc.reset()
         anytime = AnytimeMpc(mpc)
-        planner = Planner(mpc.stability, cfg.path, cfg.mpc.sample_time, cfg.mpc.horizon)
+        planner = Planner(mpc.stability, cfg.path, cfg.mpc.sample_time, cfg.mpc.horizon,
+                          guidance=cfg.guidance)
         stability = mpc.stability
         if not stability.delta_in_bounds(cfg.delta0, 0.0):
             p = stability.params
@@ -626,7 +533,9 @@ def simulate_compiled(cfg: 'SimConfig', progress: Any = None, mpc: LosMpc | None
     n_ticks = int(round(cfg.duration / h))
     per_block = int(round(cfg.mpc.sample_time / h)) if use_mpc else max(1, int(round(1.0 / h)))
     par = _parameters(cfg, nominal, plant_model, stability)
-    stepper = SampleStepper(n_sub, cfg.plant_integrator, not use_mpc, cfg.clamp_per_step, par)
+    ilos = cfg.guidance.mode == 'ilos'
+    stepper = SampleStepper(n_sub, cfg.plant_integrator, not use_mpc, cfg.clamp_per_step, par,
+                            ilos, cfg.wire_frames)
 
     ns = np.arange(n_ticks + 1, dtype=np.int64) * tick_ns
     t_all = (ns // 1_000_000_000).astype(float) + 1e-9 * (ns % 1_000_000_000).astype(float)
@@ -634,13 +543,15 @@ def simulate_compiled(cfg: 'SimConfig', progress: Any = None, mpc: LosMpc | None
 
     rec = np.empty((n_ticks + 1, 12))
     rec[:, 0] = t_all
+    route_rec = np.zeros((n_ticks + 1, 2))
     samples: list[tuple[float, float, float, float]] = []
     statuses: list[str] = []
     solve_ms: list[float] = []
     results: list[MpcResult] = []
     viol_samples = 0
     viol_steps = 0
-    carry = np.concatenate([plant.state, [cfg.delta0, 0.0]])
+    carry = np.concatenate([plant.state, [cfg.delta0, 0.0, 0.0]])
+    i_y_int = CARRY.index('y_int')
     prev: tuple[np.ndarray, float] | None = None
     t_mpc = t_steps = 0.0
     next_progress = 0.0
@@ -651,9 +562,13 @@ def simulate_compiled(cfg: 'SimConfig', progress: Any = None, mpc: LosMpc | None
         if use_mpc and k < n_ticks:
             assert planner is not None and anytime is not None and mpc is not None
             t0 = time.perf_counter()
-            odom = (NedState(*(float(c) for c in carry[:6])), t)
-            _, y_k = cfg.path.errors(odom[0].x, odom[0].y)
-            snap = GuidanceSnapshot(t, float(carry[6]), float(carry[7]), y_k)
+            xv = carry[:6]
+            state = (odometry_fields(xv).to_ned() if cfg.wire_frames
+                     else NedState(*(float(c) for c in xv)))
+            odom = (state, t)
+            _, y_k = cfg.path.errors(state.x, state.y)
+            snap = GuidanceSnapshot(t, float(carry[6]), float(carry[7]), y_k,
+                                    y_int=float(carry[i_y_int]))
             req = planner.request(t, odom, snap)
             if isinstance(req, MpcResult):
                 res = req
@@ -670,8 +585,9 @@ def simulate_compiled(cfg: 'SimConfig', progress: Any = None, mpc: LosMpc | None
             statuses.append(res.status.value)
             solve_ms.append(res.solve_time_s * 1e3)
             results.append(res)
-            if not mpc.stability.check_mu(snap.cross_track, snap.delta, res.mu,
-                                          cfg.mpc.sample_time):
+            # (11)-(12) at the error the LOS law acts on (y; y + sigma y_int in ILOS mode)
+            if not mpc.stability.check_mu(los_error(snap.cross_track, snap.y_int, cfg.guidance),
+                                          snap.delta, res.mu, cfg.mpc.sample_time):
                 viol_samples += 1
             t_mpc += time.perf_counter() - t0
         t0 = time.perf_counter()
@@ -689,6 +605,7 @@ def simulate_compiled(cfg: 'SimConfig', progress: Any = None, mpc: LosMpc | None
                              f't = {t_all[k + bad]} s ({recs[bad, :6].tolist()}); the reference '
                              "engine zeroes the commands there (use engine='reference')")
         rec[k:k + n, 1:12] = recs[:, :11]
+        route_rec[k:k + n, 1] = recs[:, RECORD.index('y_int')]
         viol_steps += int(recs[:, 11].sum())
         prev = (recs[-1, :6].copy(), float(t_all[k + n - 1]))
         carry = carries[-1].copy()
@@ -707,7 +624,8 @@ def simulate_compiled(cfg: 'SimConfig', progress: Any = None, mpc: LosMpc | None
     if times is not None:
         times.mpc_s, times.steps_s, times.total_s = t_mpc, t_steps, wall
     return SimResult.from_records(cfg, rec, samples, statuses, solve_ms,
-                                  (viol_samples, viol_steps) if use_mpc else None, wall, results)
+                                  (viol_samples, viol_steps) if use_mpc else None, wall, results,
+                                  route_rec)
 
 
 __all__ = ['BufferedLosMpc', 'SampleStepper', 'EngineTimes', 'cached_mpc', 'check_supported',

@@ -21,7 +21,9 @@ import math
 from dataclasses import dataclass
 
 from ..errors import InputError, ParameterError
-from .guidance import StraightPath, wrap_angle
+from . import laws
+from .guidance import StraightPath
+from .laws import FLOAT
 
 #: a quaternion whose norm differs from 1 by more than this is rejected (not renormalised)
 QUATERNION_NORM_TOL = 1e-3
@@ -29,12 +31,12 @@ QUATERNION_NORM_TOL = 1e-3
 
 def yaw_enu_to_psi_ned(yaw_enu: float) -> float:
     """Heading psi (NED, rad, clockwise from north) of an ENU yaw (rad, CCW from east)."""
-    return wrap_angle(0.5 * math.pi - yaw_enu)
+    return laws.enu_heading(yaw_enu, FLOAT)
 
 
 def psi_ned_to_yaw_enu(psi_ned: float) -> float:
     """ENU yaw (rad, CCW from east) of a NED heading psi (rad, clockwise from north)."""
-    return wrap_angle(0.5 * math.pi - psi_ned)
+    return laws.enu_heading(psi_ned, FLOAT)
 
 
 def enu_to_ned_position(x_enu: float, y_enu: float) -> tuple[float, float]:
@@ -76,12 +78,12 @@ def quaternion_to_yaw(qx: float, qy: float, qz: float, qw: float) -> float:
     ignored (a surface vessel). Raises :class:`InputError` for a non-unit or non-finite one.
     """
     check_quaternion(qx, qy, qz, qw)
-    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    return laws.quaternion_yaw(qx, qy, qz, qw, FLOAT)
 
 
 def yaw_to_quaternion(yaw: float) -> tuple[float, float, float, float]:
     """``(x, y, z, w)`` of a rotation by ``yaw`` (rad) about +z."""
-    return 0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+    return laws.yaw_quaternion(yaw, FLOAT)
 
 
 @dataclass(frozen=True)

@@ -11,16 +11,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import NamedTuple
 
 from ..errors import InputError, ParameterError
+from . import laws
+from .laws import FLOAT
 from .model import VesselModel
 
 
 def wrap_angle(a: float) -> float:
-    """Smallest signed angle: ``a`` (finite) mapped to [-pi, pi)."""
-    w = (a + math.pi) % (2.0 * math.pi) - math.pi
-    return w - 2.0 * math.pi if w >= math.pi else w  # (-tiny) % 2 pi rounds to 2 pi
+    """Smallest signed angle: ``a`` (finite) mapped to [-pi, pi) (:func:`.laws.wrap`)."""
+    return laws.wrap(a, FLOAT)
 
 
 @dataclass(frozen=True)
@@ -36,14 +38,19 @@ class StraightPath:
             if not math.isfinite(getattr(self, name)):
                 raise ParameterError(f'path.{name} = {getattr(self, name)!r} must be finite')
 
+    @cached_property
+    def coeffs(self) -> laws.PathCoeffs:
+        """The line's numbers for :func:`.laws.path_errors` (cos and sin of the course)."""
+        return laws.PathCoeffs(self.x0, self.y0, self.course, math.cos(self.course),
+                               math.sin(self.course))
+
     def errors(self, x: float, y: float) -> tuple[float, float]:
         """``(along_track, cross_track)`` of the point (x, y), in m.
 
-        ``cross_track = -(x - x0) sin(chi_p) + (y - y0) cos(chi_p)``: the paper's ``y``.
+        ``cross_track = -(x - x0) sin(chi_p) + (y - y0) cos(chi_p)``: the paper's ``y``
+        (:func:`.laws.path_errors`).
         """
-        dx, dy = x - self.x0, y - self.y0
-        c, s = math.cos(self.course), math.sin(self.course)
-        return dx * c + dy * s, -dx * s + dy * c
+        return laws.path_errors(x, y, self.coeffs)
 
     def point(self, along: float, cross: float = 0.0) -> tuple[float, float]:
         """The point ``along`` m along the line from ``(x0, y0)`` and ``cross`` m to starboard
@@ -93,6 +100,10 @@ class GuidanceParams:
             raise ParameterError(f'guidance.mode = {self.mode!r} must be one of '
                                  f'{list(GUIDANCE_MODES)}')
 
+    def coeffs(self) -> laws.GuidanceCoeffs:
+        """The numbers of (4)-(5) and ILOS for :mod:`.laws`."""
+        return laws.GuidanceCoeffs(self.u_d, self.k_u, self.k_psi, self.k_r, self.ilos_gain)
+
 
 class LosReference(NamedTuple):
     """LOS heading (6) and its derivatives, in the path frame (add ``chi_p`` for NED)."""
@@ -126,18 +137,8 @@ def los_reference(y: float, delta: float, y_dot: float, mu: float,
         raise InputError(f'LOS (6) needs finite inputs and Delta > 0; got y = {y!r}, '
                          f'Delta = {delta!r}, y_dot = {y_dot!r}, mu = {mu!r}, '
                          f'y_ddot = {y_ddot!r}, mu_dot = {mu_dot!r}')
-    s = max(abs(y), delta)
-    yh, dh = y / s, delta / s
-    sd = s * (dh * dh + yh * yh)
-    rate = (dh * y_dot - yh * mu) / sd  # (Delta y_dot - y mu) / (Delta^2 + y^2)
-    drate = 2.0 * (dh * mu + yh * y_dot) / sd  # d_dot / d
-    psi_d_dot = -rate
-    psi_d_ddot = -(dh * y_ddot - yh * mu_dot) / sd + rate * drate
-    if not (math.isfinite(psi_d_dot) and math.isfinite(psi_d_ddot)):
-        raise InputError(f'the LOS rates (6) at y = {y!r}, Delta = {delta!r}, y_dot = {y_dot!r}, '
-                         f'mu = {mu!r}, y_ddot = {y_ddot!r} lie beyond the float range')
-    return LosReference(psi_d=-math.atan2(y, delta), psi_d_dot=psi_d_dot,
-                        psi_d_ddot=psi_d_ddot)
+    psi_d, psi_d_dot, psi_d_ddot = laws.los(y, delta, y_dot, mu, y_ddot, mu_dot, FLOAT)
+    return LosReference(psi_d=psi_d, psi_d_dot=psi_d_dot, psi_d_ddot=psi_d_ddot)
 
 
 def los_error(cross_track: float, y_int: float, params: GuidanceParams) -> float:
@@ -150,7 +151,7 @@ def los_error(cross_track: float, y_int: float, params: GuidanceParams) -> float
     up to the integral's rate ``sigma y_int_dot`` and the current.
     """
     if params.mode == 'ilos':
-        return cross_track + params.ilos_gain * y_int
+        return laws.los_error(cross_track, y_int, params.ilos_gain)
     return cross_track
 
 
@@ -191,18 +192,8 @@ def ilos_reference(y: float, y_int: float, delta: float, y_dot: float, mu: float
     if not (delta > 0.0 and sigma > 0.0 and all(math.isfinite(a) for a in args)):
         raise InputError(f'ILOS needs finite inputs, Delta > 0 and sigma > 0; got (y, y_int, '
                          f'Delta, y_dot, mu, y_ddot, sigma) = {args}')
-    e = y + sigma * y_int
-    s = max(abs(e), delta)
-    eh, dh, yh = e / s, delta / s, y / s
-    d = eh * eh + dh * dh  # g / s^2, in [1, 2]
-    y_int_dot = dh * yh / d
-    e_dot = y_dot + sigma * y_int_dot
-    y_int_ddot = ((mu * yh + dh * y_dot) / (s * d)
-                  - 2.0 * dh * yh * (eh * e_dot + dh * mu) / (s * d * d))
-    e_ddot = y_ddot + sigma * y_int_ddot
-    if not all(math.isfinite(v) for v in (e, y_int_dot, e_dot, e_ddot)):
-        raise InputError(f'the ILOS rates at (y, y_int, Delta, y_dot, mu, y_ddot, sigma) = '
-                         f'{args} lie beyond the float range')
+    e, y_int_dot, e_dot, e_ddot = laws.ilos_errors(y, y_int, delta, y_dot, mu, y_ddot, sigma,
+                                                   FLOAT)
     return IlosReference(los_reference(e, delta, e_dot, mu, e_ddot), y_int_dot, e)
 
 
@@ -229,6 +220,16 @@ class Autopilot:
     def __init__(self, model: VesselModel, params: GuidanceParams) -> None:
         self.model = model
         self.params = params
+        self.coeffs = params.coeffs()
+
+    def _reference(self, y: float, y_int: float, delta: float, y_dot: float, mu: float,
+                   y_ddot: float) -> tuple[float, float, float, float]:
+        """The heading reference of the mode, validated: :func:`los_reference` (6) or
+        :func:`ilos_reference` (a :data:`.laws.Reference` for :func:`.laws.autopilot`)."""
+        if self.params.mode == 'ilos':
+            ilos = ilos_reference(y, y_int, delta, y_dot, mu, y_ddot, self.params.ilos_gain)
+            return (*ilos.ref, ilos.y_int_dot)
+        return (*los_reference(y, delta, y_dot, mu, y_ddot), 0.0)  # (6)
 
     def compute(self, cross_track: float, psi_rel: float, u: float, v: float, r: float,
                 delta: float, mu: float, path_course: float = 0.0,
@@ -250,28 +251,9 @@ class Autopilot:
         if not all(math.isfinite(a) for a in args):
             raise InputError(f'the autopilot (4)-(5) needs a finite state; got (y, psi, u, v, r, '
                              f'Delta, mu, course, y_int) = {args}')
-        m, p = self.model, self.params
-        y = cross_track
-        s, c = math.sin(psi_rel), math.cos(psi_rel)
-        y_dot = u * s + v * c  # (1b)
-        u_err = u - p.u_d
-        tau_u = -m.F_u(u, v, r) - p.k_u * u_err  # (4)
-        u_dot = -p.k_u * u_err  # (3a) with (4)
-        v_dot = m.Y(u) * v + m.X(u) * r  # (3b)
-        y_ddot = u_dot * s + u * c * r + v_dot * c - v * s * r
-        y_int_dot = 0.0
-        if p.mode == 'ilos':
-            ilos = ilos_reference(y, y_int, delta, y_dot, mu, y_ddot, p.ilos_gain)
-            psi_d, psi_d_dot, psi_d_ddot = ilos.ref
-            y_int_dot = ilos.y_int_dot
-        else:
-            psi_d, psi_d_dot, psi_d_ddot = los_reference(y, delta, y_dot, mu, y_ddot)  # (6)
-        err = wrap_angle(psi_rel - psi_d)
-        tau_r = (-m.F_r(u, v, r) + psi_d_ddot - p.k_psi * err
-                 - p.k_r * (r - psi_d_dot))  # (5)
-        t_u, t_r = m.thrust_from_tau(tau_u, tau_r)
-        out = AutopilotOutput(tau_u, tau_r, t_u, t_r, wrap_angle(psi_d + path_course),
-                              psi_d_dot, err, y_int_dot)
+        out = AutopilotOutput(*laws.autopilot(
+            self.model.coeffs, self.coeffs, self._reference, cross_track, psi_rel, u, v, r,
+            delta, mu, path_course, y_int, FLOAT))
         if not all(math.isfinite(x) for x in out):
             raise InputError(f'the commands (4)-(5) at (y, psi, u, v, r, Delta, mu) = '
                              f'{args[:7]} lie beyond the float range: {out}')

@@ -40,6 +40,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import ParameterError
+from . import laws
+from .laws import FLOAT
 
 FloatArray = NDArray[np.float64]
 
@@ -106,8 +108,7 @@ class VesselParams:
     def saturate(self, t_u: float, t_r: float) -> tuple[float, float]:
         """``(T_u, T_r)`` limited to ``[-max_thrust_u, max_thrust_u] x [-max_thrust_r,
         max_thrust_r]``."""
-        lu, lr = self.max_thrust_u, self.max_thrust_r
-        return min(max(t_u, -lu), lu), min(max(t_r, -lr), lr)
+        return laws.saturate(t_u, t_r, self.max_thrust_u, self.max_thrust_r, FLOAT)
 
     def mass_matrix(self) -> FloatArray:
         return np.array([[self.m11, 0.0, 0.0], [0.0, self.m22, self.m23], [0.0, self.m23, self.m33]])
@@ -149,9 +150,6 @@ class VesselModel:
         #: M_P^-1 B_P: maps T = [T_u, T_r] to accelerations [tau_u, tau_v, tau_r] (tau_v = 0)
         self.G: FloatArray = self.M_P_inv @ self.B_P
         self._G_ur_inv: FloatArray = np.linalg.inv(self.G[[0, 2], :])
-        self._mp, self._dp = self.M_P.tolist(), self.D_P.tolist()
-        self._bp, self._mi = self.B_P.tolist(), self.M_P_inv.tolist()
-        self._gi = self._G_ur_inv.tolist()
 
         # Python floats, not numpy scalars: the same IEEE arithmetic, but an overflow gives inf
         # without a RuntimeWarning (the callers check the results, see guidance.py)
@@ -168,38 +166,41 @@ class VesselModel:
         self.y1 = (m22 - m11) * m23 / det
         self.y0 = -(d22 * m33 - d32 * m23) / det
         # (3a): F_u = (m22 v r + m23 r^2 - d11 u) / m11
-        self._fu = (m22 / m11, m23 / m11, -d11 / m11)
+        fu = (m22 / m11, m23 / m11, -d11 / m11)
         # (3c): F_r = (c_uv u v + c_ur u r + c_v v + c_r r) / det
-        self._fr = (
+        fr = (
             (m11 - m22) * m22 / det,
             (m11 - m22) * m23 / det,
             (m23 * d22 - m22 * d32) / det,
             (m23 * d23 - m22 * d33) / det,
         )
+        #: the numbers of (2)-(3) for :mod:`.laws` (the same floats)
+        self.coeffs = laws.VesselCoeffs(
+            *fu, *fr, self.x1, self.x0, self.y1, self.y0,
+            *(x for row in self._G_ur_inv.tolist() for x in row), p.max_thrust_u, p.max_thrust_r,
+            *(x for mat in (self.M_P, self.D_P, self.B_P, self.M_P_inv)
+              for row in mat.tolist() for x in row))
 
     # --- the paper's (3) -------------------------------------------------------------------
     def X(self, u: Any) -> Any:
         """X(u) of (3b), 1/s... (r coefficient of v_dot, units m/s per rad/s per s)."""
-        return self.x1 * u + self.x0
+        return laws.sway_coefficients(self.coeffs, u)[0]
 
     def Y(self, u: Any) -> Any:
         """Y(u) of (3b), 1/s (v coefficient of v_dot)."""
-        return self.y1 * u + self.y0
+        return laws.sway_coefficients(self.coeffs, u)[1]
 
     def F_u(self, u: Any, v: Any, r: Any) -> Any:
         """F_u(u, v, r) of (3a), m/s^2."""
-        a, b, c = self._fu
-        return a * v * r + b * r * r + c * u
+        return laws.surge_force(self.coeffs, u, v, r)
 
     def F_r(self, u: Any, v: Any, r: Any) -> Any:
         """F_r(u, v, r) of (3c), rad/s^2."""
-        cuv, cur, cv, cr = self._fr
-        return cuv * u * v + cur * u * r + cv * v + cr * r
+        return laws.yaw_force(self.coeffs, u, v, r)
 
     def thrust_from_tau(self, tau_u: float, tau_r: float) -> tuple[float, float]:
         """The inputs ``T = [T_u, T_r]`` that make the accelerations ``[tau_u, tau_r]`` of (3)."""
-        gi = self._gi
-        return gi[0][0] * tau_u + gi[0][1] * tau_r, gi[1][0] * tau_u + gi[1][1] * tau_r
+        return laws.thrust_from_tau(self.coeffs, tau_u, tau_r)
 
     def X_d(self, u_d: float) -> float:
         """X_d = -X(u_d) (Assumption 1 needs X_d > 0)."""
@@ -226,17 +227,7 @@ class VesselModel:
     def nu_dot(self, u: float, v: float, r: float, t_u: float, t_r: float) -> tuple[float, float, float]:
         """The full model (2) in the shifted frame, scalar arithmetic (about 20x faster than
         :meth:`nu_dot_matrix` for one state; same numbers)."""
-        mp, dp, bp, mi = self._mp, self._dp, self._bp, self._mi
-        c13 = -mp[1][1] * v - mp[1][2] * r
-        c23 = mp[0][0] * u
-        # f = B_P T - C_P nu - D_P nu
-        f0 = bp[0][0] * t_u + bp[0][1] * t_r - c13 * r - dp[0][0] * u - dp[0][1] * v - dp[0][2] * r
-        f1 = bp[1][0] * t_u + bp[1][1] * t_r - c23 * r - dp[1][0] * u - dp[1][1] * v - dp[1][2] * r
-        f2 = (bp[2][0] * t_u + bp[2][1] * t_r + c13 * u + c23 * v
-              - dp[2][0] * u - dp[2][1] * v - dp[2][2] * r)
-        return (mi[0][0] * f0 + mi[0][1] * f1 + mi[0][2] * f2,
-                mi[1][0] * f0 + mi[1][1] * f1 + mi[1][2] * f2,
-                mi[2][0] * f0 + mi[2][1] * f1 + mi[2][2] * f2)
+        return laws.nu_dot(self.coeffs, u, v, r, t_u, t_r)
 
 
 def rotation(psi: float) -> FloatArray:
@@ -269,11 +260,4 @@ def plant_rhs(model: VesselModel, xv: Sequence[float], thrust: Sequence[float],
     ``nu`` is the velocity relative to the water and ``eta_dot = R(psi) nu + [V_N, V_E, 0]``
     (Fossen 2011, sec. 10.3). A pure function: the integrator is separate (``integrators.py``).
     """
-    psi, u, v, r = xv[2], xv[3], xv[4], xv[5]
-    c, s = math.cos(psi), math.sin(psi)
-    x_dot = u * c - v * s  # (1a)
-    y_dot = u * s + v * c  # (1b)
-    if current_ned is not None:
-        x_dot += current_ned[0]
-        y_dot += current_ned[1]
-    return [x_dot, y_dot, r, *model.nu_dot(u, v, r, thrust[0], thrust[1])]
+    return laws.plant_rhs(model.coeffs, xv, thrust[0], thrust[1], current_ned, FLOAT)

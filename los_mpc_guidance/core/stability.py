@@ -19,11 +19,12 @@ same code; :meth:`StabilitySet.admissible_mu` is plain float math, independent o
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass
 from typing import Any, Callable, NamedTuple
 
 from ..errors import InputError, ParameterError
+from . import laws
+from .laws import FLOAT
 from .model import VesselModel
 
 
@@ -39,14 +40,6 @@ class StabilityParams:
     delta2: float = 10.0
     delta_bar: float = 10.0
     alpha: float = 1.0 - 1e-4
-
-
-_FLOAT_MAX = sys.float_info.max
-
-
-def _clip(x: float) -> float:
-    """``x`` limited to the float range (a quotient by a subnormal ``dt`` may overflow)."""
-    return min(max(x, -_FLOAT_MAX), _FLOAT_MAX)
 
 
 def kappa(delta: Any, x_d: float, y_d: float, u_d: float) -> Any:
@@ -140,6 +133,9 @@ class StabilitySet:
         self.y_d = -y_u
         #: 2 X_d / Y_d: Delta1 must exceed it (Theorem 1)
         self.delta_min = 2.0 * self.x_d / self.y_d
+        #: the numbers of (7)-(12) for :mod:`.laws`
+        self.coeffs = laws.StabilityCoeffs(self.x_d, self.y_d, u_d, params.alpha,
+                                           params.delta_bar, params.delta1, params.delta2)
         p = params
         for name in ('delta1', 'delta2', 'delta_bar', 'alpha'):
             if not math.isfinite(getattr(p, name)):
@@ -203,35 +199,7 @@ class StabilitySet:
             raise InputError(
                 f'Delta = {delta!r} m: q (7) has roots lambda1 < 0 < lambda2 only for Delta > '
                 f'2 X_d / Y_d = {self.delta_min:.4f} m (Lemma 1)')
-        xd, yd, ud = self.x_d, self.y_d, self.u_d
-        p = math.hypot(delta, y)
-        if not math.isfinite(p):
-            raise InputError(f'p = sqrt(Delta^2 + y^2) at y = {y!r}, Delta = {delta!r} lies '
-                             'beyond the float range: the state cannot be represented')
-        t = delta / p
-        k = delta * delta * (2.0 * delta * yd - 3.0 * xd) / (xd * xd * ud)  # (8)
-        kp = 6.0 * delta * (delta * yd - xd) / (xd * xd * ud)
-        kx = k * xd
-        a2 = delta - kx * ud * (t / p)
-        big_a = kx * kx
-        b = -2.0 * ud * kp + 2.0 * a2 * (kx / p) / p
-        c = 4.0 * ud * k * (yd - xd * t * (t / p)) - a2 * (a2 / p)
-        disc = b * b + 4.0 * (big_a / p / p) * (c / p)
-        if not (disc >= 0.0 and math.isfinite(disc) and big_a > 0.0
-                and math.isfinite(big_a)):
-            raise InputError(
-                f'q (7) at y = {y!r} m, Delta = {delta!r} m cannot be evaluated in floating '
-                f'point (discriminant {disc!r}, (kappa X_d)^2 = {big_a!r})')
-        s = math.sqrt(disc)
-        if b <= 0.0:
-            den = s - b
-            if not den > 0.0:
-                raise InputError(f'q (7) at y = {y!r} m, Delta = {delta!r} m: degenerate roots')
-            f = den / (2.0 * big_a)
-            return -(((f * p) * p) * p), 2.0 * c / den
-        den = b + s
-        f = den / (2.0 * big_a)
-        return -2.0 * c / den, ((f * p) * p) * p
+        return laws.roots(y, delta, self.coeffs, FLOAT)
 
     def admissible_mu(self, y: float, delta: float, dt: float | None = None) -> MuInterval:
         """The interval of mu that (11)-(12) admit at (y, Delta).
@@ -249,27 +217,10 @@ class StabilitySet:
             InputError: y, Delta not finite, Delta <= 2 X_d / Y_d or beyond about 1e50 m
                 (see :meth:`lambdas`), or ``dt`` not a finite number > 0.
         """
-        p = self.params
         if dt is not None and not (math.isfinite(dt) and dt > 0.0):
             raise InputError(f'dt = {dt!r} s must be a finite number > 0')
-        l1, l2 = self._roots(y, delta)
-        l1 = max(l1, -_FLOAT_MAX)
-        l2 = min(l2, _FLOAT_MAX)
-        low = p.alpha * l1
-        high = p.alpha * l2
-        if low < -p.delta_bar:
-            low = -p.delta_bar
-        if high > p.delta_bar:
-            high = p.delta_bar
-        if dt is not None:
-            low = max(low, _clip((p.delta1 - delta) / dt))
-            high = min(high, _clip((p.delta2 - delta) / dt))
-        else:
-            if delta <= p.delta1:
-                low = max(low, 0.0)
-            if delta >= p.delta2:
-                high = min(high, 0.0)
-        return MuInterval(low, high, l1, l2)
+        return MuInterval(*laws.admissible_interval(*self._roots(y, delta), delta, dt,
+                                                    self.coeffs, FLOAT))
 
     def delta_in_bounds(self, delta: float, tol: float = 1e-9) -> bool:
         return self.params.delta1 - tol <= delta <= self.params.delta2 + tol
@@ -340,8 +291,8 @@ class DeltaIntegrator:
             self.violations += 1
             return min(max(mu_cmd, -bar), bar)
         interval = self.stability.admissible_mu(y, self.delta, dt)
-        mu = interval.clamp(mu_cmd) if self.clamp else mu_cmd
-        mu = min(max(mu, -bar), bar)  # |mu| <= Delta_bar (12) in both modes
+        # clamped (or not: paper-faithful), and |mu| <= Delta_bar (12) in both modes
+        mu = laws.choose_mu(mu_cmd, interval.low, interval.high, bar, self.clamp, FLOAT)
         self.steps += 1
         if not interval.contains(mu):
             self.violations += 1

@@ -1,9 +1,11 @@
 """The compiled engine (``simulate(cfg, engine='compiled')``, issue 12) against the reference.
 
-Layers: one sample of the compiled steps against the core objects (GuidanceController + Plant);
-the buffered MPC against LosMpc on single solves; whole runs of both engines on the paper
-experiment and other configurations (tolerances below); the paper's figures and the golden
-trace with the compiled engine; what it does not run raises ValueError. No timing here: the
+Both engines compose the same laws (:mod:`los_mpc_guidance.core.laws`; their float and
+symbolic evaluations are compared in test_laws.py). Layers: the buffered MPC against LosMpc on
+single solves; whole runs of both engines on the paper experiment and other configurations
+(ILOS, currents, model mismatch, paper-faithful, constant Delta, the stack twin; tolerances
+below); the paper's figures and the golden trace with the compiled engine; what it does not
+run raises ValueError. No timing here: the
 speed is measured by ``los_mpc_benchmark --engines``.
 """
 
@@ -19,12 +21,9 @@ import numpy as np
 import pytest
 
 from los_mpc_guidance.core import fast_engine
-from los_mpc_guidance.core.controller import ControllerSettings, GuidanceController
-from los_mpc_guidance.core.frames import NedState
-from los_mpc_guidance.core.guidance import StraightPath
+from los_mpc_guidance.core.guidance import GuidanceParams, StraightPath, los_error
 from los_mpc_guidance.core.model import VesselModel, VesselParams
 from los_mpc_guidance.core.mpc import LosMpc, MpcParams, MpcState
-from los_mpc_guidance.core.plant import Plant
 from los_mpc_guidance.core.plausibility import PlausibilityParams
 from los_mpc_guidance.core.simulation import SimConfig, SimResult, simulate
 from los_mpc_guidance.errors import InputError
@@ -57,14 +56,15 @@ def assert_engines_agree(ref: SimResult, comp: SimResult) -> None:
 
 
 def assert_mu_admissible(r: SimResult) -> None:
-    """Every sample's mu passes check_mu at the recorded (y, Delta) of its tick, and lies in
+    """Every sample's mu passes check_mu at the recorded (e, Delta) of its tick, and lies in
     [alpha lambda1, alpha lambda2] (12)."""
     cfg = r.config
     st = LosMpc(VesselModel(cfg.vessel), cfg.guidance, cfg.stability, cfg.mpc).stability
     h = cfg.control_period
     for t, mu, l1, l2 in zip(r.sample_t, r.sample_mu, r.sample_lambda1, r.sample_lambda2):
         k = int(round(t / h))
-        assert st.check_mu(r.cross_track[k], r.delta[k], mu, cfg.mpc.sample_time), t
+        e = los_error(r.cross_track[k], r.y_int[k], cfg.guidance)  # y in LOS mode
+        assert st.check_mu(e, r.delta[k], mu, cfg.mpc.sample_time), t
         alpha = cfg.stability.alpha
         assert alpha * l1 - 1e-9 <= mu <= alpha * l2 + 1e-9, t
     assert r.violations_at_samples == 0
@@ -76,60 +76,7 @@ def paper() -> dict[str, SimResult]:
     return {'reference': simulate(cfg), 'compiled': simulate(cfg, engine='compiled')}
 
 
-# --- layer 1: one sample of steps, the MPC alone -------------------------------------------------
-@pytest.mark.parametrize('rate, integrator, mismatch, current, clamp', [
-    (None, 'euler', False, None, True),
-    (50.0, 'rk4', True, (0.01, -0.02), True),
-    (50.0, 'euler', False, None, False),
-])
-def test_one_sample_of_steps_equals_the_core_objects(rate: float | None, integrator: str,
-                                                     mismatch: bool,
-                                                     current: tuple[float, float] | None,
-                                                     clamp: bool) -> None:
-    """SampleStepper over one 1-s sample from a mid-run state against GuidanceController.advance
-    / control and Plant.advance_steps, step by step (the same arithmetic: rounding only)."""
-    plant_vp = VesselParams(d11=0.9, d22=3.1) if mismatch else None
-    cfg = SimConfig(control_rate=rate, plant_integrator=integrator, plant_vessel=plant_vp,
-                    current_ned=current, clamp_per_step=clamp,
-                    path=StraightPath(1.0, -2.0, 0.7))
-    nominal = VesselModel(cfg.vessel)
-    plant_model = VesselModel(plant_vp) if plant_vp is not None else nominal
-    mpc = LosMpc(nominal, cfg.guidance, cfg.stability, cfg.mpc)
-    h = cfg.control_period
-    x0 = [3.0, 1.5, 0.9, 0.21, -0.01, 0.05]
-    ctl = GuidanceController(nominal, cfg.guidance, mpc.stability, cfg.path, 5.0,
-                             ControllerSettings(period=h, clamp_per_step=clamp), None)
-    plant = Plant(plant_model, x0, cfg.dt, integrator, current)
-    n = int(round(1.0 / h))
-    t = np.arange(n + 1) * h
-    mu_cmd = 0.8  # beyond the admissible interval: the per-step clamp bites (if on)
-    ctl.on_mu(mu_cmd, 0.0)
-    ref = []
-    for k in range(n + 1):
-        ctl.on_odometry(NedState(*(float(c) for c in plant.state)), t[k])
-        ctl.advance(t[k])
-        if k == n:
-            ref.append([*plant.state, ctl.delta])
-            break
-        out = ctl.control(t[k])
-        ref.append([*plant.state, out.delta, out.mu_applied, out.thrust_u, out.thrust_r])
-        plant.advance_steps(plant.steps_in(h), (out.thrust_u, out.thrust_r))
-    par = fast_engine._parameters(cfg, nominal, plant_model, mpc.stability)
-    stepper = fast_engine.SampleStepper(plant.steps_in(h), integrator, False, clamp, par)
-    carries, recs = stepper.run(np.array(x0 + [5.0, 0.0]), np.diff(t), mu_cmd)
-    col = {name: i for i, name in enumerate(fast_engine.RECORD)}
-    np.testing.assert_array_equal(recs[1:, :6], carries[:-1, :6])  # the state at each step
-    got = np.column_stack([recs[:, :6], recs[:, col['delta']:col['thrust_r'] + 1]])
-    np.testing.assert_allclose(got, np.array(ref[:-1]), rtol=0.0, atol=1e-12)
-    np.testing.assert_allclose(carries[-1, :7], ref[-1], rtol=0.0, atol=1e-12)
-    assert np.all(recs[:, col['plausible']] == 1.0)
-    if clamp:
-        assert np.all(recs[:, col['mu']] < mu_cmd)  # it was clamped
-        assert recs[:, col['violation']].sum() == 0
-    else:
-        assert np.all(recs[:, col['mu']] == mu_cmd)
-
-
+# --- layer 1: the MPC alone, native code -------------------------------------------------------
 @pytest.mark.parametrize('state', [
     MpcState(4.0, 0.0, 0.2, 0.0, 0.0, 6.0, 0.0),
     MpcState(-2.0, 0.4, 0.19, 0.01, -0.02, 3.2, 0.0),
@@ -155,10 +102,10 @@ def test_native_code_gives_the_virtual_machines_numbers() -> None:
     cfg = SimConfig()
     model = VesselModel()
     mpc = LosMpc(model, cfg.guidance, cfg.stability, cfg.mpc)
-    step = fast_engine._step_function(1, 'euler', False, True).mapaccum('acc', 50)
+    step = fast_engine._step_function(1, 'euler', False, True, True, True).mapaccum('acc', 50)
     par = fast_engine._parameters(cfg, model, model, mpc.stability)
     rng = np.random.default_rng(3)
-    cases = [(step, [np.array([1.0, 2.0, 0.3, 0.21, 0.01, 0.02, 5.0, 0.1]),
+    cases = [(step, [np.array([1.0, 2.0, 0.3, 0.21, 0.01, 0.02, 5.0, 0.1, 2.0]),
                      np.full(50, 0.005), np.full(50, 0.4), np.tile(par, 50)]),
              (fast_engine._dense(mpc._f_jac),
               [rng.uniform(-0.5, 0.5, 13), np.array(mpc.cascade_of(
@@ -227,6 +174,19 @@ CONFIGS = {
     'constant_6_50hz': SimConfig(duration=30.0, delta_mode='constant', delta0=6.0,
                                  control_rate=50.0),
     'duration_not_a_whole_sample': SimConfig(duration=12.5, y0=1.0),
+    'ilos_cross_current': SimConfig(duration=60.0, guidance=GuidanceParams(mode='ilos'),
+                                    current_ned=(0.0, 0.03), path=StraightPath(1.0, -2.0, 0.7)),
+    'ilos_mismatch_paper_faithful': SimConfig(
+        duration=40.0, guidance=GuidanceParams(mode='ilos', ilos_gain=0.08),
+        plant_vessel=VesselParams(d11=0.9, d22=3.1), clamp_per_step=False,
+        current_ned=(-0.01, 0.02)),
+    'ilos_constant_50hz': SimConfig(duration=30.0, delta_mode='constant', delta0=5.0,
+                                    control_rate=50.0, guidance=GuidanceParams(mode='ilos'),
+                                    current_ned=(0.02, 0.0)),
+    'stack_twin': SimConfig.stack_twin(duration=30.0, y0=-3.0, psi_rel0=2.5),
+    'stack_twin_ilos_current': SimConfig.stack_twin(
+        duration=30.0, guidance=GuidanceParams(mode='ilos'), current_ned=(0.0, 0.02),
+        path=StraightPath(0.0, 0.0, -2.0)),
 }
 
 
@@ -235,6 +195,10 @@ def test_engines_agree_on_other_configurations(name: str) -> None:
     cfg = CONFIGS[name]
     ref, comp = simulate(cfg), simulate(cfg, engine='compiled')
     assert_engines_agree(ref, comp)
+    # the ILOS integral state, where there is one, as the reference's
+    assert float(np.max(np.abs(ref.y_int - comp.y_int))) <= TOL['cross_track']
+    if cfg.guidance.mode == 'ilos':
+        assert float(np.max(np.abs(comp.y_int))) > 1.0  # it did integrate
     if cfg.delta_mode == 'mpc':
         assert_mu_admissible(comp)
         if cfg.clamp_per_step:
@@ -282,7 +246,6 @@ def test_the_plausibility_gate_raises_the_reference_error() -> None:
 
 
 @pytest.mark.parametrize('changes, option', [
-    ({'wire_frames': True}, 'wire_frames'),
     ({'mu_timeout': 0.5}, 'mu_timeout'),
     ({'mu_timeout': 1.0}, 'mu_timeout'),
     ({'mpc': MpcParams(qp_solver='osqp')}, 'qp_solver'),
@@ -306,11 +269,6 @@ def test_a_plain_mpc_or_an_unknown_engine_is_refused() -> None:
         simulate(replace(cfg, delta_mode='constant'), engine='compiled', mpc=fast)
     with pytest.raises(ValueError, match="engine = 'fast' must be one of"):
         simulate(cfg, engine='fast')
-
-
-def test_the_stack_twin_stays_on_the_reference_engine() -> None:
-    with pytest.raises(ValueError, match='wire_frames'):
-        simulate(SimConfig.stack_twin(duration=2.0), engine='compiled')
 
 
 def test_engine_times_are_filled_when_asked() -> None:

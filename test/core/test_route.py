@@ -250,11 +250,9 @@ def test_a_one_leg_route_is_todays_line_to_the_bit() -> None:
     assert np.array_equal(c.cross_track, d.cross_track) and np.array_equal(c.x, d.x)
 
 
-def test_the_compiled_engine_refuses_a_route_or_ilos() -> None:
+def test_the_compiled_engine_refuses_a_route() -> None:
     with pytest.raises(ValueError, match=r'sim\.route'):
         simulate(SimConfig(route=L_ROUTE), engine='compiled')
-    with pytest.raises(ValueError, match=r"guidance\.mode = 'ilos'"):
-        simulate(SimConfig(guidance=GuidanceParams(mode='ilos')), engine='compiled')
 
 
 def test_a_straight_path_reconfigure_and_set_route() -> None:
