@@ -52,7 +52,7 @@ import time
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -69,10 +69,8 @@ from .mpc import LosMpc, MpcParams, MpcResult, _Eval, _QpoasesBackend, _quiet_st
 from .plant import Plant
 from .planner import AnytimeMpc, Planner
 from .plausibility import OdometryGate, PlausibilityParams
+from .sim_types import SimConfig, SimResult, initial_state
 from .stability import StabilityParams, StabilitySet
-
-if TYPE_CHECKING:
-    from .simulation import SimConfig, SimResult
 
 
 # --- the MPC through function buffers ----------------------------------------------------------
@@ -288,7 +286,7 @@ RECORD = ('x', 'y_ned', 'psi', 'u', 'v', 'r', 'cross_track', 'delta', 'mu', 'thr
           'thrust_r', 'violation', 'plausible', 'y_int')
 
 
-def _parameters(cfg: 'SimConfig', nominal: VesselModel, plant: VesselModel,
+def _parameters(cfg: SimConfig, nominal: VesselModel, plant: VesselModel,
                 stability: StabilitySet | None) -> np.ndarray:
     """The values of :data:`PARAM_NAMES` for one run: the coefficients the reference objects
     hold (so the same floats)."""
@@ -453,7 +451,7 @@ class EngineTimes:
     total_s: float = 0.0
 
 
-def check_supported(cfg: 'SimConfig', mpc: LosMpc | None) -> None:
+def check_supported(cfg: SimConfig, mpc: LosMpc | None) -> None:
     """Raise ``ValueError`` naming the first option the compiled engine does not run."""
     if cfg.route is not None:
         raise ValueError("engine='compiled' does not support sim.route (a route of waypoints: "
@@ -492,16 +490,14 @@ def _replay_gate(gate_params: PlausibilityParams, xs: np.ndarray, t: np.ndarray,
         gate.check(NedState(*vals[:6]), vals[6])
 
 
-def simulate_compiled(cfg: 'SimConfig', progress: Any = None, mpc: LosMpc | None = None,
-                      times: EngineTimes | None = None) -> 'SimResult':
+def simulate_compiled(cfg: SimConfig, progress: Any = None, mpc: LosMpc | None = None,
+                      times: EngineTimes | None = None) -> SimResult:
     """:func:`.simulation.simulate` with ``engine='compiled'`` (see the module docstring);
     ``times``, if given, is filled with where the wall time went.
 
     One run at a time per solver: the cached solver (``mpc=None``) is shared by the runs of a
     process, so run them one after another (or in separate processes), not on threads.
     """
-    from .simulation import SimResult, _initial_state
-
     check_supported(cfg, mpc)
     wall0 = time.perf_counter()
     nominal = VesselModel(cfg.vessel)
@@ -526,7 +522,7 @@ def simulate_compiled(cfg: 'SimConfig', progress: Any = None, mpc: LosMpc | None
     # the reference's objects validate the same inputs: build them for their checks only
     ControllerSettings(period=h, clamp_per_step=cfg.clamp_per_step, mu_timeout=cfg.mu_timeout,
                        odom_timeout=cfg.odom_timeout)
-    plant = Plant(plant_model, _initial_state(cfg), cfg.dt, cfg.plant_integrator,
+    plant = Plant(plant_model, initial_state(cfg), cfg.dt, cfg.plant_integrator,
                   cfg.current_ned)
     n_sub = plant.steps_in(h)
     tick_ns = timebase.period_ns(1.0 / h)
