@@ -27,12 +27,16 @@ loop taken out:
   on disk under :func:`native_cache_dir`); the same operations, so the same numbers as
   CasADi's virtual machine, which is used when no compiler is found or ``LOS_MPC_NATIVE=0``.
 
-It runs ILOS (the integral state is carried from step to step), currents, model mismatch,
-the paper-faithful mode, a constant Delta and the stack twin (``wire_frames``: the heading the
-nodes receive through the ENU quaternion). Not supported (a ``ValueError`` names the option):
-a ``mu_timeout`` shorter than the MPC's sample time (mu would go stale inside a sample),
-``mpc.qp_solver = 'osqp'``, an ``mpc`` that is not a :class:`BufferedLosMpc` and a ``route``
-(the reference engine runs them). A state the control law cannot represent (non-finite commands: the
+It runs routes, ILOS (the integral state is carried from step to step), currents, model
+mismatch, the paper-faithful mode, a constant Delta and the stack twin (``wire_frames``: the
+heading the nodes receive through the ENU quaternion). On a route, a block of steps ends at the
+first instant the switching rule fires (:class:`~.route.RouteTracker`, evaluated on the
+block's positions); there the leg's numbers change, mu is 0 and the ILOS integral reset until
+the planner's solve at the switch instant, as in the reference; the rest of that sample runs
+one step at a time; after the end with ``end_of_route: stop`` a step with zero thrust runs.
+Not supported (a ``ValueError`` names the option): a ``mu_timeout`` shorter than the MPC's
+sample time (mu would go stale inside a sample), ``mpc.qp_solver = 'osqp'`` and an ``mpc``
+that is not a :class:`BufferedLosMpc` (the reference engine runs them). A state the control law cannot represent (non-finite commands: the
 reference then zeroes the commands and counts it) raises
 :class:`~los_mpc_guidance.errors.InputError` here. The plausibility gate on odometry is a flag
 of each compiled step (its rules with a 0.1 % margin); where one is down, the reference's
@@ -49,7 +53,7 @@ import shutil
 import subprocess
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -58,9 +62,8 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InputError, ParameterError
-from . import timebase
+from . import laws, timebase
 from .controller import ControllerSettings, GuidanceSnapshot
-from . import laws
 from .frames import NedState, odometry_fields
 from .guidance import GuidanceParams, los_error
 from .integrators import STEPPERS
@@ -69,6 +72,7 @@ from .mpc import LosMpc, MpcParams, MpcResult, _Eval, _QpoasesBackend, _quiet_st
 from .plant import Plant
 from .planner import AnytimeMpc, Planner
 from .plausibility import OdometryGate, PlausibilityParams
+from .route import RouteTracker
 from .sim_types import SimConfig, SimResult, initial_state
 from .stability import StabilityParams, StabilitySet
 
@@ -319,7 +323,8 @@ def _split(par: Any) -> tuple[dict[str, Any], dict[str, Any]]:
 
 
 def _step_function(n_sub: int, integrator: str, constant: bool, clamp: bool,
-                   ilos: bool = False, wire: bool = False) -> ca.Function:
+                   ilos: bool = False, wire: bool = False, stopped: bool = False
+                   ) -> ca.Function:
     """One control step as an SX function ``(carry, dt_next, mu_cmd, par) -> (carry', rec)``,
     composed of the laws the reference objects call (:mod:`.laws`).
 
@@ -334,6 +339,9 @@ def _step_function(n_sub: int, integrator: str, constant: bool, clamp: bool,
         n_sub plant steps of (1)-(2) with T held (saturated to the plant's limits)
         Delta <- clamp(Delta + dt_next mu, Delta1, Delta2)                     (22b), (11)
         y_int <- y_int + dt_next y_int_dot
+
+    ``stopped``: the end of a route with ``end_of_route: stop``: zero thrust, mu = 0 (Delta
+    and y_int held), nothing counted.
     """
     ops = laws.SX
     carry = ca.SX.sym('carry', len(CARRY))
@@ -348,7 +356,7 @@ def _step_function(n_sub: int, integrator: str, constant: bool, clamp: bool,
     psi_rel = laws.wrap(psi_odom - path.course, ops)
     e = laws.los_error(y, y_int, g.sigma) if ilos else y
     viol = ca.SX(0.0)
-    if constant:
+    if constant or stopped:
         mu = ca.SX(0.0)
     else:
         # DeltaIntegrator.choose with StabilitySet.admissible_mu(e, Delta, period)
@@ -360,6 +368,8 @@ def _step_function(n_sub: int, integrator: str, constant: bool, clamp: bool,
     ref = laws.ilos_reference_law(g.sigma, ops) if ilos else laws.los_reference_law(ops)
     out = laws.autopilot(nom, g, ref, y, psi_rel, u, v, r, delta, mu, path.course, y_int, ops)
     t_u, t_r = laws.saturate(out[2], out[3], nom.lim_u, nom.lim_r, ops)  # the autopilot's
+    if stopped:
+        t_u = t_r = ca.SX(0.0)
     pt_u, pt_r = laws.saturate(t_u, t_r, plant.lim_u, plant.lim_r, ops)  # the plant's
     current = (p['cur_n'], p['cur_e'])
 
@@ -374,7 +384,7 @@ def _step_function(n_sub: int, integrator: str, constant: bool, clamp: bool,
         new_delta = delta
     else:
         new_delta = ca.fmin(ca.fmax(delta + dt_next * mu, st.delta1), st.delta2)
-    new_y_int = y_int + dt_next * out[7] if ilos else y_int
+    new_y_int = y_int + dt_next * out[7] if ilos and not stopped else y_int
     out_carry = ca.vertcat(xs, new_delta, mu, new_y_int)
     # OdometryGate's rules on this fix (position, speed, yaw rate) and on the move to the
     # next one (the jump rule, between fixes one control period apart); NaN fails them all
@@ -390,10 +400,11 @@ def _step_function(n_sub: int, integrator: str, constant: bool, clamp: bool,
 
 @lru_cache(maxsize=32)
 def _sample_function(n_steps: int, n_sub: int, integrator: str, constant: bool,
-                     clamp: bool, ilos: bool = False, wire: bool = False) -> ca.Function:
+                     clamp: bool, ilos: bool = False, wire: bool = False,
+                     stopped: bool = False) -> ca.Function:
     """``n_steps`` control steps as one function (``mapaccum`` of :func:`_step_function`):
     ``(carry0, dt_next[1 x n], mu_cmd, par) -> (carries[CARRY x n], records[RECORD x n])``."""
-    step = _step_function(n_sub, integrator, constant, clamp, ilos, wire)
+    step = _step_function(n_sub, integrator, constant, clamp, ilos, wire, stopped)
     acc = step.mapaccum('los_sample_acc', n_steps)
     carry = ca.MX.sym('carry', len(CARRY))
     dts = ca.MX.sym('dt_next', 1, n_steps)
@@ -401,7 +412,7 @@ def _sample_function(n_steps: int, n_sub: int, integrator: str, constant: bool,
     par = ca.MX.sym('par', len(PARAM_NAMES))
     outs = acc(carry, dts, ca.repmat(mu_cmd, 1, n_steps), ca.repmat(par, 1, n_steps))
     name = (f'los_sample_{n_steps}_{n_sub}_{integrator}_'
-            f'{int(constant)}{int(clamp)}{int(ilos)}{int(wire)}')
+            f'{int(constant)}{int(clamp)}{int(ilos)}{int(wire)}{int(stopped)}')
     return native(ca.Function(name, [carry, dts, mu_cmd, par], outs))
 
 
@@ -414,10 +425,17 @@ class SampleStepper:
     """
 
     def __init__(self, n_sub: int, integrator: str, constant: bool, clamp: bool,
-                 par: np.ndarray, ilos: bool = False, wire: bool = False) -> None:
-        self._key = (n_sub, integrator, constant, clamp, ilos, wire)
+                 par: np.ndarray, ilos: bool = False, wire: bool = False,
+                 stopped: bool = False) -> None:
+        self._key = (n_sub, integrator, constant, clamp, ilos, wire, stopped)
         self._par = par
         self._bufs: dict[int, _Buffered] = {}
+
+    def set_parameters(self, par: np.ndarray) -> None:
+        """New numbers from the next :meth:`run` on (a route's next leg)."""
+        self._par = par
+        for b in self._bufs.values():
+            b.args[3][:] = par
 
     def _buffer(self, n: int) -> _Buffered:
         b = self._bufs.get(n)
@@ -453,10 +471,6 @@ class EngineTimes:
 
 def check_supported(cfg: SimConfig, mpc: LosMpc | None) -> None:
     """Raise ``ValueError`` naming the first option the compiled engine does not run."""
-    if cfg.route is not None:
-        raise ValueError("engine='compiled' does not support sim.route (a route of waypoints: "
-                         "leg switches and the planner tick at a switch); use "
-                         "engine='reference'")
     if cfg.delta_mode == 'mpc' and not cfg.mu_timeout > cfg.mpc.sample_time + 1e-6:
         raise ValueError(f"engine='compiled' does not support sim.mu_timeout = "
                          f'{cfg.mu_timeout} <= mpc.sample_time = {cfg.mpc.sample_time} (mu '
@@ -506,13 +520,14 @@ def simulate_compiled(cfg: SimConfig, progress: Any = None, mpc: LosMpc | None =
     anytime: AnytimeMpc | None = None
     planner: Planner | None = None
     stability: StabilitySet | None = None
+    route = cfg.route
     if use_mpc:
         if mpc is None:
             mpc = cached_mpc(cfg.vessel, cfg.guidance, cfg.stability, cfg.mpc)
         mpc.reset()
         anytime = AnytimeMpc(mpc)
-        planner = Planner(mpc.stability, cfg.path, cfg.mpc.sample_time, cfg.mpc.horizon,
-                          guidance=cfg.guidance)
+        planner = Planner(mpc.stability, route if route is not None else cfg.path,
+                          cfg.mpc.sample_time, cfg.mpc.horizon, guidance=cfg.guidance)
         stability = mpc.stability
         if not stability.delta_in_bounds(cfg.delta0, 0.0):
             p = stability.params
@@ -528,10 +543,17 @@ def simulate_compiled(cfg: SimConfig, progress: Any = None, mpc: LosMpc | None =
     tick_ns = timebase.period_ns(1.0 / h)
     n_ticks = int(round(cfg.duration / h))
     per_block = int(round(cfg.mpc.sample_time / h)) if use_mpc else max(1, int(round(1.0 / h)))
-    par = _parameters(cfg, nominal, plant_model, stability)
+    tracker = RouteTracker(route) if route is not None else None
+    path = tracker.path if tracker is not None else cfg.path
+    stop_at_end = route is not None and route.params.end_of_route == 'stop'
+
+    def parameters() -> np.ndarray:
+        return _parameters(replace(cfg, path=path), nominal, plant_model, stability)
+
     ilos = cfg.guidance.mode == 'ilos'
-    stepper = SampleStepper(n_sub, cfg.plant_integrator, not use_mpc, cfg.clamp_per_step, par,
-                            ilos, cfg.wire_frames)
+    structure = (n_sub, cfg.plant_integrator, not use_mpc, cfg.clamp_per_step)
+    stepper = SampleStepper(*structure, parameters(), ilos, cfg.wire_frames)
+    stopped_stepper: SampleStepper | None = None
 
     ns = np.arange(n_ticks + 1, dtype=np.int64) * tick_ns
     t_all = (ns // 1_000_000_000).astype(float) + 1e-9 * (ns % 1_000_000_000).astype(float)
@@ -540,6 +562,9 @@ def simulate_compiled(cfg: SimConfig, progress: Any = None, mpc: LosMpc | None =
     rec = np.empty((n_ticks + 1, 12))
     rec[:, 0] = t_all
     route_rec = np.zeros((n_ticks + 1, 2))
+    switch_t: list[float] = []
+    sample_switch: list[bool] = []
+    route_end_t = math.nan
     samples: list[tuple[float, float, float, float]] = []
     statuses: list[str] = []
     solve_ms: list[float] = []
@@ -555,17 +580,31 @@ def simulate_compiled(cfg: SimConfig, progress: Any = None, mpc: LosMpc | None =
     k = 0
     while k <= n_ticks:
         t = float(t_all[k])
-        if use_mpc and k < n_ticks:
+        xv = carry[:6]
+        state = (odometry_fields(xv).to_ned() if cfg.wire_frames
+                 else NedState(*(float(c) for c in xv)))
+        switched = False
+        if tracker is not None:
+            # GuidanceController.advance: the switching rule at this instant's odometry
+            upd = tracker.update(state.x, state.y)
+            if upd.just_finished:
+                route_end_t = t
+            if upd.switched or k == 0:  # a new leg (at k = 0: the route's activation)
+                path = tracker.path
+                stepper.set_parameters(parameters())
+                mu_cmd = 0.0  # until the planner's mu for the new leg
+                carry[i_y_int] = 0.0  # the ILOS integral belongs to a leg
+                switched = upd.switched
+                if switched:
+                    switch_t.append(t)
+        if use_mpc and k < n_ticks and (k % per_block == 0 or switched):
             assert planner is not None and anytime is not None and mpc is not None
             t0 = time.perf_counter()
-            xv = carry[:6]
-            state = (odometry_fields(xv).to_ned() if cfg.wire_frames
-                     else NedState(*(float(c) for c in xv)))
-            odom = (state, t)
-            _, y_k = cfg.path.errors(state.x, state.y)
+            _, y_k = path.errors(state.x, state.y)
             snap = GuidanceSnapshot(t, float(carry[6]), float(carry[7]), y_k,
-                                    y_int=float(carry[i_y_int]))
-            req = planner.request(t, odom, snap)
+                                    tracker.leg if tracker is not None else 0, switched,
+                                    float(carry[i_y_int]))
+            req = planner.request(t, (state, t), snap)
             if isinstance(req, MpcResult):
                 res = req
                 l1 = l2 = math.nan
@@ -578,6 +617,7 @@ def simulate_compiled(cfg: SimConfig, progress: Any = None, mpc: LosMpc | None =
                 raise InputError(f'non-finite mu ({res.mu})')
             mu_cmd = float(res.mu)
             samples.append((t, res.mu, l1, l2))
+            sample_switch.append(switched)
             statuses.append(res.status.value)
             solve_ms.append(res.solve_time_s * 1e3)
             results.append(res)
@@ -587,11 +627,37 @@ def simulate_compiled(cfg: SimConfig, progress: Any = None, mpc: LosMpc | None =
                 viol_samples += 1
             t_mpc += time.perf_counter() - t0
         t0 = time.perf_counter()
-        n = min(per_block, n_ticks - k) if k < n_ticks else 1
-        dts = dt_next[k:k + n] if k < n_ticks else np.zeros(1)
-        carries, recs = stepper.run(carry, dts, mu_cmd)
+        run = stepper
+        if stop_at_end and tracker is not None and tracker.finished:
+            if stopped_stepper is None:
+                stopped_stepper = SampleStepper(*structure, parameters(), ilos,
+                                                cfg.wire_frames, stopped=True)
+            stopped_stepper.set_parameters(parameters())
+            run = stopped_stepper
+        n = min(per_block - k % per_block, n_ticks - k) if k < n_ticks else 1
+        if n == per_block or k + n == n_ticks or k == n_ticks:
+            carries, recs = run.run(carry, dt_next[k:k + n] if k < n_ticks else np.zeros(1),
+                                    mu_cmd)
+        else:  # the rest of a sample after a leg switch: one step at a time
+            parts = []
+            c = carry
+            for j in range(n):
+                cj, rj = run.run(c, dt_next[k + j:k + j + 1], mu_cmd)
+                parts.append((cj.copy(), rj.copy()))  # the buffers are reused by the next call
+                c = parts[-1][0][-1]
+            carries = np.vstack([q[0] for q in parts])
+            recs = np.vstack([q[1] for q in parts])
+        if tracker is not None and not tracker.finished and n > 1:
+            # the first later instant of this block at which the switching rule fires: the
+            # block ends there (RouteTracker.remaining, elementwise)
+            pc = path.coeffs
+            along = (recs[1:, 0] - pc.x0) * pc.cos + (recs[1:, 1] - pc.y0) * pc.sin
+            hit = np.flatnonzero(route.lengths[tracker.leg] - along < route.params.switch_distance)
+            if hit.size:
+                n = int(hit[0]) + 1
+                carries, recs = carries[:n], recs[:n]
         if cfg.plausibility is not None and not recs[:, 12].all():
-            # a rule may fail at a fix of this sample or at the next one: replay them exactly
+            # a rule may fail at a fix of this block or at the next one: replay them exactly
             last = k + n if k + n <= n_ticks and k < n_ticks else k + n - 1
             fixes = np.vstack([recs[:, :6], carries[-1:, :6]])[:last - k + 1]
             _replay_gate(cfg.plausibility, fixes, t_all[k:last + 1], prev)
@@ -601,6 +667,7 @@ def simulate_compiled(cfg: SimConfig, progress: Any = None, mpc: LosMpc | None =
                              f't = {t_all[k + bad]} s ({recs[bad, :6].tolist()}); the reference '
                              "engine zeroes the commands there (use engine='reference')")
         rec[k:k + n, 1:12] = recs[:, :11]
+        route_rec[k:k + n, 0] = tracker.leg if tracker is not None else 0
         route_rec[k:k + n, 1] = recs[:, RECORD.index('y_int')]
         viol_steps += int(recs[:, 11].sum())
         prev = (recs[-1, :6].copy(), float(t_all[k + n - 1]))
@@ -621,7 +688,7 @@ def simulate_compiled(cfg: SimConfig, progress: Any = None, mpc: LosMpc | None =
         times.mpc_s, times.steps_s, times.total_s = t_mpc, t_steps, wall
     return SimResult.from_records(cfg, rec, samples, statuses, solve_ms,
                                   (viol_samples, viol_steps) if use_mpc else None, wall, results,
-                                  route_rec)
+                                  route_rec, switch_t, sample_switch, route_end_t)
 
 
 __all__ = ['BufferedLosMpc', 'SampleStepper', 'EngineTimes', 'cached_mpc', 'check_supported',

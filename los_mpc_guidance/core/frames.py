@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 from ..errors import InputError, ParameterError
 from . import laws
-from .guidance import StraightPath
+from .guidance import StraightPath, wrap_angle  # noqa: F401 (part of this module's API)
 from .laws import FLOAT
 
 #: a quaternion whose norm differs from 1 by more than this is rejected (not renormalised)

@@ -3,8 +3,8 @@
 Both engines compose the same laws (:mod:`los_mpc_guidance.core.laws`; their float and
 symbolic evaluations are compared in test_laws.py). Layers: the buffered MPC against LosMpc on
 single solves; whole runs of both engines on the paper experiment and other configurations
-(ILOS, currents, model mismatch, paper-faithful, constant Delta, the stack twin; tolerances
-below); the paper's figures and the golden trace with the compiled engine; what it does not
+(routes, ILOS, currents, model mismatch, paper-faithful, constant Delta, the stack twin;
+tolerances below); the paper's figures and the golden trace with the compiled engine; what it does not
 run raises ValueError. No timing here: the
 speed is measured by ``los_mpc_benchmark --engines``.
 """
@@ -25,6 +25,7 @@ from los_mpc_guidance.core.guidance import GuidanceParams, StraightPath, los_err
 from los_mpc_guidance.core.model import VesselModel, VesselParams
 from los_mpc_guidance.core.mpc import LosMpc, MpcParams, MpcState
 from los_mpc_guidance.core.plausibility import PlausibilityParams
+from los_mpc_guidance.core.route import Route, RouteParams
 from los_mpc_guidance.core.simulation import SimConfig, SimResult, simulate
 from los_mpc_guidance.errors import InputError
 
@@ -183,6 +184,14 @@ CONFIGS = {
     'ilos_constant_50hz': SimConfig(duration=30.0, delta_mode='constant', delta0=5.0,
                                     control_rate=50.0, guidance=GuidanceParams(mode='ilos'),
                                     current_ned=(0.02, 0.0)),
+    'route_ilos_current_stop': SimConfig(
+        duration=130.0, dt=0.02, control_rate=50.0, route=Route(
+            ((0.0, 0.0), (12.0, 0.0), (12.0, 12.0)),
+            RouteParams(switch_distance=2.0, end_of_route='stop')), y0=-1.0,
+        guidance=GuidanceParams(mode='ilos'), current_ned=(0.01, 0.02)),
+    'route_constant_hold_course': SimConfig(
+        duration=120.0, dt=0.02, delta_mode='constant', delta0=4.0,
+        route=Route(((0.0, 0.0), (12.0, 0.0), (0.0, 9.0)), RouteParams(switch_distance=2.5))),
     'stack_twin': SimConfig.stack_twin(duration=30.0, y0=-3.0, psi_rel0=2.5),
     'stack_twin_ilos_current': SimConfig.stack_twin(
         duration=30.0, guidance=GuidanceParams(mode='ilos'), current_ned=(0.0, 0.02),
@@ -199,6 +208,17 @@ def test_engines_agree_on_other_configurations(name: str) -> None:
     assert float(np.max(np.abs(ref.y_int - comp.y_int))) <= TOL['cross_track']
     if cfg.guidance.mode == 'ilos':
         assert float(np.max(np.abs(comp.y_int))) > 1.0  # it did integrate
+    # a route's legs, switches and end as the reference's
+    np.testing.assert_array_equal(ref.leg, comp.leg)
+    np.testing.assert_array_equal(ref.switch_t, comp.switch_t)
+    np.testing.assert_array_equal(ref.sample_switch, comp.sample_switch)
+    assert ref.route_end_t == comp.route_end_t or (math.isnan(ref.route_end_t)
+                                                   and math.isnan(comp.route_end_t))
+    if cfg.route is not None:
+        assert comp.switch_t.size == 1 and math.isfinite(comp.route_end_t)
+        if cfg.route.params.end_of_route == 'stop':  # zero commands after the end
+            after = comp.t >= comp.route_end_t
+            assert np.all(comp.thrust_u[after] == 0.0) and np.all(comp.mu[after] == 0.0)
     if cfg.delta_mode == 'mpc':
         assert_mu_admissible(comp)
         if cfg.clamp_per_step:

@@ -250,11 +250,6 @@ def test_a_one_leg_route_is_todays_line_to_the_bit() -> None:
     assert np.array_equal(c.cross_track, d.cross_track) and np.array_equal(c.x, d.x)
 
 
-def test_the_compiled_engine_refuses_a_route() -> None:
-    with pytest.raises(ValueError, match=r'sim\.route'):
-        simulate(SimConfig(route=L_ROUTE), engine='compiled')
-
-
 def test_a_straight_path_reconfigure_and_set_route() -> None:
     ctl = _controller(L_ROUTE)
     ctl.on_odometry(NedState(x=19.0, y=0.0, psi=0.0, u=0.2, v=0.0, r=0.0), 0.0)
