@@ -29,7 +29,7 @@ from typing import Callable, Sequence
 from ..core import frames
 from ..core.mpc import MpcParams
 from ..core.route import Route, load_route
-from ..core.simulation import SimConfig, SimResult, simulate, status_counts
+from ..core.simulation import ENGINES, SimConfig, SimResult, simulate, status_counts
 from ..errors import GuidanceError
 
 RUN_LABELS = {'mpc': 'MPC Delta(t)', 'constant_3': 'Delta = 3 m', 'constant_6': 'Delta = 6 m',
@@ -261,13 +261,18 @@ def run_experiment(out: Path, duration: float = 100.0, paper_discretisation: boo
                    faithful: bool = False, progress: bool = True,
                    stack_twin: bool = False, route: Route | None = None,
                    guidance_mode: str = 'los',
-                   current_enu: tuple[float, float] | None = None) -> dict[str, object]:
-    """Run the three configurations, write everything to ``out``, return the metrics document."""
+                   current_enu: tuple[float, float] | None = None,
+                   engine: str = 'compiled') -> dict[str, object]:
+    """Run the three configurations, write everything to ``out``, return the metrics document.
+
+    ``engine``: ``'compiled'`` (default: the compiled loop, equal to the reference to rounding)
+    or ``'reference'`` (the core objects the nodes wrap, one Python call per step)."""
     out.mkdir(parents=True, exist_ok=True)
     results: dict[str, SimResult] = {}
     for name, cfg in paper_configs(duration, paper_discretisation, faithful,
                                    stack_twin, route, guidance_mode, current_enu).items():
-        results[name] = simulate(cfg, progress=_progress(name) if progress else None)
+        results[name] = simulate(cfg, progress=_progress(name) if progress else None,
+                                 engine=engine)
     doc: dict[str, object] = {'runs': {name: res.metrics() for name, res in results.items()}}
     if route is not None:
         doc['route'] = {name: route_summary(res) for name, res in results.items()}
@@ -306,6 +311,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--stack-twin', action='store_true',
                         help="also run the headless twin of scripts/run_stack.sh (what a lockstep "
                              'run over DDS equals), side by side with the 200-Hz paper run')
+    parser.add_argument('--engine', choices=ENGINES, default='compiled',
+                        help="'compiled' (default): the closed loop as one compiled function "
+                             "per MPC sample; 'reference': the core objects the nodes wrap")
     args = parser.parse_args(argv)
     try:
         route = load_route(args.route) if args.route is not None else None
@@ -315,7 +323,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         doc = run_experiment(args.out, duration, args.paper_discretisation, args.faithful,
                              progress=not args.quiet, stack_twin=args.stack_twin, route=route,
                              guidance_mode=args.guidance_mode,
-                             current_enu=tuple(args.current) if args.current else None)
+                             current_enu=tuple(args.current) if args.current else None,
+                             engine=args.engine)
     except (GuidanceError, OSError) as err:
         print(f'los_mpc_paper: {err}', file=sys.stderr)
         return 2

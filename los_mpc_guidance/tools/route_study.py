@@ -12,7 +12,8 @@ transects), each with every guidance method:
 
 Every run starts 4 m to starboard of the first waypoint (the paper's y(0)) and lasts the
 route's length at u_d plus two minutes; the plant, the autopilot and the planner run at the
-stack's rates (50-Hz control, 1-Hz MPC), the reference engine. Per run and leg
+stack's rates (50-Hz control, 1-Hz MPC), on the compiled engine (equal to the reference to
+rounding, :mod:`los_mpc_guidance.core.fast_engine`). Per run and leg
 (:func:`los_mpc_guidance.core.metrics.leg_metrics`): the settle time into 0.05 m, the overshoot,
 the steady cross-track error (the largest |y| over the last 20 % of the leg) and the IAE; per
 run the constraint violations of Theorem 1 at samples and at steps.
@@ -97,7 +98,7 @@ class StudyRun:
 
 def run_one(run: StudyRun, route: Route) -> dict[str, Any]:
     """Simulate ``run`` and reduce it to its rows (a dask task: plain data in and out)."""
-    res = simulate(run.config(route))
+    res = simulate(run.config(route), engine='compiled')
     return reduce_run(run, route, res)
 
 
