@@ -65,15 +65,15 @@ from ..errors import InputError, ParameterError
 from . import laws, timebase
 from .controller import ControllerSettings, GuidanceSnapshot
 from .frames import NedState, odometry_fields
-from .guidance import GuidanceParams, los_error
+from .guidance import GuidanceParams
 from .integrators import STEPPERS
 from .model import VesselModel, VesselParams
-from .mpc import LosMpc, MpcParams, MpcResult, _Eval, _QpoasesBackend, _quiet_stdout
+from .mpc import LosMpc, MpcParams, _Eval, _QpoasesBackend, _quiet_stdout
 from .plant import Plant
 from .planner import AnytimeMpc, Planner
 from .plausibility import OdometryGate, PlausibilityParams
 from .route import RouteTracker
-from .sim_types import SimConfig, SimResult, initial_state
+from .sim_types import SampleLog, SimConfig, SimResult, initial_state, vessel_models
 from .stability import StabilityParams, StabilitySet
 
 
@@ -514,8 +514,7 @@ def simulate_compiled(cfg: SimConfig, progress: Any = None, mpc: LosMpc | None =
     """
     check_supported(cfg, mpc)
     wall0 = time.perf_counter()
-    nominal = VesselModel(cfg.vessel)
-    plant_model = nominal if cfg.plant_vessel is None else VesselModel(cfg.plant_vessel)
+    nominal, plant_model = vessel_models(cfg)
     use_mpc = cfg.delta_mode == 'mpc'
     anytime: AnytimeMpc | None = None
     planner: Planner | None = None
@@ -563,13 +562,8 @@ def simulate_compiled(cfg: SimConfig, progress: Any = None, mpc: LosMpc | None =
     rec[:, 0] = t_all
     route_rec = np.zeros((n_ticks + 1, 2))
     switch_t: list[float] = []
-    sample_switch: list[bool] = []
     route_end_t = math.nan
-    samples: list[tuple[float, float, float, float]] = []
-    statuses: list[str] = []
-    solve_ms: list[float] = []
-    results: list[MpcResult] = []
-    viol_samples = 0
+    log = SampleLog()
     viol_steps = 0
     carry = np.concatenate([plant.state, [cfg.delta0, 0.0, 0.0]])
     i_y_int = CARRY.index('y_int')
@@ -604,27 +598,10 @@ def simulate_compiled(cfg: SimConfig, progress: Any = None, mpc: LosMpc | None =
             snap = GuidanceSnapshot(t, float(carry[6]), float(carry[7]), y_k,
                                     tracker.leg if tracker is not None else 0, switched,
                                     float(carry[i_y_int]))
-            req = planner.request(t, (state, t), snap)
-            if isinstance(req, MpcResult):
-                res = req
-                l1 = l2 = math.nan
-            else:
-                got = anytime.solve(req, budget_s=cfg.mpc_budget_s)
-                assert got is not None
-                res = got
-                l1, l2 = req.bounds.lambda1, req.bounds.lambda2
+            res = log.solve(cfg, planner, anytime, mpc.stability, t, (state, t), snap, switched)
             if not math.isfinite(res.mu):
                 raise InputError(f'non-finite mu ({res.mu})')
             mu_cmd = float(res.mu)
-            samples.append((t, res.mu, l1, l2))
-            sample_switch.append(switched)
-            statuses.append(res.status.value)
-            solve_ms.append(res.solve_time_s * 1e3)
-            results.append(res)
-            # (11)-(12) at the error the LOS law acts on (y; y + sigma y_int in ILOS mode)
-            if not mpc.stability.check_mu(los_error(snap.cross_track, snap.y_int, cfg.guidance),
-                                          snap.delta, res.mu, cfg.mpc.sample_time):
-                viol_samples += 1
             t_mpc += time.perf_counter() - t0
         t0 = time.perf_counter()
         run = stepper
@@ -686,9 +663,9 @@ def simulate_compiled(cfg: SimConfig, progress: Any = None, mpc: LosMpc | None =
     wall = time.perf_counter() - wall0
     if times is not None:
         times.mpc_s, times.steps_s, times.total_s = t_mpc, t_steps, wall
-    return SimResult.from_records(cfg, rec, samples, statuses, solve_ms,
-                                  (viol_samples, viol_steps) if use_mpc else None, wall, results,
-                                  route_rec, switch_t, sample_switch, route_end_t)
+    return SimResult.from_records(cfg, rec, log.samples, log.statuses, log.solve_ms,
+                                  (log.violations, viol_steps) if use_mpc else None, wall,
+                                  log.results, route_rec, switch_t, log.switch, route_end_t)
 
 
 __all__ = ['BufferedLosMpc', 'SampleStepper', 'EngineTimes', 'cached_mpc', 'check_supported',

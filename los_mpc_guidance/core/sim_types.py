@@ -14,14 +14,17 @@ from typing import Callable
 import numpy as np
 
 from ..errors import ParameterError
-from .guidance import GuidanceParams, StraightPath
+from .controller import GuidanceSnapshot
+from .frames import NedState
+from .guidance import GuidanceParams, StraightPath, los_error
 from .integrators import STEPPERS
 from .metrics import run_metrics
-from .model import VesselParams
+from .model import VesselModel, VesselParams
 from .mpc import MpcParams, MpcResult
+from .planner import AnytimeMpc, Planner
 from .plausibility import PlausibilityParams
 from .route import Route
-from .stability import StabilityParams
+from .stability import StabilityParams, StabilitySet
 
 Progress = Callable[[float, float], None]
 
@@ -195,3 +198,49 @@ def initial_state(cfg: SimConfig) -> list[float]:
     u0 = cfg.guidance.u_d if cfg.u0 is None else cfg.u0
     return [path.x0 + cfg.along0 * c - cfg.y0 * s, path.y0 + cfg.along0 * s + cfg.y0 * c,
             path.course + cfg.psi_rel0, float(u0), cfg.v0, cfg.r0]
+
+
+def vessel_models(cfg: SimConfig) -> tuple[VesselModel, VesselModel]:
+    """``(nominal, plant)``: the autopilot's and MPC's model, and the plant's (the same object
+    unless ``plant_vessel`` is set: model mismatch)."""
+    nominal = VesselModel(cfg.vessel)
+    return nominal, nominal if cfg.plant_vessel is None else VesselModel(cfg.plant_vessel)
+
+
+@dataclass
+class SampleLog:
+    """The MPC samples of a run, recorded the same way by both engines: per sample
+    ``[t, mu, lambda1, lambda2]``, its status, solve time (ms), result and whether it was
+    solved for a leg switch, and how many mu broke (11)-(12) at their sample."""
+
+    samples: list[tuple[float, float, float, float]] = field(default_factory=list)
+    statuses: list[str] = field(default_factory=list)
+    solve_ms: list[float] = field(default_factory=list)
+    results: list[MpcResult] = field(default_factory=list)
+    switch: list[bool] = field(default_factory=list)
+    violations: int = 0
+
+    def solve(self, cfg: SimConfig, planner: Planner, anytime: AnytimeMpc,
+              stability: StabilitySet, t: float, odom: tuple[NedState, float] | None,
+              snap: GuidanceSnapshot, switched: bool) -> MpcResult:
+        """The planner's request at ``t`` from ``odom`` and ``snap``, solved without a
+        deadline unless ``cfg.mpc_budget_s``; recorded, and checked against (11)-(12) at the
+        error the LOS law acts on (y; y + sigma y_int in ILOS mode)."""
+        req = planner.request(t, odom, snap)
+        if isinstance(req, MpcResult):
+            res = req
+            l1 = l2 = math.nan
+        else:
+            got = anytime.solve(req, budget_s=cfg.mpc_budget_s)
+            assert got is not None  # nothing cuts a headless solve
+            res = got
+            l1, l2 = req.bounds.lambda1, req.bounds.lambda2
+        self.samples.append((t, res.mu, l1, l2))
+        self.switch.append(switched)
+        self.statuses.append(res.status.value)
+        self.solve_ms.append(res.solve_time_s * 1e3)
+        self.results.append(res)
+        if not stability.check_mu(los_error(snap.cross_track, snap.y_int, cfg.guidance),
+                                  snap.delta, res.mu, cfg.mpc.sample_time):
+            self.violations += 1
+        return res

@@ -36,12 +36,11 @@ import numpy as np
 from . import timebase
 from .controller import ControllerSettings, GuidanceController
 from .frames import NedState, odometry_fields
-from .guidance import los_error
-from .model import VesselModel
-from .mpc import LosMpc, MpcResult, MpcStatus
+from .mpc import LosMpc, MpcStatus
 from .plant import Plant
 from .planner import AnytimeMpc, Planner
-from .sim_types import ENGINES, Progress, SimConfig, SimResult, initial_state
+from .sim_types import (ENGINES, Progress, SampleLog, SimConfig, SimResult, initial_state,
+                        vessel_models)
 
 # the shared types live in .sim_types; they are importable from here as before
 __all__ = ['ENGINES', 'Progress', 'SimConfig', 'SimResult', 'simulate', 'status_counts',
@@ -69,8 +68,7 @@ def simulate(config: SimConfig | None = None, progress: Progress | None = None,
         raise ValueError(f'engine = {engine!r} must be one of {list(ENGINES)}')
     cfg = config if config is not None else SimConfig()
     wall0 = time.perf_counter()
-    nominal = VesselModel(cfg.vessel)
-    plant_model = nominal if cfg.plant_vessel is None else VesselModel(cfg.plant_vessel)
+    nominal, plant_model = vessel_models(cfg)
     use_mpc = cfg.delta_mode == 'mpc'
     anytime: AnytimeMpc | None = None
     planner: Planner | None = None
@@ -99,13 +97,8 @@ def simulate(config: SimConfig | None = None, progress: Progress | None = None,
     rec = np.empty((n_ticks + 1, 12))
     route_rec = np.zeros((n_ticks + 1, 2))
     switch_t: list[float] = []
-    sample_switch: list[bool] = []
     route_end_t = math.nan
-    samples: list[tuple[float, float, float, float]] = []
-    statuses: list[str] = []
-    solve_ms: list[float] = []
-    results: list[MpcResult] = []
-    viol_samples = 0
+    log = SampleLog()
     next_progress = 0.0
     for k in range(n_ticks + 1):
         t = timebase.ns_seconds(k * tick_ns)
@@ -121,26 +114,10 @@ def simulate(config: SimConfig | None = None, progress: Progress | None = None,
             route_end_t = t
         if use_mpc and k < n_ticks and (k % per_sample == 0 or switched):
             assert planner is not None and anytime is not None and mpc is not None
-            req = planner.request(t, ctl.odometry, snap)
-            if isinstance(req, MpcResult):
-                res = req
-                l1 = l2 = math.nan
-            else:
-                got = anytime.solve(req, budget_s=cfg.mpc_budget_s)
-                assert got is not None  # nothing cuts a headless solve
-                res = got
-                l1, l2 = req.bounds.lambda1, req.bounds.lambda2
-            ctl.on_mu(res.mu, t, snap.leg if snap is not None else None)
-            samples.append((t, res.mu, l1, l2))
-            sample_switch.append(switched)
-            statuses.append(res.status.value)
-            solve_ms.append(res.solve_time_s * 1e3)
-            results.append(res)
             assert snap is not None
-            # (11)-(12) at the error the LOS law acts on (y; y + sigma y_int in ILOS mode)
-            if not mpc.stability.check_mu(los_error(snap.cross_track, snap.y_int, cfg.guidance),
-                                          snap.delta, res.mu, cfg.mpc.sample_time):
-                viol_samples += 1
+            res = log.solve(cfg, planner, anytime, mpc.stability, t, ctl.odometry, snap,
+                            switched)
+            ctl.on_mu(res.mu, t, snap.leg)
         out = ctl.control(t)
         rec[k] = (t, xv[0], xv[1], xv[2], xv[3], xv[4], xv[5], out.cross_track, out.delta,
                   out.mu_applied, out.thrust_u, out.thrust_r)
@@ -155,9 +132,9 @@ def simulate(config: SimConfig | None = None, progress: Progress | None = None,
         progress(cfg.duration, cfg.duration)
 
     return SimResult.from_records(
-        cfg, rec, samples, statuses, solve_ms,
-        (viol_samples, ctl.violations_at_steps) if use_mpc else None,
-        time.perf_counter() - wall0, results, route_rec, switch_t, sample_switch, route_end_t)
+        cfg, rec, log.samples, log.statuses, log.solve_ms,
+        (log.violations, ctl.violations_at_steps) if use_mpc else None,
+        time.perf_counter() - wall0, log.results, route_rec, switch_t, log.switch, route_end_t)
 
 
 def status_counts(result: SimResult) -> dict[str, int]:
