@@ -57,12 +57,24 @@ class RouteParams:
 
     switch_distance: float = 3.0
     end_of_route: str = 'hold_course'
+    #: the most waypoints a route may have (a route from another node is bounded too), 1
+    max_waypoints: int = 10_000
+    #: the longest leg a route may have, m
+    max_leg_length: float = 100_000.0
 
     def __post_init__(self) -> None:
         d = self.switch_distance
         if isinstance(d, bool) or not (isinstance(d, (int, float)) and math.isfinite(d)
                                        and d > 0.0):
             raise ParameterError(f'route.switch_distance = {d!r} must be a finite number > 0 (m)')
+        n = self.max_waypoints
+        if isinstance(n, bool) or not isinstance(n, int) or n < 2:
+            raise ParameterError(f'route.max_waypoints = {n!r} must be an integer >= 2')
+        m = self.max_leg_length
+        if isinstance(m, bool) or not (isinstance(m, (int, float)) and math.isfinite(m)
+                                       and m > d):
+            raise ParameterError(f'route.max_leg_length = {m!r} must be a finite number > '
+                                 f'route.switch_distance = {d} (m)')
         if self.end_of_route not in END_OF_ROUTE:
             raise ParameterError(f'route.end_of_route = {self.end_of_route!r} must be one of '
                                  f'{list(END_OF_ROUTE)}')
@@ -95,6 +107,9 @@ class Route:
         object.__setattr__(self, 'waypoints', pts)
         if len(pts) < 2:
             raise ParameterError(f'{src}: a route needs at least 2 waypoints; got {len(pts)}')
+        if len(pts) > self.params.max_waypoints:
+            raise ParameterError(f'{src}: {len(pts)} waypoints: a route may have at most '
+                                 f'route.max_waypoints = {self.params.max_waypoints}')
         for i, (n, e) in enumerate(pts):
             if not (math.isfinite(n) and math.isfinite(e)):
                 raise ParameterError(f'{src}: waypoint {i} = ({n!r}, {e!r}) must be finite')
@@ -112,6 +127,10 @@ class Route:
                     f'{src}: leg {i} (waypoint {i} to {i + 1}) is {length:.4g} m long: every '
                     f'leg must be longer than route.switch_distance = {sw} m (else the switch '
                     'rule could skip it)')
+            if length > self.params.max_leg_length:
+                raise ParameterError(
+                    f'{src}: leg {i} (waypoint {i} to {i + 1}) is {length:.6g} m long: no leg may '
+                    f'be longer than route.max_leg_length = {self.params.max_leg_length:g} m')
             legs.append(StraightPath(x0=n0, y0=e0, course=math.atan2(e1 - e0, n1 - n0)))
             lengths.append(length)
         object.__setattr__(self, '_legs', tuple(legs))

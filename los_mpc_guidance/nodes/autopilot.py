@@ -253,8 +253,9 @@ class AutopilotNode(Node):
             self.trust.subscribe(Float64, c.MU, self._on_mu, RELIABLE_QOS, tr.planner)
             self.ready = Readiness(self, [odom_sub], [self.out.publisher(
                 c.CMD_SURGE if s.commands else c.HEADING_SETPOINT)], self.trust)
-        # a route from another stack's planner (published once: transient local); any publisher
-        self.create_subscription(NavPath, c.ROUTE, self._on_route, LATCHED_QOS)
+        # a route from another stack's planner (published once: transient local), from
+        # trusted.route only ('' = any publisher)
+        self.trust.subscribe(NavPath, c.ROUTE, self._on_route, LATCHED_QOS, tr.route)
         self._publish_route(now_seconds(self))
         self._period = 1.0 / cfg.settings.control_rate
         self._timer = self.create_timer(self._period, self._on_timer)

@@ -18,6 +18,7 @@ import math
 import sys
 import threading
 import time
+from collections import Counter
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Sequence
 
@@ -40,7 +41,9 @@ from ..core.frames import (NedState, enu_odometry_to_ned, ned_to_enu_position,
                            yaw_to_quaternion)
 from ..core.plausibility import OdometryGate
 from ..errors import InputError, ParameterError
-from ..trust import TrustedSource
+from ..trust import (GRAPH_UNKNOWN, UNNAMED, TrustedSource, duplicate_nodes, fully_qualified,
+                     ready_writer_ok, short_gid)
+from . import gid_take
 
 #: every publisher: reliable; a deep history so that a reader that stalls for a while (the
 #: recorder writing a chunk on a loaded machine) is served from it instead of losing samples
@@ -154,6 +157,8 @@ def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = No
     except RCLError as err:
         print(f'[ERROR] [{name}]: cannot start: {err}', file=sys.stderr)
         return EXIT_BAD_PARAMETERS
+    # writer GIDs for the trusted inputs (docs/security.md); set before the node subscribes
+    executor = gid_take.activate()
     try:
         node = factory()
     except (ParameterError, RCLError) as err:
@@ -162,7 +167,7 @@ def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = No
         return EXIT_BAD_PARAMETERS
     code = 0
     try:
-        rclpy.spin(node)
+        rclpy.spin(node, executor=executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
@@ -351,22 +356,60 @@ class Readiness:
 
 
 class Trust:
-    """Trusted publishers of a node's inputs (the rule: los_mpc_guidance/trust.py).
+    """Trusted publishers of a node's inputs (the rule: los_mpc_guidance/trust.py,
+    docs/security.md).
 
     :meth:`subscribe` is ``create_subscription`` whose callback gets only the messages the rule
-    accepts; :meth:`watch` reports foreign publishers of a topic the node does not take itself
-    (``/clock``: rclpy's time source takes it, so its messages cannot be dropped here). The graph
-    is read again every second (steady clock), and at once when a subscription's count of matched
-    writers changes or a message comes from a writer it does not know. A foreign publisher is
-    logged once as an error naming its node; :meth:`problems` and :meth:`values` put it and the
-    drops (``foreign_dropped``) into the node's diagnostics.
+    accepts: with writer GIDs (:mod:`.gid_take`, when :func:`run_node` spins its
+    :class:`~.gid_take.GidExecutor`) only the pinned writer's, else (the fallback, logged once)
+    the topic-level rule. :meth:`watch` trust-checks ``/clock``, which rclpy's time source takes:
+    with GIDs a foreign writer's clock is dropped before the time source sees it, without them it
+    is reported only. :meth:`subscribe_ready` takes ``stack/ready``, where each node may announce
+    only itself. The graph is read again every second (steady clock), and at once when a
+    subscription's count of matched writers changes or a message comes from a writer it does not
+    know. A foreign publisher is logged once as an error naming its node; :meth:`problems` and
+    :meth:`values` put it and the drops (``foreign_dropped``) into the node's diagnostics.
+
+    ``stack`` names the nodes (besides this one and the trusted ones) of which a second node of
+    the same fully qualified name is an impostor: logged as an error, and with ``fatal`` (the
+    plant) a :class:`RunFailed` - ``refusing to start`` before ``started()``, ``stopping the
+    run`` after.
     """
 
-    def __init__(self, node: Node) -> None:
+    def __init__(self, node: Node, stack: Iterable[str] = (), fatal: bool = False,
+                 started: Callable[[], bool] | None = None) -> None:
         self._node = node
+        self._ns = node.get_namespace()
+        self._me = node.get_fully_qualified_name()
         self._entries: list[tuple[TrustedSource, Any]] = []
+        self._gid = gid_take.active()
+        self._told_fallback = False
+        self._stack = {fully_qualified(n, self._ns) for n in stack} | {self._me}
+        self._fatal = fatal
+        self._started = started or (lambda: True)
+        self._impostors_told: set[str] = set()
+        self._clock: tuple[TrustedSource, Any] | None = None
+        self._ready_dropped: Counter[str] = Counter()
+        self._last_refresh: dict[str, float] = {}
         self._timer = node.create_timer(1.0, self.refresh,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    @property
+    def with_gid(self) -> bool:
+        """Whether messages are taken with their writer's GID (else: the fallback rule)."""
+        return self._gid
+
+    def trusted_name(self, trusted: str) -> str:
+        return fully_qualified(trusted, self._ns)
+
+    def _fallback_note(self) -> None:
+        if not self._told_fallback:
+            self._told_fallback = True
+            why = (gid_take.UNAVAILABLE_REASON if not gid_take.AVAILABLE else
+                   'the node is not spun by GidExecutor')
+            self._node.get_logger().warning(
+                f'messages are taken without their writer GID ({why}): a trusted input is used '
+                'only while no other node publishes on it (docs/security.md, "Fallback")')
 
     def subscribe(self, msg_type: type, topic: str, callback: Callable[[Any], None],
                   qos: QoSProfile, trusted: str) -> Any:
@@ -374,35 +417,101 @@ class Trust:
             sub = self._node.create_subscription(msg_type, topic, callback, qos)
             self._entries.append((TrustedSource(sub.topic_name, ''), sub))
             return sub
-        src = TrustedSource(self._node.resolve_topic_name(topic), trusted)
+        src = TrustedSource(self._node.resolve_topic_name(topic), self.trusted_name(trusted),
+                            with_gid=self._gid)
         holder: list[Any] = []
 
-        def guarded(msg: Any, info: Any) -> None:
-            if self._allowed(src, holder[0], info):
+        def guarded(msg: Any, info: Any) -> None:  # rclpy's take: no writer GID
+            if self._allowed(src, holder[0], None):
                 callback(msg)
         sub = self._node.create_subscription(msg_type, topic, guarded, qos)
         holder.append(sub)
+        if self._gid:
+            gid_take.register(sub, lambda gid: self._allowed(src, sub, gid),
+                              lambda msg, gid: callback(msg))
+        else:
+            self._fallback_note()
         self._entries.append((src, sub))
         self._refresh(src, sub)
         return sub
 
     def watch(self, topic: str, trusted: str) -> None:
+        """``/clock`` (``topic``) from ``trusted`` only: the time source's subscription is
+        taken through the rule once it exists (with GIDs), else foreign writers are reported."""
         if trusted:
-            src = TrustedSource(self._node.resolve_topic_name(topic), trusted)
+            src = TrustedSource(self._node.resolve_topic_name(topic), self.trusted_name(trusted),
+                                with_gid=self._gid)
+            self._clock = (src, None)
             self._entries.append((src, None))
+            self._guard_clock()
             self._refresh(src, None)
 
-    def _allowed(self, src: TrustedSource, sub: Any, info: Any) -> bool:
-        gid = info.get('publisher_gid') if isinstance(info, dict) else None
-        if isinstance(gid, dict):
-            gid = gid.get('data')
-        gid = bytes(gid) if gid is not None else None
-        if (sub.get_publisher_count() != src.matched or src.unnamed_since is not None
-                or (gid is not None and not src.knows(gid))):
+    def _guard_clock(self) -> None:
+        """Put the time source's ``/clock`` subscription under the rule (with GIDs)."""
+        if self._clock is None or not self._gid:
+            return
+        src, sub = self._clock
+        ts = getattr(self._node, '_time_source', None)
+        cs = getattr(ts, '_clock_sub', None)
+        if cs is None or cs is sub:
+            return
+        gid_take.register(cs, lambda gid: self._allowed(src, cs, gid),
+                          lambda msg, gid: cs.callback(msg))
+        self._clock = (src, cs)
+        self._entries = [(s, cs if s is src else x) for s, x in self._entries]
+
+    def subscribe_ready(self, callback: Callable[[Any], None], qos: QoSProfile) -> Any:
+        """``stack/ready``: an announcement ``"<node> ..."`` is used only from a writer of that
+        node itself (:func:`~..trust.ready_writer_ok`; without GIDs: every announcement)."""
+        def on_message(msg: Any, gid: bytes) -> None:
+            announced = msg.data.split()[0] if msg.data.split() else ''
+            writer = self._writer_of(contract.READY, gid)
+            if ready_writer_ok(announced, writer, self._ns):
+                callback(msg)
+                return
+            who = writer or f'{UNNAMED} {short_gid(gid)}'
+            self._ready_dropped[who] += 1
+            self._node.get_logger().error(
+                f'dropped {msg.data!r} on {contract.READY}: written by {who}, not by '
+                f'{fully_qualified(announced, self._ns)} (a node announces only itself)',
+                throttle_duration_sec=2.0)
+        sub = self._node.create_subscription(String, contract.READY, callback, qos)
+        if self._gid:
+            gid_take.register(sub, lambda gid: True, on_message)
+        return sub
+
+    def _writer_of(self, topic: str, gid: bytes) -> str | None:
+        """The fully qualified name of the node of writer ``gid`` on ``topic`` (None: unknown)."""
+        try:
+            infos = self._node.get_publishers_info_by_topic(self._node.resolve_topic_name(topic))
+        except (RCLError, RuntimeError):  # shutting down
+            return None
+        for i in infos:
+            if bytes(i.endpoint_gid) == bytes(gid) and i.node_name != GRAPH_UNKNOWN:
+                return fully_qualified(i.node_name, i.node_namespace)
+        return None
+
+    def _allowed(self, src: TrustedSource, sub: Any, gid: bytes | None) -> bool:
+        now = time.monotonic()
+        if gid is None:
+            stale = sub.get_publisher_count() != src.matched or src.unnamed_since is not None
+        else:
+            # an unknown writer: read the graph again, at most every 0.1 s (a flood from a
+            # writer the graph has not named yet must not cost a graph query per message)
+            stale = (not src.knows(gid) or src.pinned is None) and \
+                now - self._last_refresh.get(src.topic, -1.0) >= 0.1
+        if stale:
             self._refresh(src, sub)
         if src.accept(gid):
             return True
-        if not src.reportable(time.monotonic()):  # a writer the graph has not named yet
+        if gid is not None:
+            name = src.publishers.get(bytes(gid), UNNAMED)
+            self._node.get_logger().error(
+                f'dropped a message on {src.topic} from {name} (writer {short_gid(gid)}): only '
+                f'the pinned writer of {src.trusted} is used ({src.foreign_dropped} dropped)',
+                throttle_duration_sec=2.0)
+            return False
+        if not src.reportable(now):  # a writer the graph has not named yet
             self._node.get_logger().info(
                 f'dropped a message on {src.topic}: a publisher is not named in the graph yet '
                 f'({src.foreign_dropped} dropped)', throttle_duration_sec=2.0)
@@ -414,32 +523,83 @@ class Trust:
         return False
 
     def _refresh(self, src: TrustedSource, sub: Any) -> None:
-        me = (self._node.get_name(), self._node.get_namespace())
+        self._last_refresh[src.topic] = time.monotonic()
         try:
             infos = self._node.get_publishers_info_by_topic(src.topic)
             matched = sub.get_publisher_count() if sub is not None else None
         except (RCLError, RuntimeError):  # shutting down
             return
-        endpoints = [(i.node_name, bytes(i.endpoint_gid)) for i in infos
-                     if (i.node_name, i.node_namespace) != me]
-        for name in src.update(endpoints, matched, time.monotonic()):
+        endpoints = [(fully_qualified(i.node_name, i.node_namespace)
+                      if i.node_name != GRAPH_UNKNOWN else GRAPH_UNKNOWN, bytes(i.endpoint_gid))
+                     for i in infos if fully_qualified(i.node_name, i.node_namespace) != self._me]
+        before = (src.pinned, src.repinned)
+        new = src.update(endpoints, matched, time.monotonic())
+        if src.pinned is not None and (src.pinned, src.repinned) != before and self._gid:
+            how = 're-pinned (the pinned writer left the graph)' if src.repinned else 'pinned'
+            log = self._node.get_logger().warning if src.repinned else self._node.get_logger().info
+            log(f'{src.topic}: {how} the writer {short_gid(src.pinned)} of {src.trusted}')
+        for name in new:
             self._node.get_logger().error(
                 f'foreign publisher {name} on {src.topic}: only {src.trusted} may publish there'
                 + (': its messages are not used' if sub is not None else
                    ' (reported only: rclpy takes this topic itself)'))
 
     def refresh(self) -> None:
+        self._guard_clock()
         for src, sub in self._entries:
             if src.trusted:
                 self._refresh(src, sub)
+        self.check_impostors()
+
+    def impostors(self) -> list[str]:
+        """One line per fully qualified name of this stack (this node, its trusted nodes, the
+        ``stack`` names) that more than one node in the graph has, naming the writers of that
+        name on this node's inputs (the pinned one first)."""
+        try:
+            graph = self._node.get_node_names_and_namespaces()
+        except (RCLError, RuntimeError):  # shutting down
+            return []
+        names = self._stack | {src.trusted for src, _ in self._entries if src.trusted}
+        out = []
+        for name in duplicate_nodes(graph, names):
+            writers = []
+            for src, _ in self._entries:
+                for g in src.trusted_writers() if src.trusted == name else []:
+                    writers.append(f'{short_gid(g)} on {src.topic}'
+                                   + (' (pinned)' if g == src.pinned else ''))
+            out.append(f'two nodes are named {name} in the graph'
+                       + (' (this one and another)' if name == self._me else '')
+                       + (f'; their writers: {", ".join(writers)}' if writers else ''))
+        return out
+
+    def check_impostors(self) -> list[str]:
+        """:meth:`impostors`, each logged once as an error; with ``fatal`` any raises
+        :class:`RunFailed`."""
+        found = self.impostors()
+        for line in found:
+            if line not in self._impostors_told:
+                self._impostors_told.add(line)
+                self._node.get_logger().error(f'impostor: {line}')
+        if found and self._fatal:
+            what = 'stopping the run' if self._started() else 'refusing to start the run'
+            raise RunFailed(f'{what}: {"; ".join(found)} (a stack node\'s name is taken by '
+                            'another node; docs/security.md)')
+        return found
 
     def unnamed_topics(self) -> list[str]:
-        """Topics with a trusted publisher whose matched writers the graph has not all named
-        yet (refreshed here while there are any)."""
+        """Topics with a trusted publisher not settled yet: with GIDs, whose trusted writer is
+        not pinned; without, whose matched writers the graph has not all named yet (refreshed
+        here while there are any)."""
         out = []
         for src, sub in self._entries:
-            if src.trusted and sub is not None and (src.unnamed_since is not None
-                                                    or sub.get_publisher_count() != src.matched):
+            if not src.trusted or sub is None:
+                continue
+            if self._gid:
+                if src.pinned is None or src.pinned not in src.publishers:
+                    self._refresh(src, sub)
+                    if src.pinned is None:
+                        out.append(src.topic)
+            elif src.unnamed_since is not None or sub.get_publisher_count() != src.matched:
                 self._refresh(src, sub)
                 if src.unnamed_since is not None:
                     out.append(src.topic)
@@ -447,10 +607,11 @@ class Trust:
 
     @property
     def foreign_dropped(self) -> int:
-        return sum(src.foreign_dropped for src, _ in self._entries)
+        return (sum(src.foreign_dropped for src, _ in self._entries)
+                + sum(self._ready_dropped.values()))
 
     def problems(self) -> list[str]:
-        """One line per topic with a foreign publisher."""
+        """One line per topic with a foreign publisher, and per impostor."""
         out = []
         now = time.monotonic()
         for src, sub in self._entries:
@@ -458,17 +619,28 @@ class Trust:
             if foreign:
                 out.append(f'foreign publisher {", ".join(foreign)} on {src.topic} (trusted: '
                            f'{src.trusted})' + (': not used' if sub is not None else ''))
-        return out
+        if self._ready_dropped:
+            out.append(f'foreign announcements on {contract.READY} from '
+                       f'{", ".join(sorted(self._ready_dropped))}: not used')
+        return out + [f'impostor: {line}' for line in sorted(self._impostors_told)]
 
     def values(self) -> list[tuple[str, object]]:
         by: list[str] = []
         for src, _ in self._entries:
             by += [f'{n}@{src.topic}:{k}' for n, k in sorted(src.dropped_by.items())]
+        ready_topic = self._node.resolve_topic_name(contract.READY)
+        by += [f'{n}@{ready_topic}:{k}' for n, k in sorted(self._ready_dropped.items())]
         now = time.monotonic()
         foreign = [f'{n}@{src.topic}' for src, _ in self._entries for n in src.reportable(now)]
+        foreign += [f'{n}@{ready_topic}' for n in sorted(self._ready_dropped)]
+        pinned = [f'{src.topic}={short_gid(src.pinned)}' for src, _ in self._entries
+                  if src.pinned is not None]
         return [('foreign_dropped', self.foreign_dropped),
                 ('foreign_publishers', ' '.join(foreign) or '-'),
-                ('foreign_dropped_by', ' '.join(by) or '-')]
+                ('foreign_dropped_by', ' '.join(by) or '-'),
+                ('trust_mode', 'writer GID' if self._gid else 'topic (no writer GID)'),
+                ('pinned_writers', ' '.join(pinned) or '-'),
+                ('repinned', sum(src.repinned for src, _ in self._entries))]
 
 
 class DiagnosticsWatch:

@@ -144,6 +144,11 @@ ROUTE = Group('route', RouteParams, {
                           0.0, 1e6, read_only=True),
     'end_of_route': _M("at the last waypoint: 'hold_course' (follow the last leg's line on) or "
                        "'stop' (zero thrust commands)", read_only=True),
+    # bounds on any route (route.waypoints and guidance/route): a larger one is refused
+    'max_waypoints': _M('the most waypoints a route may have (more: refused)', 2, 10_000_000,
+                        read_only=True),
+    'max_leg_length': _M('the longest leg a route may have (longer: refused), m', 0.0, 1e9,
+                         read_only=True),
 })
 #: the waypoint list parameter (not a dataclass field: a double array)
 ROUTE_WAYPOINTS = 'route.waypoints'
@@ -440,6 +445,8 @@ class TrustedParams:
     planner: str = ''
     autopilot: str = ''
     plant: str = ''
+    #: the only node whose ``guidance/route`` is used ('' = any, docs/security.md)
+    route: str = ''
 
 
 TRUSTED = Group('trusted', TrustedParams, {
@@ -448,5 +455,7 @@ TRUSTED = Group('trusted', TrustedParams, {
     'autopilot': Meta("the only node whose cmd/surge, cmd/rudder, cmd/stamped and guidance/state "
                       "are used ('' = any)", read_only=True),
     'plant': Meta("the only node whose odom is used and that may publish /clock ('' = any)",
+                  read_only=True),
+    'route': Meta("the only node whose guidance/route the autopilot follows ('' = any)",
                   read_only=True),
 })

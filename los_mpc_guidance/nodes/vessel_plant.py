@@ -232,7 +232,10 @@ class VesselPlant(Node):
         self.out.add(c.ODOM, Odometry)
         self.out.add(c.DIAGNOSTICS, DiagnosticArray)
         tr = cfg.trusted
-        self.trust = Trust(self)
+        # a second node of a stack node's name (trusted, awaited or this one) ends the run
+        self.trust = Trust(self, stack=(_names(s.wait_for_ready) | _names(s.wait_for_nodes)
+                                        | {tr.planner, tr.autopilot, tr.plant}),
+                           fatal=True, started=lambda: self.ticks > 0 or self.gate.active)
         self.trust.subscribe(Float64, c.CMD_SURGE, lambda m: self._on_cmd('surge', m),
                              LATEST_QOS, tr.autopilot)
         self.trust.subscribe(Float64, c.CMD_RUDDER, lambda m: self._on_cmd('rudder', m),
@@ -247,7 +250,7 @@ class VesselPlant(Node):
             self._wait_ready = _names(s.wait_for_ready)
             self._ready: dict[str, c.Ready] = {}
             if self._wait_ready:
-                self.create_subscription(String, c.READY, self._on_ready, READY_SUB_QOS)
+                self.trust.subscribe_ready(self._on_ready, READY_SUB_QOS)
             self._waiting = (s.wait_for_subscribers > 0 or bool(self._wait_nodes)
                              or bool(self._wait_ready))
             self._wait_start = time.monotonic()
@@ -269,8 +272,8 @@ class VesselPlant(Node):
                     Float64MultiArray, c.MU_STAMPED, self._on_mu_stamped, LOCKSTEP_QOS,
                     tr.planner)
                 if RECORDER in self._wait_ready:
-                    self.create_subscription(Float64, c.RECORDED_UP_TO, self._on_recorded,
-                                             PROGRESS_QOS)
+                    self.trust.subscribe(Float64, c.RECORDED_UP_TO, self._on_recorded,
+                                         PROGRESS_QOS, RECORDER)
                 self._timer = self.create_timer(0.05, self._lockstep_watch, clock=self._steady)
             else:
                 self._timer = self.create_timer(period / s.real_time_factor, self._tick_clock,
@@ -347,8 +350,10 @@ class VesselPlant(Node):
                 out.append('cmd/stamped publisher')
             if self._ls.with_planner and self._mu_sub.get_publisher_count() == 0:
                 out.append('guidance/mu_stamped publisher')
-            # trusted.*: a writer the graph has not named yet would have its answers dropped
-            out += [f'the name of a publisher of {t}' for t in self.trust.unnamed_topics()]
+            # trusted.*: the trusted writer of each input pinned (writer GIDs), or every
+            # writer named in the graph (without them its answers would be dropped)
+            out += [(f'the trusted writer of {t} pinned' if self.trust.with_gid else
+                     f'the name of a publisher of {t}') for t in self.trust.unnamed_topics()]
         return out
 
     def _tick_clock(self) -> None:
