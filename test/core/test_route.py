@@ -294,3 +294,26 @@ def test_the_headless_runner_takes_a_route_file(tmp_path: Path,
     bad.write_text('route: {waypoints: [0.0, 0.0, 1.0, 0.0]}\n')
     assert main(['--out', str(out), '--route', str(bad), '--quiet']) == 2
     assert 'bad.yaml: route.waypoints: leg 0' in capsys.readouterr().err
+
+
+def test_a_route_above_the_waypoint_or_leg_bound_is_refused_naming_the_bound() -> None:
+    pts = [(0.0, 10.0 * i) for i in range(10_001)]
+    with pytest.raises(ParameterError, match=r'10001 waypoints.*route.max_waypoints = 10000'):
+        Route(tuple(pts), source='guidance/route')
+    assert Route(tuple(pts[:10_000])).n_legs == 9_999  # at the bound: accepted
+    with pytest.raises(ParameterError, match=r'leg 1 .*100001 m long.*route.max_leg_length = '
+                                             r'100000 m'):
+        Route(((0.0, 0.0), (0.0, 50.0), (0.0, 100_051.0)))
+    p = RouteParams(max_waypoints=3, max_leg_length=60.0)
+    with pytest.raises(ParameterError, match='route.max_waypoints = 3'):
+        Route(((0.0, 0.0), (0.0, 50.0), (0.0, 100.0), (0.0, 150.0)), p)
+    with pytest.raises(ParameterError, match='route.max_leg_length = 60'):
+        Route(((0.0, 0.0), (0.0, 61.0)), p)
+
+
+@pytest.mark.parametrize('kw', [{'max_waypoints': 1}, {'max_waypoints': 2.5},
+                                {'max_waypoints': True}, {'max_leg_length': 2.0},
+                                {'max_leg_length': math.inf}])
+def test_route_bounds_are_checked(kw: dict[str, object]) -> None:
+    with pytest.raises(ParameterError, match='route.max_'):
+        RouteParams(**kw)  # type: ignore[arg-type]
