@@ -191,10 +191,14 @@ def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = No
 #: subscription QoS of the lockstep handshake's inputs: reliable, every message (no drops), and
 #: transient local: a reader that the writer matches only after the start barrier (discovery is
 #: not symmetric: the reader may see the writer before the writer sees the reader) is still
-#: served the steps it missed from the writer's history, so step 0 cannot be lost
+#: served the steps it missed from the writer's history, so step 0 cannot be lost. Keep all: the
+#: reader's queue is shared by all writers of the topic, and with a keep-last queue a foreign
+#: writer flooding the topic pushes the trusted writer's sample out of it before the node takes
+#: it (a lockstep step then waits for ever); kept, every sample is taken, and a foreign one is
+#: dropped at the take (docs/security.md)
 LOCKSTEP_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                          history=HistoryPolicy.KEEP_LAST, depth=100)
+                          history=HistoryPolicy.KEEP_ALL)
 #: every publisher in lockstep: :data:`PUB_QOS`, transient local (see :data:`LOCKSTEP_QOS`); a
 #: volatile subscriber (the default) connects as before and is sent no history
 LOCKSTEP_PUB_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
@@ -355,6 +359,10 @@ class Readiness:
         return ready
 
 
+#: s between two log lines about messages dropped on one topic
+DROP_LOG_PERIOD_S = 2.0
+
+
 class Trust:
     """Trusted publishers of a node's inputs (the rule: los_mpc_guidance/trust.py,
     docs/security.md).
@@ -391,6 +399,7 @@ class Trust:
         self._clock: tuple[TrustedSource, Any] | None = None
         self._ready_dropped: Counter[str] = Counter()
         self._last_refresh: dict[str, float] = {}
+        self._next_drop_log: dict[str, float] = {}
         self._timer = node.create_timer(1.0, self.refresh,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -471,10 +480,12 @@ class Trust:
                 return
             who = writer or f'{UNNAMED} {short_gid(gid)}'
             self._ready_dropped[who] += 1
-            self._node.get_logger().error(
-                f'dropped {msg.data!r} on {contract.READY}: written by {who}, not by '
-                f'{fully_qualified(announced, self._ns)} (a node announces only itself)',
-                throttle_duration_sec=2.0)
+            now = time.monotonic()
+            if now >= self._next_drop_log.get(contract.READY, -1.0):
+                self._next_drop_log[contract.READY] = now + DROP_LOG_PERIOD_S
+                self._node.get_logger().error(
+                    f'dropped {msg.data!r} on {contract.READY}: written by {who}, not by '
+                    f'{fully_qualified(announced, self._ns)} (a node announces only itself)')
         sub = self._node.create_subscription(String, contract.READY, callback, qos)
         if self._gid:
             gid_take.register(sub, lambda gid: True, on_message)
@@ -504,22 +515,25 @@ class Trust:
             self._refresh(src, sub)
         if src.accept(gid):
             return True
+        # a drop costs no logging call until the next line is due: rclpy's throttled logging
+        # inspects the caller's frame at every call (ms each), which a flood must not cost
+        if now < self._next_drop_log.get(src.topic, -1.0):
+            return False
+        self._next_drop_log[src.topic] = now + DROP_LOG_PERIOD_S
         if gid is not None:
             name = src.publishers.get(bytes(gid), UNNAMED)
             self._node.get_logger().error(
                 f'dropped a message on {src.topic} from {name} (writer {short_gid(gid)}): only '
-                f'the pinned writer of {src.trusted} is used ({src.foreign_dropped} dropped)',
-                throttle_duration_sec=2.0)
+                f'the pinned writer of {src.trusted} is used ({src.foreign_dropped} dropped)')
             return False
         if not src.reportable(now):  # a writer the graph has not named yet
             self._node.get_logger().info(
                 f'dropped a message on {src.topic}: a publisher is not named in the graph yet '
-                f'({src.foreign_dropped} dropped)', throttle_duration_sec=2.0)
+                f'({src.foreign_dropped} dropped)')
             return False
         self._node.get_logger().error(
             f'dropped a message on {src.topic}: published by {", ".join(src.foreign())}, not '
-            f'only by the trusted {src.trusted} ({src.foreign_dropped} dropped)',
-            throttle_duration_sec=2.0)
+            f'only by the trusted {src.trusted} ({src.foreign_dropped} dropped)')
         return False
 
     def _refresh(self, src: TrustedSource, sub: Any) -> None:
@@ -529,9 +543,12 @@ class Trust:
             matched = sub.get_publisher_count() if sub is not None else None
         except (RCLError, RuntimeError):  # shutting down
             return
+        # this node's own writers are left out, unless it is the trusted one (the plant's own
+        # /clock, which its time source reads under use_sim_time)
         endpoints = [(fully_qualified(i.node_name, i.node_namespace)
                       if i.node_name != GRAPH_UNKNOWN else GRAPH_UNKNOWN, bytes(i.endpoint_gid))
-                     for i in infos if fully_qualified(i.node_name, i.node_namespace) != self._me]
+                     for i in infos if src.trusted == self._me
+                     or fully_qualified(i.node_name, i.node_namespace) != self._me]
         before = (src.pinned, src.repinned)
         new = src.update(endpoints, matched, time.monotonic())
         if src.pinned is not None and (src.pinned, src.repinned) != before and self._gid:
