@@ -484,9 +484,10 @@ class Trust:
             if now >= self._next_drop_log.get(contract.READY, -1.0):
                 self._next_drop_log[contract.READY] = now + DROP_LOG_PERIOD_S
                 self._node.get_logger().error(
-                    f'dropped {msg.data!r} on {contract.READY}: written by {who}, not by '
+                    f'dropped {msg.data!r} on {topic}: written by {who}, not by '
                     f'{fully_qualified(announced, self._ns)} (a node announces only itself)')
         sub = self._node.create_subscription(String, contract.READY, callback, qos)
+        topic = sub.topic_name
         if self._gid:
             gid_take.register(sub, lambda gid: True, on_message)
         return sub
@@ -637,7 +638,8 @@ class Trust:
                 out.append(f'foreign publisher {", ".join(foreign)} on {src.topic} (trusted: '
                            f'{src.trusted})' + (': not used' if sub is not None else ''))
         if self._ready_dropped:
-            out.append(f'foreign announcements on {contract.READY} from '
+            topic = self._node.resolve_topic_name(contract.READY)
+            out.append(f'foreign announcements on {topic} from '
                        f'{", ".join(sorted(self._ready_dropped))}: not used')
         return out + [f'impostor: {line}' for line in sorted(self._impostors_told)]
 

@@ -16,6 +16,7 @@ import time
 
 import rclpy
 from nav_msgs.msg import Odometry
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
@@ -50,7 +51,15 @@ def main() -> int:
         raw[0] = serialize_message(msg)
     node.create_subscription(Clock, '/clock', on_clock,
                              QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
-    threading.Thread(target=rclpy.spin, args=(node,), daemon=True).start()
+    done = threading.Event()
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+
+    def spin() -> None:
+        while not done.is_set() and rclpy.ok():
+            ex.spin_once(timeout_sec=0.1)
+    spinner = threading.Thread(target=spin, daemon=True)
+    spinner.start()
     sent, t0 = 0, time.monotonic()
     nxt, report = t0, t0 + 2.0
     try:
@@ -66,6 +75,8 @@ def main() -> int:
     except KeyboardInterrupt:
         pass
     finally:
+        done.set()
+        spinner.join(5.0)
         rclpy.try_shutdown()
     return 0
 

@@ -238,7 +238,7 @@ def test_a_1_khz_odom_flood_from_a_plant_impostor_elsewhere_changes_nothing(
     _finish(procs, spin, obs, SIM_S, diag)
     assert procs.procs['flood'].poll() is None, procs.log('flood')
     procs.stop('flood')
-    print(procs.log('flood').strip().splitlines()[-1])  # its count and rate
+    print([ln for ln in procs.log('flood').splitlines() if ln.startswith('flood:')][-1])
     _assert_equals_twin(obs, tmp_path, SIM_S)
     wait_for(lambda: _foreign(diag, '/autopilot')[0] > 1000, 20.0,
              lambda: f'the autopilot counting the flood: {diag.last.get("/autopilot")}')
@@ -303,7 +303,7 @@ def test_fake_ready_and_recorded_change_nothing(procs: Processes, spin: Spin,
     """A node announces 'mcap_recorder ready' and stack/recorded = 1e9 before the run: the plant
     waits for the real recorder (nothing simulated until it runs), then the run is
     back-pressured by the real one only: the bag is complete and the run equals its twin."""
-    from los_mpc_guidance.bag.reader import Bag
+    from los_mpc_guidance.bag.reader import open_bag
     from los_mpc_guidance.testing import assert_bag_complete, read_run
     from los_mpc_guidance.tools import twin_check
     fake = Node('fake_recorder', context=spin.ctx)
@@ -347,8 +347,7 @@ def test_fake_ready_and_recorded_change_nothing(procs: Processes, spin: Spin,
     _assert_equals_twin(obs, tmp_path, SIM_S)
     run = read_run(tmp_path / 'bag')
     assert_bag_complete(run)
-    cmp = twin_check.compare(Bag(tmp_path / 'bag'), simulate(
-        twin_config([CONFIG, overlay], SIM_S)))
+    cmp = twin_check.compare_with_files(open_bag(tmp_path / 'bag'), [CONFIG, overlay], SIM_S)
     assert cmp.identical and cmp.odometry_missing == 0, cmp
     log = procs.log('vessel_plant')
     assert 'foreign publisher /fake_recorder on /stack/recorded' in log, log
