@@ -34,7 +34,8 @@ VOL, TL = DurabilityPolicy.VOLATILE, DurabilityPolicy.TRANSIENT_LOCAL
 #: the high-rate inputs of each node (README: best effort, keep-last 1)
 LATEST_INPUTS = {'vessel_plant': ['/cmd/surge', '/cmd/rudder'], 'autopilot': ['/odom'],
                  'mpc_planner': ['/odom', '/guidance/state']}
-#: the lockstep handshake inputs (README: reliable, transient local, keep-last 100)
+#: the lockstep handshake inputs (docs/topics.md: reliable, transient local, keep-all, so that a
+#: flood from a foreign writer cannot push the trusted sample out of the queue)
 LOCKSTEP_INPUTS = {'vessel_plant': ['/cmd/stamped', '/guidance/mu_stamped'],
                    'autopilot': ['/odom', '/guidance/mu_stamped'],
                    'mpc_planner': ['/odom', '/guidance/state']}
@@ -84,10 +85,13 @@ def test_endpoint_qos_is_the_documented_contract(nodes: list[Node]) -> None:
     for node in nodes:
         for topic in inputs[node.get_name()]:
             g, own = _graph_qos(node, topic, 'sub'), _own(node, topic, 'sub')
-            want = (REL, TL, 100) if lockstep else (BE, VOL, 1)
-            got = (g.reliability, g.durability, own.depth)
-            assert got == want and own.history == HistoryPolicy.KEEP_LAST, \
-                f'{node.get_name()} subscription {topic}: {got}, README says {want}'
+            if lockstep:
+                want = (REL, TL, HistoryPolicy.KEEP_ALL)
+                got = (g.reliability, g.durability, own.history)
+            else:
+                want = (BE, VOL, HistoryPolicy.KEEP_LAST, 1)
+                got = (g.reliability, g.durability, own.history, own.depth)
+            assert got == want, f'{node.get_name()} subscription {topic}: {got}, docs say {want}'
             checked += 1
         pubs = {p.topic_name for p in node.publishers} - OTHER_PUBLISHERS
         assert len(pubs) >= 3, (node.get_name(), pubs)
@@ -95,7 +99,7 @@ def test_endpoint_qos_is_the_documented_contract(nodes: list[Node]) -> None:
             g, own = _graph_qos(node, topic, 'pub'), _own(node, topic, 'pub')
             got = (g.reliability, g.durability, own.history, own.depth)
             want = (REL, TL if lockstep else VOL, HistoryPolicy.KEEP_LAST, 1000)
-            assert got == want, f'{node.get_name()} publisher {topic}: {got}, README: {want}'
+            assert got == want, f'{node.get_name()} publisher {topic}: {got}, docs: {want}'
             checked += 1
     assert checked >= 20
 
