@@ -208,7 +208,7 @@ def test_every_run_gets_its_own_output_folder(ros_env: dict[str, str], tmp_path:
     env['LMG_RUNS_DIR'] = str(runs)
     p = _run_stack(env, '--duration', '2', '--rtf', '10', '--no-record')
     assert p.returncode == 0, p.stdout + p.stderr
-    out = Path(p.stdout.rsplit('output: ', 1)[1].strip())
+    out = Path(p.stdout.rsplit('output: ', 1)[1].splitlines()[0].strip())
     assert out.parent == runs and out.name.endswith('-2') and out.name[:-2] in stamps
     assert (out / 'logs' / 'vessel_plant.log').is_file()
     assert all(list((runs / s).iterdir()) == [] for s in stamps)  # none written into
