@@ -225,7 +225,17 @@ if command -v flock >/dev/null 2>&1 && mkdir -p "$lock_dir" 2>/dev/null \
   done
   [ "$interrupted" = 1 ] && { echo "[run_stack] interrupted during set-up: nothing was started" >&2; exit 130; }
   lease_held=1
-  echo "$$ scripts/run_stack.sh" >"$lock_file" 2>/dev/null || true
+  # a start that held the lease before this one and has its stack running now left a marker
+  # "<pid> scripts/run_stack.sh running <plant pid> <nodes>" (release_lease): refused at once,
+  # however slow discovery is on a loaded machine (the graph check below needs its nodes seen)
+  holder=""; holder_state=""; holder_plant=""; holder_nodes=""
+  read -r holder _ holder_state holder_plant holder_nodes <"$lock_file" 2>/dev/null || true
+  if [ "$holder_state" = running ] && [ "$holder" != "$$" ] && kill -0 "$holder_plant" 2>/dev/null; then
+    echo "run_stack.sh: ROS_DOMAIN_ID=$domain already has nodes of a stack: ${holder_nodes//,/ } (run_stack.sh pid $holder)." \
+         "One stack per domain: stop that one, or start this one with another ROS_DOMAIN_ID." >&2
+    exit 2
+  fi
+  echo "$$ scripts/run_stack.sh starting" >"$lock_file" 2>/dev/null || true
 else
   lock_fd=""
   echo "[run_stack] warning: cannot take the lease of ROS_DOMAIN_ID=$domain ($lock_file; no flock?):" \
@@ -234,6 +244,10 @@ fi
 release_lease() {
   [ "$lease_held" = 1 ] || return 0
   lease_held=0
+  # the marker a start waiting for the lease reads (above): this stack runs while its plant does
+  if [ -n "${plant_pid:-}" ] && kill -0 "$plant_pid" 2>/dev/null; then
+    echo "$$ scripts/run_stack.sh running $plant_pid $started_nodes" >"$lock_file" 2>/dev/null || true
+  fi
   flock -u "$lock_fd" 2>/dev/null || true
   exec {lock_fd}>&-
 }
@@ -368,10 +382,12 @@ start() {  # start NAME ARGS...: one node, its own process group, log in $out/lo
   fi
   pids+=("$!")
   names+=("$name")
+  started_nodes+="/$name,"
   echo "[run_stack] started $name (pid $!)"
 }
 recording=0
 audit_line=""
+started_nodes=""  # "/a,/b,": the lease's marker (release_lease)
 if [ "$have_recorder" = 1 ]; then
   start mcap_recorder "${sim_args[@]}" -p "output_dir:=$bag_dir"
   recording=1
