@@ -1,0 +1,103 @@
+"""The bag carries enough to reproduce the planner's decisions.
+
+The rule: a planner configured from the run's parameter files and fed, tick by tick and in
+order, the recorded ``odom`` and ``guidance/state`` of each tick's stamp computes the ``mu`` and
+the admissible ``[low, high]`` that ``guidance/mu_stamped`` recorded at that tick, to the bit.
+
+A lockstep run is recorded (the pace is not the point: in lockstep the planner ticks on the
+odometry and guidance/state of one stamp, a multiple of T_s, and solves to the end, so a tick's
+inputs are exactly the two recorded messages of its stamp). The recorded inputs are decoded as
+the node decodes them (frame conversion of ``odom``, the ``guidance/state`` record of
+``contract.LAYOUTS``) and handed to the ROS-free core (``Planner.request``, then
+``AnytimeMpc.solve`` without a budget) of a planner built from ``config/guidance.yaml`` by the
+twin's YAML reader, not by the node's parameter code. One solver takes the ticks in order: the
+SQP warm-starts from the previous tick's solution, in the node as here. Equality is exact
+(``==``): the same float code on the same inputs in the same order; anything else means an input
+the bag does not carry, or a planner that does not do what its parameter files say.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import REPO
+
+from los_mpc_guidance import contract as c
+from los_mpc_guidance.bag.reader import open_bag
+from los_mpc_guidance.core.controller import GuidanceSnapshot
+from los_mpc_guidance.core.frames import enu_odometry_to_ned
+from los_mpc_guidance.core.guidance import StraightPath
+from los_mpc_guidance.core.model import VesselModel
+from los_mpc_guidance.core.mpc import LosMpc, MpcResult
+from los_mpc_guidance.core.planner import AnytimeMpc, Planner
+from los_mpc_guidance.testing import private_domain, run_stack
+from los_mpc_guidance.tools.twin import twin_config
+
+# lockstep: the result does not depend on the machine's pace (scripts/test.sh: the CPU-bound half)
+pytestmark = [pytest.mark.dds, pytest.mark.lockstep]
+
+CONFIG = REPO / 'config' / 'guidance.yaml'
+SIM_S = 30.0  # s: 31 ticks; the MPC shortens Delta first, then lengthens it as y falls
+
+
+def _ns(sec: int, nanosec: int) -> int:
+    return int(sec) * 1_000_000_000 + int(nanosec)
+
+
+def test_recorded_inputs_reproduce_every_recorded_mu(tmp_path: Path) -> None:
+    with private_domain() as dom:
+        run = run_stack(SIM_S, workdir=tmp_path, domain=dom, config=CONFIG)
+    assert run.bag is not None
+    bag = open_bag(run.bag, strict=True)
+    odom: dict[int, tuple[object, float]] = {}
+    state: dict[int, tuple[GuidanceSnapshot, StraightPath | None]] = {}
+    ticks: list[tuple[float, float, float, float]] = []
+    n_state = len(c.LAYOUTS[c.GUIDANCE_STATE])
+    for raw in bag.messages(['/' + c.ODOM, '/' + c.GUIDANCE_STATE, '/' + c.MU_STAMPED]):
+        m = bag.decode(raw)
+        if raw.topic == '/' + c.ODOM:
+            s = m.header.stamp
+            p, q, tw = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
+            # the node's odometry_state: stamp_seconds and the frame conversion
+            odom[_ns(s.sec, s.nanosec)] = (
+                enu_odometry_to_ned(p.x, p.y, q.x, q.y, q.z, q.w, tw.linear.x, tw.linear.y,
+                                    tw.angular.z),
+                float(s.sec) + 1e-9 * float(s.nanosec))
+        elif raw.topic == '/' + c.GUIDANCE_STATE:
+            d = [float(v) for v in m.data]
+            assert len(d) == n_state, (len(d), c.LAYOUTS[c.GUIDANCE_STATE])
+            leg, switched, y_int, x0, y0, course = d[4:n_state]
+            state[int(round(d[0] * 1e9))] = (
+                GuidanceSnapshot(d[0], d[1], d[2], d[3], int(leg), switched != 0.0, y_int),
+                StraightPath(x0, y0, course))
+        else:
+            ticks.append(tuple(float(v) for v in m.data[:4]))  # type: ignore[arg-type]
+    # every sample instant ticked once, at the planner's period, in order
+    stamps = [t for t, *_ in ticks]
+    assert stamps == [float(k) for k in range(int(SIM_S) + 1)], stamps[:5]
+
+    cfg = twin_config([CONFIG], SIM_S)
+    mpc = LosMpc(VesselModel(cfg.vessel), cfg.guidance, cfg.stability, cfg.mpc)
+    anytime = AnytimeMpc(mpc)
+    planner = Planner(mpc.stability, cfg.path, cfg.mpc.sample_time, cfg.mpc.horizon,
+                      guidance=cfg.guidance)
+    replayed = []
+    for t, mu, low, high in ticks:
+        ns = int(round(t * 1e9))
+        assert ns in odom and ns in state, f'tick {t} s: its odometry or guidance/state ' \
+            'is not in the bag'
+        snap, line = state[ns]
+        req = planner.request(t, odom[ns], snap, leg_path=line)
+        assert not isinstance(req, MpcResult), (t, req.message)
+        res = anytime.solve(req)
+        assert res is not None
+        replayed.append((t, float(res.mu), float(req.bounds.low), float(req.bounds.high)))
+    rec, rep = np.array(ticks), np.array(replayed)
+    diff = [(r[0], r[1], p[1]) for r, p in zip(ticks, replayed) if r != p]
+    print(f'{len(ticks)} ticks replayed from the bag; {len(diff)} differ; max |dmu| = '
+          f'{np.max(np.abs(rec[:, 1] - rep[:, 1])):.3e} m/s')
+    assert not diff, f'(tick, recorded mu, replayed mu) that differ: {diff[:5]}'
+    # the run did something: Delta shortened first (mu well below 0), so mu is not all 0
+    assert np.any(rec[:, 1] < -0.1), rec[:5]
