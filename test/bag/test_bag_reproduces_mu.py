@@ -2,7 +2,8 @@
 
 The rule: a planner configured from the run's parameter files and fed, tick by tick and in
 order, the recorded ``odom`` and ``guidance/state`` of each tick's stamp computes the ``mu`` and
-the admissible ``[low, high]`` that ``guidance/mu_stamped`` recorded at that tick, to the bit.
+the admissible ``[low, high]`` that ``guidance/mu_stamped`` recorded at that tick, and the plan
+over the horizon that ``guidance/predicted_delta`` recorded (Delta_k, k = 0..H_p), to the bit.
 
 A lockstep run is recorded (the pace is not the point: in lockstep the planner ticks on the
 odometry and guidance/state of one stamp, a multiple of T_s, and solves to the end, so a tick's
@@ -39,7 +40,7 @@ from los_mpc_guidance.tools.twin import twin_config
 pytestmark = [pytest.mark.dds, pytest.mark.lockstep]
 
 CONFIG = REPO / 'config' / 'guidance.yaml'
-SIM_S = 30.0  # s: 31 ticks; the MPC shortens Delta first, then lengthens it as y falls
+SIM_S = 30.0  # s: 31 ticks; mu at its lower bound first, inside its interval from 17 s
 
 
 def _ns(sec: int, nanosec: int) -> int:
@@ -54,8 +55,10 @@ def test_recorded_inputs_reproduce_every_recorded_mu(tmp_path: Path) -> None:
     odom: dict[int, tuple[object, float]] = {}
     state: dict[int, tuple[GuidanceSnapshot, StraightPath | None]] = {}
     ticks: list[tuple[float, float, float, float]] = []
+    plans: list[np.ndarray] = []  # guidance/predicted_delta, one per tick in order
     n_state = len(c.LAYOUTS[c.GUIDANCE_STATE])
-    for raw in bag.messages(['/' + c.ODOM, '/' + c.GUIDANCE_STATE, '/' + c.MU_STAMPED]):
+    for raw in bag.messages(['/' + c.ODOM, '/' + c.GUIDANCE_STATE, '/' + c.MU_STAMPED,
+                             '/' + c.PREDICTED_DELTA]):
         m = bag.decode(raw)
         if raw.topic == '/' + c.ODOM:
             s = m.header.stamp
@@ -72,18 +75,21 @@ def test_recorded_inputs_reproduce_every_recorded_mu(tmp_path: Path) -> None:
             state[int(round(d[0] * 1e9))] = (
                 GuidanceSnapshot(d[0], d[1], d[2], d[3], int(leg), switched != 0.0, y_int),
                 StraightPath(x0, y0, course))
+        elif raw.topic == '/' + c.PREDICTED_DELTA:
+            plans.append(np.array(m.data, dtype=float))
         else:
             ticks.append(tuple(float(v) for v in m.data[:4]))  # type: ignore[arg-type]
     # every sample instant ticked once, at the planner's period, in order
     stamps = [t for t, *_ in ticks]
     assert stamps == [float(k) for k in range(int(SIM_S) + 1)], stamps[:5]
+    assert len(plans) == len(ticks), (len(plans), len(ticks))
 
     cfg = twin_config([CONFIG], SIM_S)
     mpc = LosMpc(VesselModel(cfg.vessel), cfg.guidance, cfg.stability, cfg.mpc)
     anytime = AnytimeMpc(mpc)
     planner = Planner(mpc.stability, cfg.path, cfg.mpc.sample_time, cfg.mpc.horizon,
                       guidance=cfg.guidance)
-    replayed = []
+    replayed, replanned = [], []
     for t, mu, low, high in ticks:
         ns = int(round(t * 1e9))
         assert ns in odom and ns in state, f'tick {t} s: its odometry or guidance/state ' \
@@ -94,10 +100,24 @@ def test_recorded_inputs_reproduce_every_recorded_mu(tmp_path: Path) -> None:
         res = anytime.solve(req)
         assert res is not None
         replayed.append((t, float(res.mu), float(req.bounds.low), float(req.bounds.high)))
+        replanned.append(np.asarray(res.predicted_delta, dtype=float))
     rec, rep = np.array(ticks), np.array(replayed)
+    dmu = np.abs(rec[:, 1] - rep[:, 1])
     diff = [(r[0], r[1], p[1]) for r, p in zip(ticks, replayed) if r != p]
-    print(f'{len(ticks)} ticks replayed from the bag; {len(diff)} differ; max |dmu| = '
-          f'{np.max(np.abs(rec[:, 1] - rep[:, 1])):.3e} m/s')
-    assert not diff, f'(tick, recorded mu, replayed mu) that differ: {diff[:5]}'
-    # the run did something: Delta shortened first (mu well below 0), so mu is not all 0
-    assert np.any(rec[:, 1] < -0.1), rec[:5]
+    # the plan: mu is on a bound of (11)-(12) at most ticks of this run (it shortens Delta at
+    # the fastest rate allowed, then lengthens it at the fastest), where the cost (21) moves
+    # it by rounding only; the cost decides the rest of the horizon, whose Delta_k the planner
+    # publishes (guidance/predicted_delta, H_p + 1 values)
+    dplan = [float(np.max(np.abs(a - b))) if a.shape == b.shape else np.inf
+             for a, b in zip(plans, replanned)]
+    plan_diff = [(t, d) for (t, *_), a, b, d in zip(ticks, plans, replanned, dplan)
+                 if not np.array_equal(a, b)]
+    print(f'{len(ticks)} ticks replayed from the bag: {len(diff)} differ in mu or [low, high] '
+          f'(max |dmu| = {dmu.max():.3e} m/s), {len(plan_diff)} in the predicted Delta '
+          f'(max {max(dplan):.3e} m)')
+    assert not diff, (f'{len(diff)} of {len(ticks)} ticks differ, max |dmu| = {dmu.max():.3g} '
+                      f'm/s; (tick, recorded mu, replayed mu): {diff[:5]}')
+    assert not plan_diff, (f'{len(plan_diff)} of {len(ticks)} predicted Delta differ; (tick, '
+                           f'max |difference| m): {plan_diff[:5]}')
+    # the run did something: Delta shortened first (mu well below 0), then lengthened
+    assert np.any(rec[:, 1] < -0.1) and np.any(rec[:, 1] > 0.05), rec[:, 1]

@@ -1,7 +1,7 @@
-"""The real stack (vessel_plant, autopilot, mpc_planner from config/guidance.yaml) recorded by
-``mcap_recorder``; the bag is then checked (every topic present, mu admissible at every sample,
-y converged) and its odometry/Delta stream replayed into a fresh planner, which must reproduce
-the recorded mu (determinism)."""
+"""The real stack (vessel_plant, autopilot, mpc_planner from config/guidance.yaml), free-running
+at x RTF, recorded by ``mcap_recorder``; the bag is then checked (every topic present, mu
+admissible at every sample, y converged). That the recorded inputs reproduce the planner's
+decisions is checked on a lockstep bag, where it holds to the bit (test_bag_reproduces_mu.py)."""
 
 from __future__ import annotations
 
@@ -35,18 +35,6 @@ TS = get_typestore(Stores.ROS2_JAZZY)
 def _node(procs: Procs, name: str, *extra: str) -> subprocess.Popen[bytes]:
     return procs.start(name, [str(LIB / name), '--ros-args', '--params-file', str(CONFIG),
                               *extra])
-
-
-def _planner_ticks(bag: Bag) -> dict[int, tuple[float, str]]:
-    """planner tick (tick_time rounded to the 1-s period) -> (mu, status), from the planner's
-    diagnostics (a replayed /clock runs in its own steps: tick times differ by ~20 ms)."""
-    out: dict[int, tuple[float, str]] = {}
-    for m in bag.messages(['/diagnostics']):
-        for st in bag.decode(m).status:
-            kv = {v.key: v.value for v in st.values}
-            if 'solve_time_ms' in kv and 'tick_time' in kv and 'mu' in kv:
-                out[round(float(kv['tick_time']))] = (float(kv['mu']), kv['status'])
-    return out
 
 
 def _last_status(bag: Bag) -> dict[str, dict[str, str]]:
@@ -153,44 +141,6 @@ def test_live_run_mu_admissible_and_y_converges(live_bag: Path) -> None:
     m = run.metrics()
     assert m['settling_time_0.05_s'] is not None, 'y did not settle within 0.05 m'
     assert abs(run.y[1][-1]) < 0.05 and abs(run.y[1][0]) > 1.0
-
-
-def test_replayed_stream_reproduces_mu(live_bag: Path, procs: Procs, tmp_path: Path) -> None:
-    """Replay odom + guidance/state (with /clock) into a fresh planner: same mu per tick."""
-    recorded = _planner_ticks(open_bag(live_bag))
-    bag2 = tmp_path / 'replanned'
-    rec = procs.start('recorder', recorder_argv(
-        bag2, 'use_sim_time:=true', 'topics:=[/diagnostics, guidance/mu]'))
-    wait_for(lambda: 'recording' in procs.log(rec), 20, 'the recorder')
-    mpc = _node(procs, 'mpc_planner', '-p', 'use_sim_time:=true')
-    play = procs.start('replay', [str(LIB / 'los_mpc_bag'), 'replay', str(live_bag), '--topics',
-                                  '/odom', '/guidance/state', '--clock', '200', '--rate',
-                                  str(RTF), '--wait-for-subscribers', '20'])
-    try:
-        assert play.wait(timeout=SIM_S / RTF * 4 + 60) == 0, procs.log(play)
-    except subprocess.TimeoutExpired:
-        pytest.fail('replay did not finish:\n' + procs.log(play)[-2000:])
-    procs.stop(mpc, signal.SIGINT, timeout=15)
-    assert procs.stop(rec, signal.SIGINT) == 0
-    replayed = _planner_ticks(open_bag(bag2))
-    good = ('optimal', 'best_feasible')
-    common = sorted(t for t in set(recorded) & set(replayed)
-                    if recorded[t][1] in good and replayed[t][1] in good)
-    assert len(common) >= 0.3 * SIM_S, (len(common), len(recorded), len(replayed))
-    a = np.array([recorded[t][0] for t in common])
-    b = np.array([replayed[t][0] for t in common])
-    scale = max(float(np.max(np.abs(a))), 1e-3)
-    err = np.abs(a - b)
-    # same inputs up to the phase of the replayed odometry (one 20-ms sample either way) and
-    # the mu_prev chain: most ticks agree to 1 %, where mu turns to 25 %. The replay runs free
-    # (x RTF): on a loaded machine a tick can take an odometry sample a few periods off, and
-    # once one tick differed by 37 % (the median and p90 as usual), so the tail bound allows
-    # one such tick in 30 rather than measuring the scheduler
-    assert float(np.median(err)) <= 0.01 * scale, (float(np.median(err)), scale)
-    assert float(np.percentile(err, 90)) <= 0.05 * scale, (np.sort(err)[-10:], scale)
-    far = int(np.count_nonzero(err > 0.25 * scale))
-    assert far <= max(1, len(err) // 30), (far, np.sort(err)[-5:], scale)
-    assert float(np.max(err)) <= scale, (float(np.max(err)), scale)
 
 
 def test_kill9_recorder_does_not_affect_the_stack(procs: Procs, tmp_path: Path,
