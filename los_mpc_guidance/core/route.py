@@ -319,3 +319,36 @@ class RouteTracker:
         along, cross = self.path.errors(x, y)
         return RouteUpdate(self.leg, self.path, along, cross, switched, self.finished,
                            just_finished)
+
+
+class SeenSamples:
+    """The samples already handled on an input read by more than one reader.
+
+    ``guidance/route`` has two readers (docs/routes.md): a transient-local one, which gives a
+    late joiner the route latched before it started, and a volatile one, which matches the
+    volatile writers (``ros2 topic pub``, a default rclpy/rclcpp publisher) that a transient-local
+    reader cannot. A transient-local writer reaches both, so each of its samples arrives twice;
+    :meth:`first` is True for the first arrival of a sample only. A sample is named by its
+    writer and the writer's numbering of it, ``(writer GID or b'', source timestamp ns,
+    publication sequence number)``; the last ``keep`` names are remembered (a twin arrives
+    within the same few wake-ups)."""
+
+    def __init__(self, keep: int = 64) -> None:
+        if keep < 1:
+            raise ValueError(f'keep = {keep} must be at least 1 (samples remembered)')
+        self._keep = keep
+        self._order: list[Any] = []
+        self._seen: set[Any] = set()
+        #: arrivals dropped as a twin of a sample already handled
+        self.duplicates = 0
+
+    def first(self, sample: Any) -> bool:
+        """Whether ``sample`` arrives for the first time (then it is remembered)."""
+        if sample in self._seen:
+            self.duplicates += 1
+            return False
+        self._seen.add(sample)
+        self._order.append(sample)
+        if len(self._order) > self._keep:
+            self._seen.discard(self._order.pop(0))
+        return True

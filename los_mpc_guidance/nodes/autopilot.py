@@ -19,7 +19,8 @@ node declares its parameters, converts messages (core/frames.py), calls it and p
   publishes no ``cmd/*`` (same controller, same Delta integration and per-step clamp).
 
 Routes (core/route.py): ``route.waypoints`` (empty: the ``path.*`` line), or a ``nav_msgs/Path``
-on ``guidance/route`` (reliable, transient local; frame ``odom``) that replaces the route while
+on ``guidance/route`` (reliable; from transient-local and volatile writers alike: two readers,
+a transient-local writer's sample handled once; frame ``odom``) that replaces the route while
 the node runs. A bad route parameter refuses start-up naming the rule; a bad ``Path`` is
 rejected (counted in ``route_rejected``, its reason in ``/diagnostics``) and the route in force
 goes on. At a leg switch (and at a new route) in lockstep the step waits for the planner's mu
@@ -47,6 +48,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as NavPath
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from std_msgs.msg import Float64, Float64MultiArray
 
@@ -54,7 +56,7 @@ from .. import contract as c
 from ..core.controller import ControllerSettings, ControlOutput, GuidanceController
 from ..core.frames import EnuPath, ned_to_enu_position, psi_ned_to_yaw_enu
 from ..core.guidance import GuidanceParams, StraightPath
-from ..core.route import Route, RouteParams
+from ..core.route import Route, RouteParams, SeenSamples
 from ..core.model import VesselModel, VesselParams
 from ..core.plausibility import PlausibilityParams
 from ..core.rules import require_bool
@@ -257,9 +259,15 @@ class AutopilotNode(Node):
             self.trust.subscribe(Float64, c.MU, self._on_mu, RELIABLE_QOS, tr.planner)
             self.ready = Readiness(self, [odom_sub], [self.out.publisher(
                 c.CMD_SURGE if s.commands else c.HEADING_SETPOINT)], self.trust)
-        # a route from another stack's planner (published once: transient local), from
-        # trusted.route only ('' = any publisher)
-        self.trust.subscribe(NavPath, c.ROUTE, self._on_route, LATCHED_QOS, tr.route)
+        # a route from another stack's planner or any publisher, from trusted.route only
+        # ('' = any publisher): a transient-local reader (a route latched before this node
+        # started) and a volatile one (volatile writers: ros2 topic pub, default QoS), a
+        # transient-local writer's sample, which reaches both, handled once (SeenSamples)
+        self._route_samples = SeenSamples()
+        quiet = SubscriptionEventCallbacks(incompatible_qos=lambda _event: None)
+        for qos, events in ((LATCHED_QOS, quiet), (RELIABLE_QOS, None)):
+            self.trust.subscribe(NavPath, c.ROUTE, self._on_route_sample, qos, tr.route,
+                                 with_sample=True, event_callbacks=events)
         self._publish_route(now_seconds(self))
         self._period = 1.0 / cfg.settings.control_rate
         self._timer = self.create_timer(self._period, self._on_timer)
@@ -316,6 +324,12 @@ class AutopilotNode(Node):
             if self._lockstep and odom is not None:
                 return  # lockstep: the plant holds time until this node answers
         self._run(now_seconds(self))
+
+    def _on_route_sample(self, msg: NavPath, sample: Any) -> None:
+        """A route from either reader of ``guidance/route``, its twin (the other reader's
+        copy of a transient-local writer's sample) dropped."""
+        if self._route_samples.first(sample):
+            self._on_route(msg)
 
     def _on_route(self, msg: NavPath) -> None:
         """A route on ``guidance/route``: followed from the next step on (leg 0, Delta kept),

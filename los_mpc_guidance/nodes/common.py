@@ -374,6 +374,11 @@ class Readiness:
 DROP_LOG_PERIOD_S = 2.0
 
 
+def _sample_of(info: Any) -> tuple[int, int]:
+    """``(source_timestamp ns, publication_sequence_number)`` of rclpy's message info."""
+    return (int(info['source_timestamp']), int(info['publication_sequence_number']))
+
+
 class Trust:
     """Trusted publishers of a node's inputs (the rule: los_mpc_guidance/trust.py,
     docs/security.md).
@@ -431,10 +436,26 @@ class Trust:
                 f'messages are taken without their writer GID ({why}): a trusted input is used '
                 'only while no other node publishes on it (docs/security.md, "Fallback")')
 
-    def subscribe(self, msg_type: type, topic: str, callback: Callable[[Any], None],
-                  qos: QoSProfile, trusted: str) -> Any:
+    def subscribe(self, msg_type: type, topic: str, callback: Callable[..., None],
+                  qos: QoSProfile, trusted: str, with_sample: bool = False,
+                  event_callbacks: Any = None) -> Any:
+        """A subscription whose ``callback(msg)`` gets the messages the rule accepts. With
+        ``with_sample``: ``callback(msg, sample)``, ``sample`` naming the writer's sample
+        (``(writer GID or b'', source_timestamp ns, publication_sequence_number)``), the same
+        on every reader of this node that the sample reaches."""
+        kw = {} if event_callbacks is None else {'event_callbacks': event_callbacks}
+
+        def deliver(msg: Any, gid: bytes, info: Any) -> None:
+            if with_sample:
+                callback(msg, (gid, info[0], info[1]))
+            else:
+                callback(msg)
+
+        def plain(msg: Any, info: Any) -> None:  # rclpy's take: no writer GID
+            deliver(msg, b'', _sample_of(info))
         if not trusted:
-            sub = self._node.create_subscription(msg_type, topic, callback, qos)
+            sub = self._node.create_subscription(msg_type, topic,
+                                                 plain if with_sample else callback, qos, **kw)
             self._entries.append((TrustedSource(sub.topic_name, ''), sub))
             return sub
         src = TrustedSource(self._node.resolve_topic_name(topic), self.trusted_name(trusted),
@@ -443,12 +464,13 @@ class Trust:
 
         def guarded(msg: Any, info: Any) -> None:  # rclpy's take: no writer GID
             if self._allowed(src, holder[0], None):
-                callback(msg)
-        sub = self._node.create_subscription(msg_type, topic, guarded, qos)
+                deliver(msg, b'', _sample_of(info))
+        sub = self._node.create_subscription(msg_type, topic, guarded, qos, **kw)
         holder.append(sub)
         if self._gid:
             gid_take.register(sub, lambda gid: self._allowed(src, sub, gid),
-                              lambda msg, gid: callback(msg))
+                              lambda msg, gid, sample: deliver(msg, gid, sample),
+                              with_sample=True)
         else:
             self._fallback_note()
         self._entries.append((src, sub))
@@ -642,10 +664,12 @@ class Trust:
     def problems(self) -> list[str]:
         """One line per topic with a foreign publisher, and per impostor."""
         out = []
+        seen: set[str] = set()  # a topic read by two readers (guidance/route) is named once
         now = time.monotonic()
         for src, sub in self._entries:
             foreign = src.reportable(now)
-            if foreign:
+            if foreign and src.topic not in seen:
+                seen.add(src.topic)
                 out.append(f'foreign publisher {", ".join(foreign)} on {src.topic} (trusted: '
                            f'{src.trusted})' + (': not used' if sub is not None else ''))
         if self._ready_dropped:
@@ -655,16 +679,19 @@ class Trust:
         return out + [f'impostor: {line}' for line in sorted(self._impostors_told)]
 
     def values(self) -> list[tuple[str, object]]:
-        by: list[str] = []
+        dropped: Counter[str] = Counter()  # a topic read by two readers: summed per writer
         for src, _ in self._entries:
-            by += [f'{n}@{src.topic}:{k}' for n, k in sorted(src.dropped_by.items())]
+            for n, k in src.dropped_by.items():
+                dropped[f'{n}@{src.topic}'] += k
+        by = [f'{key}:{k}' for key, k in sorted(dropped.items())]
         ready_topic = self._node.resolve_topic_name(contract.READY)
         by += [f'{n}@{ready_topic}:{k}' for n, k in sorted(self._ready_dropped.items())]
         now = time.monotonic()
-        foreign = [f'{n}@{src.topic}' for src, _ in self._entries for n in src.reportable(now)]
+        foreign = list(dict.fromkeys(  # a topic read by two readers: each writer named once
+            f'{n}@{src.topic}' for src, _ in self._entries for n in src.reportable(now)))
         foreign += [f'{n}@{ready_topic}' for n in sorted(self._ready_dropped)]
-        pinned = [f'{src.topic}={short_gid(src.pinned)}' for src, _ in self._entries
-                  if src.pinned is not None]
+        pinned = list(dict.fromkeys(f'{src.topic}={short_gid(src.pinned)}'
+                                    for src, _ in self._entries if src.pinned is not None))
         return [('foreign_dropped', self.foreign_dropped),
                 ('foreign_publishers', ' '.join(foreign) or '-'),
                 ('foreign_dropped_by', ' '.join(by) or '-'),

@@ -12,7 +12,9 @@ loads ``librcl``/``librcutils`` once with ctypes, and :class:`GidExecutor` (the 
   the trusted writer's samples waiting behind it;
 - ``decide(gid)`` is asked *before* a message is deserialized: a foreign writer's message costs
   no deserialization;
-- the accepted messages are handed to ``on_message(msg, gid)`` in the order they were taken.
+- the accepted messages are handed to ``on_message(msg, gid)`` in the order they were taken
+  (``on_message(msg, gid, sample)`` when registered ``with_sample``: ``sample`` is the writer's
+  ``(source_timestamp, publication_sequence_number)``, which with ``gid`` names one sample).
 
 A subscription not registered here, or every subscription when the symbols cannot be loaded
 (:data:`AVAILABLE` False, :data:`UNAVAILABLE_REASON` says why), is taken by rclpy as before.
@@ -101,17 +103,18 @@ def active() -> bool:
     return _ACTIVE
 
 
-#: subscription -> (decide(gid) -> bool, on_message(msg, gid))
-_REGISTRY: dict[Any, tuple[Callable[[bytes], bool], Callable[[Any, bytes], None]]] = {}
+#: subscription -> (decide(gid) -> bool, on_message(msg, gid[, sample]), with_sample)
+_REGISTRY: dict[Any, tuple[Callable[[bytes], bool], Callable[..., None], bool]] = {}
 
 
-def register(sub: Any, decide: Callable[[bytes], bool],
-             on_message: Callable[[Any, bytes], None]) -> bool:
+def register(sub: Any, decide: Callable[[bytes], bool], on_message: Callable[..., None],
+             with_sample: bool = False) -> bool:
     """Have :class:`GidExecutor` take ``sub`` with writer GIDs: ``decide(gid)`` says whether a
-    message is used (it counts a drop), ``on_message(msg, gid)`` gets the used ones. Returns
-    :data:`AVAILABLE` (False: rclpy takes ``sub`` as before, with no GID)."""
+    message is used (it counts a drop), ``on_message(msg, gid)`` gets the used ones (with
+    ``with_sample``: ``on_message(msg, gid, (source_timestamp, publication_sequence_number))``).
+    Returns :data:`AVAILABLE` (False: rclpy takes ``sub`` as before, with no GID)."""
     if AVAILABLE:
-        _REGISTRY[sub] = (decide, on_message)
+        _REGISTRY[sub] = (decide, on_message, with_sample)
     return AVAILABLE
 
 
@@ -123,8 +126,10 @@ def registered(sub: Any) -> bool:
     return sub in _REGISTRY
 
 
-def take_all(sub: Any, limit: int = MAX_TAKE_PER_WAKE) -> list[tuple[bytes, bytes]]:
-    """Every ``(serialized message, writer GID)`` waiting on ``sub`` (at most ``limit``)."""
+def take_all(sub: Any, limit: int = MAX_TAKE_PER_WAKE
+             ) -> list[tuple[bytes, bytes, tuple[int, int]]]:
+    """Every ``(serialized message, writer GID, (source_timestamp ns,
+    publication_sequence_number))`` waiting on ``sub`` (at most ``limit``)."""
     assert _LIB is not None
     take, buf = _LIB
     out = []
@@ -139,7 +144,8 @@ def take_all(sub: Any, limit: int = MAX_TAKE_PER_WAKE) -> list[tuple[bytes, byte
                 raise RuntimeError(f'rcl_take_serialized_message on {sub.topic_name} '
                                    f'returned {rc}')
             out.append((ctypes.string_at(buf.buffer, buf.buffer_length),
-                        bytes(info.publisher_gid.data)))
+                        bytes(info.publisher_gid.data),
+                        (info.source_timestamp, info.publication_sequence_number)))
     return out
 
 
@@ -151,18 +157,21 @@ class GidExecutor(SingleThreadedExecutor):
         entry = _REGISTRY.get(sub)
         if entry is None:
             return super()._take_subscription(sub)
-        decide, on_message = entry
+        decide, on_message, with_sample = entry
         try:
             taken = take_all(sub)
         except InvalidHandle:  # destroyed meanwhile: skipped, as rclpy does
             return None
-        kept = [(raw if sub.raw else deserialize_message(raw, sub.msg_type), gid)
-                for raw, gid in taken if decide(gid)]
+        kept = [(raw if sub.raw else deserialize_message(raw, sub.msg_type), gid, sample)
+                for raw, gid, sample in taken if decide(gid)]
         if not kept:
             return None
 
         async def _execute() -> None:
-            for msg, gid in kept:
-                on_message(msg, gid)
+            for msg, gid, sample in kept:
+                if with_sample:
+                    on_message(msg, gid, sample)
+                else:
+                    on_message(msg, gid)
         return _execute
 

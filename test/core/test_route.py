@@ -310,3 +310,16 @@ def test_a_route_above_the_waypoint_or_leg_bound_is_refused_naming_the_bound() -
 def test_route_bounds_are_checked(kw: dict[str, object]) -> None:
     with pytest.raises(ParameterError, match='route.max_'):
         RouteParams(**kw)  # type: ignore[arg-type]
+
+
+def test_seen_samples_passes_each_sample_once_and_forgets_the_oldest() -> None:
+    """A sample arriving on both readers of guidance/route is handled once (SeenSamples)."""
+    from los_mpc_guidance.core.route import SeenSamples
+    seen = SeenSamples(keep=2)
+    a, b, c3 = (b'w1', 10, 1), (b'w1', 20, 2), (b'w2', 10, 1)
+    assert seen.first(a) and not seen.first(a)  # the twin
+    assert seen.first(c3)  # another writer, same stamp and number: another sample
+    assert seen.first(b) and seen.duplicates == 1
+    assert seen.first(a)  # forgotten: only the last 2 are kept
+    with pytest.raises(ValueError, match='keep = 0 must be at least 1'):
+        SeenSamples(keep=0)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import re
+import threading
 from pathlib import Path
 
 import pytest
@@ -22,6 +23,7 @@ from los_mpc_guidance import contract as c
 from los_mpc_guidance.core.route import load_route
 from los_mpc_guidance.errors import ParameterError
 from los_mpc_guidance.nodes.autopilot import AutopilotNode
+from los_mpc_guidance.nodes import gid_take
 from los_mpc_guidance.nodes.common import LATCHED_QOS
 from los_mpc_guidance.nodes.mpc_planner import MpcPlanner
 
@@ -165,3 +167,65 @@ def test_route_file_is_followed_and_a_path_replaces_it_a_bad_one_is_rejected(
     assert peer.states[-1][7:10] == pytest.approx([-4.0, 0.0, 0.0])
     last = peer.diag[-1][2]
     assert last['route_rejected'] == '4' and last['legs'] == '2'
+
+
+class _GidSpinner(Spinner):
+    """:class:`Spinner` on the executor the node processes spin (writer GIDs, gid_take)."""
+
+    def __init__(self, ctx: Context) -> None:
+        self.ctx = ctx
+        self.executor = gid_take.GidExecutor(context=ctx)
+        self.nodes = []
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._stop = False
+        self._thread.start()
+
+
+@pytest.mark.parametrize('take', ['rclpy', 'gid'])
+def test_routes_from_volatile_and_transient_local_writers_and_a_late_joiner(
+        ros_context: Context, take: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """guidance/route takes a route from a transient-local writer latched before the autopilot
+    started (the late joiner), from a volatile writer (default rclpy QoS, as ``ros2 topic
+    pub``) and again from the transient-local one, each once (route_accepted counts 1 per
+    publish although a transient-local sample reaches both readers), with rclpy's take and
+    with the writer-GID take of the node processes."""
+    if take == 'gid':
+        if not gid_take.AVAILABLE:
+            pytest.skip(f'no writer-GID take here: {gid_take.UNAVAILABLE_REASON}')
+        monkeypatch.setattr(gid_take, '_ACTIVE', True)
+        spinner: Spinner = _GidSpinner(ros_context)
+    else:
+        spinner = Spinner(ros_context)
+    try:
+        peer = spinner.add(Peer(ros_context))
+        volatile = peer.create_publisher(NavPath, c.ROUTE, 10)  # rclpy's default: volatile
+        latched_route = [(0.0, -4.0), (0.0, 20.0), (20.0, 20.0)]
+        peer.route.publish(_path(latched_route))  # before the autopilot exists
+        ap = spinner.add(AutopilotNode(context=ros_context))
+        assert ap.trust.with_gid is (take == 'gid')
+        wait_for(lambda: ap.route_accepted == 1, 10.0, 'the latched route (late joiner)')
+        wait_for(lambda: bool(peer.active) and peer.active[-1] == latched_route, 5.0,
+                 'the latched route active')
+        wait_for(lambda: volatile.get_subscription_count() == 1
+                 and peer.route.get_subscription_count() == 2, 10.0,
+                 'the volatile writer on one reader, the transient-local one on both')
+        volatile.publish(_path([(0.0, 0.0), (30.0, 0.0)]))
+        wait_for(lambda: ap.route_accepted == 2, 5.0, 'the volatile writer\'s route')
+        wait_for(lambda: peer.active[-1] == [(0.0, 0.0), (30.0, 0.0)], 5.0, 'it is active')
+        peer.route.publish(_path([(0.0, 0.0), (0.0, 30.0)]))
+        wait_for(lambda: ap.route_accepted == 3, 5.0, 'the transient-local writer\'s route')
+        wait_for(lambda: peer.active[-1] == [(0.0, 0.0), (0.0, 30.0)], 5.0, 'it is active')
+        # the live transient-local sample reached both readers: its twin was dropped (the
+        # latched one came from the writer's history, which only the transient-local reader
+        # asks for)
+        wait_for(lambda: ap._route_samples.duplicates == 1, 5.0, 'the twin dropped')
+        # a later volatile route: once it is active every earlier arrival has been handled
+        # (one executor, in order), and it is the fourth route accepted (a twin handled as a
+        # route would make it the fifth)
+        volatile.publish(_path([(0.0, 0.0), (40.0, 0.0)]))
+        wait_for(lambda: peer.active[-1] == [(0.0, 0.0), (40.0, 0.0)], 5.0,
+                 'the second volatile route active')
+        assert ap.route_accepted == 4 and ap.route_rejected == 0
+        assert ap._route_samples.duplicates == 1
+    finally:
+        spinner.close()
