@@ -111,23 +111,48 @@ def time_msg(seconds: float) -> object:
     return Time(nanoseconds=int(round(seconds * 1e9))).to_msg()
 
 
+#: the vessel a stack in the root namespace runs (the plant's default model: CyberShip II)
+DEFAULT_VESSEL_ID = 'cybership2'
+
+
+def vessel_id(namespace: str) -> str:
+    """The vessel a node serves, its diagnostics' ``hardware_id``: the node's namespace without
+    the leading ``/`` (``/vessel1`` -> ``vessel1``; one stack per vessel, every node of it in the
+    same namespace), :data:`DEFAULT_VESSEL_ID` in the root namespace."""
+    return namespace.strip('/') or DEFAULT_VESSEL_ID
+
+
+class Seconds(float):
+    """A time in s for a diagnostic value: printed fixed with 6 decimals (a node-clock stamp
+    of wall time, ``1797717694.646085``, keeps its microseconds; ``.6g`` would print
+    ``1.79772e+09``)."""
+
+
 def diagnostic_array(node: Node, stamp_s: float, level: int, message: str,
                      values: Sequence[tuple[str, object]],
                      name_suffix: str = '') -> DiagnosticArray:
-    """A one-status DiagnosticArray named after the node's fully qualified name."""
+    """A one-status DiagnosticArray named after the node's fully qualified name, its
+    ``hardware_id`` the vessel (:func:`vessel_id`), the values as :func:`fmt_value` prints
+    them."""
     st = DiagnosticStatus(level=bytes([level]) if isinstance(level, int) else level,
                           name=node.get_fully_qualified_name() + name_suffix,
-                          message=message, hardware_id=node.get_fully_qualified_name())
-    st.values = [KeyValue(key=k, value=_fmt(v)) for k, v in values]
+                          message=message, hardware_id=vessel_id(node.get_namespace()))
+    st.values = [KeyValue(key=k, value=fmt_value(v)) for k, v in values]
     arr = DiagnosticArray()
     arr.header.stamp = time_msg(stamp_s)  # type: ignore[assignment]
     arr.status = [st]
     return arr
 
 
-def _fmt(v: object) -> str:
+def fmt_value(v: object) -> str:
+    """A diagnostic value as text: a :class:`Seconds` fixed with 6 decimals, another float
+    with 6 significant digits (``nan``/``inf`` as such), anything else ``str``."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return str(v)
+    if isinstance(v, Seconds):
+        return f'{v:.6f}'
     if isinstance(v, float):
-        return f'{v:.6g}' if math.isfinite(v) else str(v)
+        return f'{v:.6g}'
     return str(v)
 
 

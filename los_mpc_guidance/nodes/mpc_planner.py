@@ -60,7 +60,7 @@ from ..core.stability import StabilityParams, StabilitySet
 from ..errors import InputError, ParameterError, SolverError
 from .common import (ERROR, LATEST_QOS, LOCKSTEP_PUB_QOS, LOCKSTEP_QOS, OK, PUB_QOS, WARN,
                      OdomCheck, Outputs, Readiness,
-                     DiagnosticsWatch, Trust,
+                     DiagnosticsWatch, Seconds, Trust,
                      diagnostic_array, now_seconds, odometry_state, path_msg, run_node,
                      stamped_record)
 from .params import (GUIDANCE, LOCKSTEP, MPC, PATH, PLAUSIBILITY, STABILITY, TRUSTED, VESSEL,
@@ -484,7 +484,7 @@ class MpcPlanner(Node):
                 ('state_dropped', self.state_dropped),
                 ('rejected_mu', self._anytime.rejected),
                 ('solver_errors', self._anytime.solver_errors),
-                ('tick_time', t_node), ('message', res.message)]
+                ('tick_time', Seconds(t_node)), ('message', res.message)]
             values += self.trust.values()
             values += self.out.counters()
             self.out.publish(c.DIAGNOSTICS, diagnostic_array(

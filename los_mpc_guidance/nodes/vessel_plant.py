@@ -60,7 +60,8 @@ from ..errors import InputError, ParameterError
 from ..runend import cut_line, fmt_s, left_lockstep_line, signalled_line
 from .common import (ERROR, LATEST_QOS, LOCKSTEP_PUB_QOS, LOCKSTEP_QOS, OK, PROGRESS_QOS, PUB_QOS,
                      READY_SUB_QOS, WARN, DiagnosticsWatch,
-                     NodeFinished, Outputs, RunFailed, Trust, diagnostic_array, now_seconds,
+                     NodeFinished, Outputs, RunFailed, Seconds, Trust, diagnostic_array,
+                     now_seconds,
                      run_node, time_msg, wait_for_acks)
 from .params import (LOCKSTEP, TRUSTED, VESSEL, Group, LockstepParams, Meta, NodeParameters,
                      TrustedParams, finite_nonneg, finite_positive)
@@ -681,7 +682,7 @@ class VesselPlant(Node):
         if foreign:
             msg = '; '.join(foreign + [msg])
         values: list[tuple[str, object]] = [
-            ('sim_time', t), ('ticks', self.ticks), ('cmd_timeouts', self.hold.timeouts),
+            ('sim_time', Seconds(t)), ('ticks', self.ticks), ('cmd_timeouts', self.hold.timeouts),
             ('cmd_dropped', self.hold.dropped + self.gate.dropped),
             ('cmd_saturated', self.hold.saturated), ('thrust_saturated', self.plant.saturated),
             ('thrust_surge', self.hold.value('surge')),
