@@ -107,6 +107,8 @@ class Report:
     param_bad: list[str] = field(default_factory=list)
     #: 'rejected parameter change' lines in each node's log
     param_logged: dict[str, int] = field(default_factory=dict)
+    #: the route phase: what each route was, and whether the autopilot refused it
+    routes: list[tuple[str, bool]] = field(default_factory=list)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -125,6 +127,15 @@ def main(argv: list[str] | None = None) -> int:
                          'use_sim_time and rule-breaking ones always)')
     ap.add_argument('--seed', type=int, default=1)
     ap.add_argument('--trusted', action='store_true', help='run the stack with trusted.* set')
+    ap.add_argument('--lockstep', action='store_true',
+                    help='instead: a lockstep run with trusted.* set, foreign writers with the '
+                         "stack's node names in /fuzz, the handshake and routes fuzzed; it must "
+                         'equal its headless twin (tools/fuzz_lockstep.py)')
+    ap.add_argument('--lockstep-duration', type=float, default=12.0,
+                    help='simulated s of the --lockstep run')
+    ap.add_argument('--same-name', action='store_true',
+                    help='with --lockstep: also check that a node named /mpc_planner before '
+                         'the start makes the plant refuse the run')
     ap.add_argument('--workdir', type=Path, default=None, help='logs (default: a temp folder)')
     args = ap.parse_args(argv)
     if args.workdir is None:
@@ -132,6 +143,9 @@ def main(argv: list[str] | None = None) -> int:
     from ..testing.stack import private_domain
     try:
         with private_domain() as dom:
+            if args.lockstep:
+                from . import fuzz_lockstep
+                return fuzz_lockstep.run(args, dom)
             return _run(args, dom)
     except KeyboardInterrupt:  # the stack is stopped in _run's finally
         print('los_mpc_fuzz: interrupted', file=sys.stderr)
@@ -362,6 +376,8 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
             with gate.paused():
                 for p in pubs.values():
                     node.destroy_publisher(p)
+        state['phase'] = 'route'
+        _fuzz_routes(node, gate, rep, lambda: plant.alive())
         state['phase'] = 'params'
         _fuzz_parameters(node, gate, rep, rng, lambda: plant.alive(), args.param_sets)
         state['phase'] = ''
@@ -486,6 +502,48 @@ RULE_BREAKS: dict[str, tuple[Any, ...]] = {
     'plausibility.max_yaw_rate': (5.0,), 'plausibility.max_speed': (2.0,),
     'stability.delta1': (3.0,),
 }
+
+
+def _fuzz_routes(node: Any, gate: '_SpinGate', rep: Report, alive: Callable[[], bool]) -> None:
+    """The ``route`` phase: each route of :func:`fuzz_lockstep.bad_routes` on
+    ``guidance/route`` (latched, as a route source sends it), one after the other; each must be
+    refused (the autopilot's ``route_rejected`` in ``/diagnostics`` rises by one within
+    ``ROUTE_WAIT_S`` wall s, else it counts as not refused). Results in ``rep.routes``."""
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path as NavPath
+
+    from ..nodes.common import LATCHED_QOS
+    from .fuzz_lockstep import bad_routes
+
+    def refused() -> int:
+        return int(rep.diag.get('/autopilot', {}).get('route_rejected', '0'))
+
+    with gate.paused():
+        pub = node.create_publisher(NavPath, c.ROUTE, LATCHED_QOS)
+    try:
+        _wait(lambda: pub.get_subscription_count() > 0, 10.0)
+        for what, frame, pts in bad_routes():
+            m = NavPath()
+            m.header.frame_id = frame
+            poses = []
+            for x, y in pts:
+                p = PoseStamped()
+                p.header.frame_id = frame
+                p.pose.position.x, p.pose.position.y, p.pose.orientation.w = x, y, 1.0
+                poses.append(p)
+            m.poses = poses
+            before = refused()
+            pub.publish(m)
+            _wait(lambda: refused() > before or not alive(), ROUTE_WAIT_S)
+            rep.routes.append((what, refused() > before))
+    finally:
+        with gate.paused():
+            node.destroy_publisher(pub)
+
+
+#: wall s a route may take to be refused (100,000 poses: about 8 MB to send and check; a wide
+#: margin for a loaded machine - a route not refused by then fails the check, loudly)
+ROUTE_WAIT_S = 60.0
 
 
 def bad_values(ptype: int, current: Any = None) -> list[Any]:
@@ -620,11 +678,15 @@ def _print(args: argparse.Namespace, rep: Report, crashes: list[str], settled: b
           + ('' if params_ok or rep.param_bad else ' (but a refusal was not logged)'))
     for line in rep.param_bad[:10]:
         print(f'  {line}')
+    ok_routes = [w for w, r in rep.routes if r]
+    print(f'routes: {len(rep.routes)} sent, {len(ok_routes)} refused'
+          + ''.join(f'; NOT refused: {w}' for w, r in rep.routes if not r))
+    routes_ok = bool(rep.routes) and len(ok_routes) == len(rep.routes)
     ymax = max(tail) if tail else math.nan
     print(f'settled: {"yes" if settled else "NO"} (max abs(y) over the last 10 s = {ymax:.4f} m, '
           f'bound {args.settle_m} m)')
     print(f'logs: {args.workdir}')
-    ok = not crashes and not rep.bad and in_range and settled and params_ok
+    ok = not crashes and not rep.bad and in_range and settled and params_ok and routes_ok
     return 0 if ok else 1
 
 
