@@ -14,6 +14,11 @@ cmd         ``cmd/surge``, ``cmd/rudder``, ``cmd/stamped``              plant
 state       ``guidance/state``                                          planner
 ==========  =========================================================  =========================
 
+Then the ``route`` phase: routes that break a rule on ``guidance/route`` from this foreign node
+(empty, a NaN waypoint, ``--route-waypoints`` = 100,000 waypoints above ``route.max_waypoints``,
+a 200-km leg above ``route.max_leg_length``, the ``map`` frame), one after the other: each must
+be refused (the autopilot's ``route_rejected`` rises by one) and the run still settles.
+
 Then the ``params`` phase: on every node, every parameter it declares is set at run time (one
 ``SetParameters`` call each) to values it must refuse: NaN, +/-inf, +/-1e308, a string
 ``"false"``, a bool or an integer for a floating-point parameter, a string or number for a
@@ -49,6 +54,11 @@ odometry keeps coming; a run that ends short (the plant exited, no odometry for 
 s) prints its ``run cut at t = ... of ... s: why`` line last. Exit code 0 if all holds, 1
 otherwise. ``--trusted`` runs the stack with ``trusted.*`` set (then every fuzzed topic is
 refused while the fuzzer publishes on it: docs/topics.md, "Who may command").
+
+``--lockstep`` instead runs a short lockstep run with ``trusted.*`` set against foreign writers
+with the stack's node names in ``/fuzz``, a fake handshake, ``/clock`` and bad routes; the run
+must equal its headless twin (:mod:`.fuzz_lockstep`; ``--same-name``: also a node of the stack's
+own fully qualified name, which the plant must refuse).
 """
 
 from __future__ import annotations
@@ -127,6 +137,10 @@ def main(argv: list[str] | None = None) -> int:
                          'use_sim_time and rule-breaking ones always)')
     ap.add_argument('--seed', type=int, default=1)
     ap.add_argument('--trusted', action='store_true', help='run the stack with trusted.* set')
+    ap.add_argument('--route-waypoints', type=int, default=100000,
+                    help='waypoints of the route phase\'s too-long route (route.max_waypoints '
+                         'is 10,000; 100,000 poses take about 20 s of wall time to reach the '
+                         'autopilot)')
     ap.add_argument('--lockstep', action='store_true',
                     help='instead: a lockstep run with trusted.* set, foreign writers with the '
                          "stack's node names in /fuzz, the handshake and routes fuzzed; it must "
@@ -138,6 +152,9 @@ def main(argv: list[str] | None = None) -> int:
                          'the start makes the plant refuse the run')
     ap.add_argument('--workdir', type=Path, default=None, help='logs (default: a temp folder)')
     args = ap.parse_args(argv)
+    if args.route_waypoints <= 10000:
+        ap.error(f'--route-waypoints {args.route_waypoints}: the route must break '
+                 'route.max_waypoints = 10000 (more than 10000 waypoints)')
     if args.workdir is None:
         args.workdir = Path(tempfile.mkdtemp(prefix='lmg-fuzz-'))
     from ..testing.stack import private_domain
@@ -377,7 +394,7 @@ def _run(args: argparse.Namespace, dom: Any) -> int:
                 for p in pubs.values():
                     node.destroy_publisher(p)
         state['phase'] = 'route'
-        _fuzz_routes(node, gate, rep, lambda: plant.alive())
+        _fuzz_routes(node, gate, rep, lambda: plant.alive(), args.route_waypoints)
         state['phase'] = 'params'
         _fuzz_parameters(node, gate, rep, rng, lambda: plant.alive(), args.param_sets)
         state['phase'] = ''
@@ -504,8 +521,10 @@ RULE_BREAKS: dict[str, tuple[Any, ...]] = {
 }
 
 
-def _fuzz_routes(node: Any, gate: '_SpinGate', rep: Report, alive: Callable[[], bool]) -> None:
-    """The ``route`` phase: each route of :func:`fuzz_lockstep.bad_routes` on
+def _fuzz_routes(node: Any, gate: '_SpinGate', rep: Report, alive: Callable[[], bool],
+                 many: int = 100000) -> None:
+    """The ``route`` phase: each route of :func:`fuzz_lockstep.bad_routes` (``many``
+    waypoints in the too-long one) on
     ``guidance/route`` (latched, as a route source sends it), one after the other; each must be
     refused (the autopilot's ``route_rejected`` in ``/diagnostics`` rises by one within
     ``ROUTE_WAIT_S`` wall s, else it counts as not refused). Results in ``rep.routes``."""
@@ -522,7 +541,7 @@ def _fuzz_routes(node: Any, gate: '_SpinGate', rep: Report, alive: Callable[[], 
         pub = node.create_publisher(NavPath, c.ROUTE, LATCHED_QOS)
     try:
         _wait(lambda: pub.get_subscription_count() > 0, 10.0)
-        for what, frame, pts in bad_routes():
+        for what, frame, pts in bad_routes(many):
             m = NavPath()
             m.header.frame_id = frame
             poses = []

@@ -14,8 +14,8 @@ writers by the rule) and, at every step of the run (each real odometry message),
 - the handshake: ``stack/ready`` fake ``"<node> ready"`` strings, ``stack/recorded`` = 1e9,
   NaN, -1;
 - ``guidance/route`` (``trusted.route`` empty: any node may send a route, but each of these
-  breaks a rule): empty, NaN, 100,000 waypoints, a leg over ``route.max_leg_length``, the
-  ``map`` frame.
+  breaks a rule), one after the other: empty, NaN, 10,001 waypoints (one over
+  ``route.max_waypoints``), a leg over ``route.max_leg_length``, the ``map`` frame.
 
 The forged messages are valid where it matters (the step's stamp, the expected frames and
 layouts), so a node that used them would be steered; each carries a mark (an odometry covariance
@@ -63,12 +63,12 @@ WRITERS: dict[str, tuple[str, ...]] = {
 NAMED = {(n, t.lstrip('/')) for n, ts in WRITERS.items() for t in ts if t != c.MU}
 
 
-def bad_routes() -> list[tuple[str, str, list[tuple[float, float]]]]:
+def bad_routes(many: int = 100000) -> list[tuple[str, str, list[tuple[float, float]]]]:
     """(what, frame_id, ENU points) of routes the autopilot must refuse (route.max_waypoints =
-    10,000, route.max_leg_length = 100 km by default)."""
+    10,000, route.max_leg_length = 100 km by default); ``many`` waypoints in one of them."""
     return [('empty', 'odom', []),
             ('NaN', 'odom', [(0.0, 0.0), (math.nan, 10.0), (20.0, 0.0)]),
-            ('100,000 waypoints', 'odom', [(5.0 * i, 0.0) for i in range(100000)]),
+            (f'{many:,} waypoints', 'odom', [(5.0 * i, 0.0) for i in range(many)]),
             ('a 200-km leg', 'odom', [(0.0, 0.0), (200000.0, 0.0)]),
             ('frame map', 'map', [(0.0, 0.0), (50.0, 0.0)])]
 
@@ -143,7 +143,9 @@ def run(args: argparse.Namespace, dom: Any) -> int:
                                          qos.get(t, LOCKSTEP_PUB_QOS), event_callbacks=quiet)
             for n, ts in WRITERS.items() for t in ts}
     route_pub = nodes['mcap_recorder'].create_publisher(NavPath, '/' + c.ROUTE, LATCHED_QOS)
-    routes = bad_routes()
+    # 10,001 waypoints, one over the bound (the default run sends 100,000: about 8 MB, which
+    # took 10 s of wall time to reach the autopilot, longer than this short run may take)
+    routes = bad_routes(10001)
     st: dict[str, Any] = {'steps': 0, 'sent': 0, 'routes_sent': 0, 'done': False}
     named: set[tuple[str, str]] = set()
     rejected: dict[str, int] = {}

@@ -1,7 +1,11 @@
 """``los_mpc_fuzz`` (a short run): no crash, no bad output, Delta in [Delta1, Delta2], drops
 counted; with ``--trusted`` the fuzzer is named as a foreign publisher over DDS and its
 messages dropped (``foreign_dropped``), from separate processes. Its params phase: every
-run-time set of a bad value on every node refused with a reason and logged, the run going on."""
+run-time set of a bad value on every node refused with a reason and logged, the run going on;
+its route phase: every bad route refused. ``--lockstep``: foreign writers with the stack's node
+names in another namespace, a fake handshake, ``/clock`` and bad routes leave a trusted lockstep
+run equal to its headless twin, every such writer named; a node of a stack node's fully
+qualified name is refused (``--same-name``)."""
 
 from __future__ import annotations
 
@@ -28,7 +32,10 @@ def test_fuzz_short_run(tmp_path: Path, trusted: bool) -> None:
     # 60 per node (use_sim_time and the rule breaks among them) in the trusted, slower one
     argv = [sys.executable, '-m', 'los_mpc_guidance.tools.fuzz', '--messages', messages,
             '--duration', '30', '--after', '15', '--quiet', '5', '--rtf', '3',
-            '--param-sets', '60' if trusted else '0', '--workdir', str(tmp_path)]
+            '--param-sets', '60' if trusted else '0', '--workdir', str(tmp_path),
+            # (one over route.max_waypoints: 100,000 poses add about 20 s of wall time;
+            # test/dds/test_trust_route.py sends those)
+            '--route-waypoints', '10001']
     # (a wall-clock bound only against a hang: 47 s idle; with 300 messages per topic a trusted
     # run beside two busy loops took 295 s)
     p = subprocess.run(argv + (['--trusted'] if trusted else []), capture_output=True, text=True,
@@ -45,6 +52,7 @@ def test_fuzz_short_run(tmp_path: Path, trusted: bool) -> None:
     for node, (sets, refused, logged) in params.items():
         assert sets == refused == logged and sets >= (60 if trusted else 300), (node, out)
     assert 'parameter sets accepted, unanswered or changing a value: 0\n' in out, out
+    assert 'routes: 5 sent, 5 refused\n' in out, out
     drops = {m.group(1): m.group(2) for m in re.finditer(r'^drops (\S+): (.*)$', out, re.M)}
     assert set(drops) == {'/autopilot', '/mpc_planner', '/vessel_plant'}, out
     if trusted:
@@ -55,3 +63,23 @@ def test_fuzz_short_run(tmp_path: Path, trusted: bool) -> None:
     else:
         assert int(re.search(r'odom_dropped (\d+)', drops['/autopilot']).group(1)) > 0, out
         assert int(re.search(r'cmd_dropped (\d+)', drops['/vessel_plant']).group(1)) > 0, out
+
+
+@pytest.mark.lockstep
+@pytest.mark.timeout(600)
+def test_fuzz_lockstep_run_equals_its_twin(tmp_path: Path) -> None:
+    # 12 simulated s (601 steps): about 50 s of wall time here, 10 more for --same-name; (a
+    # wall-clock bound only against a hang)
+    p = subprocess.run([sys.executable, '-m', 'los_mpc_guidance.tools.fuzz', '--lockstep',
+                        '--same-name', '--workdir', str(tmp_path)],
+                       capture_output=True, text=True, timeout=540)
+    out = p.stdout
+    print(out)
+    assert p.returncode == 0 and 'checks failed: 0' in out, out + p.stderr[-3000:]
+    assert re.search(r'^twin: equal to its headless twin \(bit-identical\): 601 odometry', out,
+                     re.M), out
+    m = re.search(r'^foreign writers .*: (\d+) messages over (\d+) steps; named: (\d+) of (\d+) ',
+                  out, re.M)
+    assert m and int(m.group(1)) > 1000 and m.group(3) == m.group(4) == '7', out
+    assert 'routes: 5 sent (' in out and '), 5 refused' in out, out
+    assert 'same-name impostor /mpc_planner: refused: ' in out, out
