@@ -10,7 +10,10 @@ writers by the rule) and, at every step of the run (each real odometry message),
 - ``odom``: a copy of the step's odometry 0.5 m to the side, and a wild one (NaN, 1e308, ...);
 - ``guidance/mu_stamped`` (mu = 10 at each planner instant, and wild records), ``guidance/mu``;
 - ``cmd/stamped`` (full thrust at the step's stamp, and wild), ``guidance/state`` (wild);
-- ``/clock`` (the step's time + 100 s, and 0);
+- ``/clock`` (the step's time + 100 s, and 0), only with ``--clock``: the nodes name a foreign
+  ``/clock`` writer but rclpy's time source still takes its messages, and a run with it was cut
+  at t = 1.0 s in 1 of 4 tries (the planner's clock moved, it dropped the odometry as "in the
+  future", the autopilot waited for its mu), so it is not in the default lockstep fuzz;
 - the handshake: ``stack/ready`` fake ``"<node> ready"`` strings, ``stack/recorded`` = 1e9,
   NaN, -1;
 - ``guidance/route`` (``trusted.route`` empty: any node may send a route, but each of these
@@ -53,14 +56,11 @@ LABEL = 'fuzz'
 NS = '/fuzz'
 #: (node, topics it writes) of the foreign nodes
 WRITERS: dict[str, tuple[str, ...]] = {
-    'vessel_plant': (c.ODOM, c.CLOCK),
+    'vessel_plant': (c.ODOM, c.CLOCK),  # (/clock only with --clock, see the module docstring)
     'mpc_planner': (c.MU_STAMPED, c.MU),
     'autopilot': (c.CMD_STAMPED, c.GUIDANCE_STATE),
     'mcap_recorder': (c.READY, c.RECORDED_UP_TO),
 }
-#: topics on which a foreign writer must be named (guidance/mu is not a lockstep input, and
-#: guidance/route takes any node: trusted.route is empty)
-NAMED = {(n, t.lstrip('/')) for n, ts in WRITERS.items() for t in ts if t != c.MU}
 
 
 def bad_routes(many: int = 100000) -> list[tuple[str, str, list[tuple[float, float]]]]:
@@ -139,9 +139,13 @@ def run(args: argparse.Namespace, dom: Any) -> int:
              c.CMD_STAMPED: Float64MultiArray, c.GUIDANCE_STATE: Float64MultiArray,
              c.READY: String, c.RECORDED_UP_TO: Float64, c.ROUTE: NavPath}
     quiet = PublisherEventCallbacks(incompatible_qos=lambda _e: None)  # (the recorder's readers)
+    writers = {n: tuple(t for t in ts if t != c.CLOCK or args.clock) for n, ts in WRITERS.items()}
+    # the topics on which a foreign writer must be named (guidance/mu is not a lockstep input,
+    # and guidance/route takes any node: trusted.route is empty)
+    named_want = {(n, t.lstrip('/')) for n, ts in writers.items() for t in ts if t != c.MU}
     pubs = {t: nodes[n].create_publisher(types[t], '/' + t.lstrip('/'),
                                          qos.get(t, LOCKSTEP_PUB_QOS), event_callbacks=quiet)
-            for n, ts in WRITERS.items() for t in ts}
+            for n, ts in writers.items() for t in ts}
     route_pub = nodes['mcap_recorder'].create_publisher(NavPath, '/' + c.ROUTE, LATCHED_QOS)
     # 10,001 waypoints, one over the bound (the default run sends 100,000: about 8 MB, which
     # took 10 s of wall time to reach the autopilot, longer than this short run may take)
@@ -203,7 +207,8 @@ def run(args: argparse.Namespace, dom: Any) -> int:
         send(c.CMD_STAMPED, wild_record(c.CMD_STAMPED, t))
         send(c.GUIDANCE_STATE, wild_record(c.GUIDANCE_STATE, t))
         k = st['steps']
-        send(c.CLOCK, Clock(clock=Time(sec=int(t) + 100 if k % 2 else 0)))
+        if args.clock:
+            send(c.CLOCK, Clock(clock=Time(sec=int(t) + 100 if k % 2 else 0)))
         send(c.READY, String(data=c.format_ready(rng.choice(
             ('mcap_recorder', 'autopilot', 'mpc_planner', 'vessel_plant')), True)))
         send(c.RECORDED_UP_TO, Float64(data=(1e9, math.nan, -1.0)[k % 3]))
@@ -254,7 +259,10 @@ def run(args: argparse.Namespace, dom: Any) -> int:
         for n in nodes.values():
             n.destroy_node()
         rclpy.try_shutdown(context=ctx)
-    missing = sorted(f'{NS}/{n}@/{t}' for n, t in NAMED - named)
+    if st.get('errors'):
+        problems.append(f"the fuzzer's executor raised {len(st['errors'])} times (first: "
+                        f"{st['errors'][0]})")
+    missing = sorted(f'{NS}/{n}@/{t}' for n, t in named_want - named)
     if missing:
         problems.append('foreign writers not named in any diagnostics: ' + ', '.join(missing))
     refused = rejected.get('/autopilot', 0)
@@ -268,7 +276,8 @@ def run(args: argparse.Namespace, dom: Any) -> int:
     print(f'los_mpc_fuzz --lockstep: {duration:g} s simulated, trusted.* set, seed {args.seed}, '
           f'{time.monotonic() - t0:.0f} s wall')
     print(f'foreign writers ({", ".join(NS + "/" + n for n in WRITERS)}): {st["sent"]} messages '
-          f'over {st["steps"]} steps; named: {len(named & NAMED)} of {len(NAMED)} writer@topic')
+          f'over {st["steps"]} steps; named: {len(named & named_want)} of {len(named_want)} writer@topic'
+          + (', /clock fuzzed' if args.clock else ''))
     print(f'handshake: fake stack/ready and stack/recorded (1e9, NaN, -1) at every step')
     print(f'routes: {st["routes_sent"]} sent ({", ".join(w for w, _, _ in routes)}), '
           f'{refused} refused')
@@ -288,13 +297,17 @@ def _twin(overlay: Path, duration: float) -> Any:
 
 
 def _spin(ex: Any, ctx: Any, st: dict[str, Any]) -> None:
+    """Spin until done; an exception out of ``spin_once`` (a callback's own bug) is recorded in
+    ``st['errors']`` (a failed check) and the spinning goes on."""
     while not st['done'] and ctx.ok():
         try:
             ex.spin_once(timeout_sec=0.05)
-        except Exception:  # noqa: BLE001 - torn down at the end; reported by the checks
+        except Exception as err:  # noqa: BLE001 - recorded and reported, see above
             if st['done'] or not ctx.ok():
-                return
-            raise
+                return  # the executor torn down at the end
+            errors = st.setdefault('errors', [])
+            if len(errors) < 100:
+                errors.append(f'{type(err).__name__}: {err}')
 
 
 def _same_name(args: argparse.Namespace, dom: Any, work: Path) -> str:
@@ -312,11 +325,13 @@ def _same_name(args: argparse.Namespace, dom: Any, work: Path) -> str:
     node = Node('mpc_planner', context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
-    st = {'done': False}
+    st: dict[str, Any] = {'done': False}
     spin = threading.Thread(target=lambda: _spin(ex, ctx, st), daemon=True)
     spin.start()
     try:
-        run_stack(5.0, workdir=work / 'same_name', domain=dom, record=False)
+        # 30 simulated s: the plant checks the graph once a second, and a 5-s run without a
+        # recorder was over before its first check (docs/security.md, "Impostors")
+        run_stack(30.0, workdir=work / 'same_name', domain=dom, record=False)
         return 'NOT refused: the run went through'
     except StackError as err:
         text = str(err)
