@@ -64,26 +64,27 @@ def test_floor_summary_percentiles() -> None:
 
 @pytest.mark.dds
 @pytest.mark.lockstep
-@pytest.mark.timeout(1200)  # two 20-s lockstep runs and the main job on a loaded 2-core machine
+@pytest.mark.timeout(1200)  # two 5-s lockstep runs and the main job on a loaded 2-core machine
 def test_quick_benchmark_prints_every_figure(tmp_path: Path) -> None:
     env = dict(os.environ)
     env.pop('ROS_DOMAIN_ID', None)  # every part leases its own domain
+    # the figures, not their size, are the point: 5 simulated s and 201 round trips
     proc = subprocess.run([sys.executable, '-m', 'los_mpc_guidance.tools.perf', '--quick',
-                           '--workdir', str(tmp_path)], capture_output=True, text=True,
+                           '--sim-s', '5', '--trips', '201', '--workdir', str(tmp_path)], capture_output=True, text=True,
                           env=env, timeout=1100)
     out = proc.stdout
     assert proc.returncode == 0, f'exit {proc.returncode}\n{out}\n{proc.stderr[-3000:]}'
     trips, total, per_trip, p50, p99, mx = _num(
         rf'^floor: {NUM} round trips in {NUM} s, {NUM} ms per trip \(p50 {NUM} ms, p99 {NUM} '
         rf'ms, max {NUM} ms', out)
-    assert trips == 1001 and total > 0.0
+    assert trips == 201 and total > 0.0
     assert per_trip == pytest.approx(1e3 * total / trips, rel=1e-3, abs=2e-3)
     assert 0.0 < p50 <= p99 <= mx
     for tag, nodes in (('on', 4), ('off', 3)):
         per100, wall, sim_s, steps, ms_step = _num(
             rf'^lockstep, recorder {tag}: {NUM} s per 100 simulated s \({NUM} s for {NUM} '
             rf'simulated s, {NUM} steps, {NUM} ms per step\)', out)
-        assert sim_s == 20.0 and steps == 1001 and wall > 0.0
+        assert sim_s == 5.0 and steps == 251 and wall > 0.0
         assert per100 == pytest.approx(wall * 100.0 / sim_s, rel=1e-3, abs=2e-3)
         assert ms_step == pytest.approx(1e3 * wall / steps, rel=1e-3, abs=2e-3)
         ratio, ms_step2, per_trip2 = _num(
@@ -98,7 +99,7 @@ def test_quick_benchmark_prints_every_figure(tmp_path: Path) -> None:
         assert ('mcap_recorder' in cpu) == (tag == 'on')
         assert all(math.isfinite(float(v)) and float(v) > 0.0 for v in cpu.values())
     startup, run, stop, report, twin, job_total = _num(
-        rf'^main job \(run_stack.sh --duration 20\): start-up {NUM} s, run {NUM} s, stop {NUM} '
+        rf'^main job \(run_stack.sh --duration 5\): start-up {NUM} s, run {NUM} s, stop {NUM} '
         rf's, report {NUM} s, twin {NUM} s, total {NUM} s \(exit 0\)', out)
     assert min(startup, run, report, twin) > 0.0
     assert startup + run + stop + report + twin <= job_total + 1e-3
