@@ -31,33 +31,47 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
                 + [i for i in items if i.get_closest_marker('realtime') is not None])
 
 
-@pytest.hookimpl(tryfirst=True)
-def pytest_runtest_setup(item: pytest.Item) -> None:
+@pytest.hookimpl(hookwrapper=True, tryfirst=True)
+def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None):  # type: ignore[no-untyped-def]
     """A ``realtime`` test (a free-running stack whose pace in wall time is part of what it
     checks) waits, before any of its fixtures start a stack, until the other half of the suite
     has ended: ``scripts/test.sh`` runs that half (the CPU-bound tests) alongside under an
     exclusive ``flock`` on ``$LMG_CPU_HALF_LOCK``. A run beside busy loops is still a run beside
-    busy loops; what is not measured is this suite starving its own stacks."""
+    busy loops; what is not measured is this suite starving its own stacks. The wait is outside
+    the test's protocol, so pytest-timeout's bound (a hookwrapper inside this one) does not count
+    it: how long the other half takes is not this test's time."""
     lock = os.environ.get('LMG_CPU_HALF_LOCK')
-    if not lock or item.get_closest_marker('realtime') is None:
-        return
-    t0 = time.monotonic()
-    try:
-        f = open(lock)  # noqa: SIM115
-    except OSError as e:
+    if lock and item.get_closest_marker('realtime') is not None:
+        t0 = time.monotonic()
+        try:
+            f = open(lock)  # noqa: SIM115
+        except OSError as e:
+            item.stash[_LOCK_ERROR] = f'{lock}: {e}'
+        else:
+            with f:
+                fcntl.flock(f, fcntl.LOCK_SH)  # the other half holds LOCK_EX until it exits
+            waited = time.monotonic() - t0
+            item.user_properties.append(('waited_for_cpu_half_s', round(waited, 1)))
+            tr = item.config.pluginmanager.get_plugin('terminalreporter')
+            if waited > 1.0 and tr is not None:
+                tr.write_line(f'\n[{item.nodeid}: waited {waited:.0f} s for the other half of '
+                              'the suite]')
+    yield
+
+
+_LOCK_ERROR = pytest.StashKey[str]()
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    """A realtime test whose wait for the CPU-bound half could not take its lock fails."""
+    err = item.stash.get(_LOCK_ERROR, None)
+    if err is not None:
         # the variable says the CPU-bound half runs alongside; without its lock this test
         # would run beside it unordered, which is what the ordering exists to prevent
-        pytest.fail(f'LMG_CPU_HALF_LOCK={lock}: the lock cannot be opened ({e}), so this '
+        pytest.fail(f'LMG_CPU_HALF_LOCK={err}: the lock cannot be opened, so this '
                     'realtime test cannot wait for the CPU-bound half of the suite; unset '
                     'LMG_CPU_HALF_LOCK to run without that ordering', pytrace=False)
-    with f:
-        fcntl.flock(f, fcntl.LOCK_SH)  # the other half holds LOCK_EX until it exits
-    waited = time.monotonic() - t0
-    item.user_properties.append(('waited_for_cpu_half_s', round(waited, 1)))
-    tr = item.config.pluginmanager.get_plugin('terminalreporter')
-    if waited > 1.0 and tr is not None:
-        tr.write_line(f'\n[{item.nodeid}: waited {waited:.0f} s for the other half of the '
-                      'suite]')
 
 
 @pytest.fixture
