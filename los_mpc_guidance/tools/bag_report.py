@@ -465,7 +465,7 @@ def plot_run(run: Run, out: Path) -> list[Path]:
                 label='track')
         ax.plot(run.odom_xy[:1, 0], run.odom_xy[:1, 1], 'go', label='start', zorder=4)
         (x0, x1), (y0, y1) = track_frame(run.odom_xy, pred)
-        ax.set_aspect('equal', adjustable='datalim')  # the frame grows on one axis, never clips
+        ax.set_aspect('equal', adjustable='box')  # the axes box takes the frame's shape: no clipping
         ax.set_xlim(x0, x1)
         ax.set_ylim(y0, y1)
         ax.set(xlabel='x (east) [m]', ylabel='y (north) [m]',
