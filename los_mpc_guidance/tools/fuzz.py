@@ -532,11 +532,10 @@ def _fuzz_routes(node: Any, gate: '_SpinGate', rep: Report, alive: Callable[[], 
     ``guidance/route`` (latched, as a route source sends it), one after the other; each must be
     refused (the autopilot's ``route_rejected`` in ``/diagnostics`` rises by one within
     ``ROUTE_WAIT_S`` wall s, else it counts as not refused). Results in ``rep.routes``."""
-    from geometry_msgs.msg import PoseStamped
     from nav_msgs.msg import Path as NavPath
 
     from ..nodes.common import LATCHED_QOS
-    from .fuzz_lockstep import bad_routes
+    from .fuzz_lockstep import bad_routes, route_msg
 
     def refused() -> int:
         return int(rep.diag.get('/autopilot', {}).get('route_rejected', '0'))
@@ -546,15 +545,7 @@ def _fuzz_routes(node: Any, gate: '_SpinGate', rep: Report, alive: Callable[[], 
     try:
         _wait(lambda: pub.get_subscription_count() > 0, 10.0)
         for what, frame, pts in bad_routes(many):
-            m = NavPath()
-            m.header.frame_id = frame
-            poses = []
-            for x, y in pts:
-                p = PoseStamped()
-                p.header.frame_id = frame
-                p.pose.position.x, p.pose.position.y, p.pose.orientation.w = x, y, 1.0
-                poses.append(p)
-            m.poses = poses
+            m = route_msg(frame, pts)
             before = refused()
             pub.publish(m)
             _wait(lambda: refused() > before or not alive(), ROUTE_WAIT_S)

@@ -73,6 +73,22 @@ def bad_routes(many: int = 100000) -> list[tuple[str, str, list[tuple[float, flo
             ('frame map', 'map', [(0.0, 0.0), (50.0, 0.0)])]
 
 
+def route_msg(frame: str, pts: list[tuple[float, float]]) -> Any:
+    """A ``nav_msgs/Path`` in ``frame`` through the ENU points ``pts`` as given (NaN included)."""
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path as NavPath
+    m = NavPath()
+    m.header.frame_id = frame
+    poses = []
+    for x, y in pts:
+        p = PoseStamped()
+        p.header.frame_id = frame
+        p.pose.position.x, p.pose.position.y, p.pose.orientation.w = x, y, 1.0
+        poses.append(p)
+    m.poses = poses
+    return m
+
+
 class FilteredBag:
     """A bag without the fuzzer's marked messages (for :func:`twin_check.compare`)."""
 
@@ -100,7 +116,6 @@ def run(args: argparse.Namespace, dom: Any) -> int:
     import yaml
     from builtin_interfaces.msg import Time
     from diagnostic_msgs.msg import DiagnosticArray
-    from geometry_msgs.msg import PoseStamped
     from nav_msgs.msg import Odometry
     from nav_msgs.msg import Path as NavPath
     from rclpy.context import Context
@@ -161,18 +176,6 @@ def run(args: argparse.Namespace, dom: Any) -> int:
         data = [t] + [wild(rng) for _ in range(n - 1)]
         m.layout.dim = [MultiArrayDimension(label=LABEL, size=n, stride=n)]
         m.data = data
-        return m
-
-    def route_msg(frame: str, pts: list[tuple[float, float]]) -> NavPath:
-        m = NavPath()
-        m.header.frame_id = frame
-        poses = []
-        for x, y in pts:
-            p = PoseStamped()
-            p.header.frame_id = frame
-            p.pose.position.x, p.pose.position.y, p.pose.orientation.w = x, y, 1.0
-            poses.append(p)
-        m.poses = poses
         return m
 
     def send(topic: str, msg: Any) -> None:
