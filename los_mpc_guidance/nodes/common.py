@@ -254,6 +254,8 @@ READY_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
 #: all but the last are overwritten, and since a node announces only changes, the plant's start
 #: barrier then waited for an announcement it had lost ('not ready: [autopilot]' for ever
 #: while the autopilot had announced 'ready'; seen in loaded test runs)
+#: stack/ready announcements held at most for writers not yet named in the graph
+READY_PENDING_MAX = 64
 READY_SUB_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL,
                            history=HistoryPolicy.KEEP_LAST, depth=100)
@@ -439,6 +441,9 @@ class Trust:
         self._impostors_told: set[str] = set()
         self._clock: tuple[TrustedSource, Any] | None = None
         self._ready_dropped: Counter[str] = Counter()
+        #: the latest stack/ready announcement of each writer the graph has not named yet
+        self._ready_pending: dict[bytes, Any] = {}
+        self._ready_retry: Callable[..., None] | None = None
         self._last_refresh: dict[str, float] = {}
         self._next_drop_log: dict[str, float] = {}
         self._timer = node.create_timer(1.0, self.refresh,
@@ -533,6 +538,13 @@ class Trust:
         def on_message(msg: Any, gid: bytes) -> None:
             announced = msg.data.split()[0] if msg.data.split() else ''
             writer = self._writer_of(contract.READY, gid)
+            if writer is None and len(self._ready_pending) < READY_PENDING_MAX:
+                # a writer the graph has not named yet (its node's discovery information comes
+                # after its first sample): held and decided at the next refresh, not dropped -
+                # a node announces only changes, so a dropped announcement is never sent again
+                self._ready_pending[bytes(gid)] = msg
+                return
+            self._ready_pending.pop(bytes(gid), None)
             if ready_writer_ok(announced, writer, self._ns):
                 callback(msg)
                 return
@@ -548,6 +560,7 @@ class Trust:
         topic = sub.topic_name
         if self._gid:
             gid_take.register(sub, lambda gid: True, on_message)
+            self._ready_retry = on_message
         return sub
 
     def _writer_of(self, topic: str, gid: bytes) -> str | None:
@@ -622,6 +635,9 @@ class Trust:
 
     def refresh(self) -> None:
         self._guard_clock()
+        for gid, msg in list(self._ready_pending.items()):  # writers named since (above)
+            if self._writer_of(contract.READY, gid) is not None and self._ready_retry is not None:
+                self._ready_retry(msg, gid)
         for src, sub in self._entries:
             if src.trusted:
                 self._refresh(src, sub)
