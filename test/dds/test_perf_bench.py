@@ -78,7 +78,8 @@ def test_quick_benchmark_prints_every_figure(tmp_path: Path) -> None:
         rf'^floor: {NUM} round trips in {NUM} s, {NUM} ms per trip \(p50 {NUM} ms, p99 {NUM} '
         rf'ms, max {NUM} ms', out)
     assert trips == 201 and total > 0.0
-    assert per_trip == pytest.approx(1e3 * total / trips, rel=1e-3, abs=2e-3)
+    # total is printed to the ms and per_trip to the us: the quotient agrees within those roundings
+    assert per_trip == pytest.approx(1e3 * total / trips, abs=1e3 * 5e-4 / trips + 5e-4)
     assert 0.0 < p50 <= p99 <= mx
     for tag, nodes in (('on', 4), ('off', 3)):
         per100, wall, sim_s, steps, ms_step = _num(
