@@ -374,6 +374,9 @@ class VesselPlant(Node):
                 f'{s.wait_for_subscribers}; missing nodes: {missing or "-"}; not ready: '
                 f'{not_ready or "-"}')
         if ready or waited > s.wait_timeout:
+            # a node of this stack's name seen now refuses the run before its first step,
+            # not at the next once-a-second check after it
+            self.trust.check_impostors()
             self._waiting = False
             if not ready:
                 self.get_logger().warning(

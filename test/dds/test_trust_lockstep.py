@@ -267,8 +267,11 @@ def test_impostors_in_another_namespace_neither_steer_nor_drive(
 @pytest.mark.parametrize('name', ['mpc_planner', 'vessel_plant'])
 def test_an_impostor_with_a_stack_nodes_name_before_the_run_stops_it_from_starting(
         procs: Processes, spin: Spin, tmp_path: Path, name: str) -> None:
-    obs = spin.add(Observer(spin.ctx))
+    # the impostor first: the graph information of this process (one participant) that names
+    # the observer, whose 'ready' the plant's barrier waits for, then names the impostor too,
+    # so the impostor is in the plant's graph before its first step on any machine's pace
     spin.add(Attacker(spin.ctx, name, mu=name == 'mpc_planner', odom=name == 'vessel_plant'))
+    obs = spin.add(Observer(spin.ctx))
     plant = _start(procs, tmp_path, SIM_S)
     wait_for(lambda: plant.poll() is not None, 120.0,
              lambda: 'the plant to refuse the run:\n' + procs.log('vessel_plant'))
