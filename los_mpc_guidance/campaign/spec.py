@@ -4,7 +4,7 @@ A spec is a YAML mapping (see ``config/campaigns/*.yaml``)::
 
     name: monte_carlo            # a label
     seed: 2009                   # numpy.random.default_rng(seed) draws the random samples
-    engine: reference            # reference | compiled (simulate(cfg, engine=...))
+    engine: compiled             # compiled (default) | reference (simulate(cfg, engine=...))
     base:                        # settings shared by every scenario, one block per dataclass
       sim: {duration: 400.0, dt: 0.005}     # SimConfig's scalar fields
       vessel: {}                 # VesselParams: the autopilot's and the MPC's model
@@ -443,7 +443,7 @@ def parse_spec(doc: Any, validate_scenarios: bool = True) -> CampaignSpec:
     seed = top.get('seed', 0)
     if not (isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0):
         raise SpecError(f'seed = {seed!r} must be a whole number >= 0')
-    engine = top.get('engine', 'reference')
+    engine = top.get('engine', 'compiled')
     if engine not in ENGINES:
         raise SpecError(f'engine = {engine!r} must be one of {list(ENGINES)}')
 

@@ -114,7 +114,7 @@ def test_the_digest_ignores_layout_but_not_values() -> None:
     a = parse_spec(GOOD)
     assert a.digest() == parse_spec(copy.deepcopy(GOOD)).digest()
     assert a.digest() != parse_spec(spec_with('seed', 6)).digest()
-    assert a.digest() != a.with_engine('compiled').digest()
+    assert a.digest() != a.with_engine('reference').digest()  # compiled is the default
 
 
 @pytest.mark.parametrize('name', sorted(p.name for p in CAMPAIGNS.glob('*.yaml')))
