@@ -4,6 +4,7 @@
 #
 #   scripts/run_stack.sh [--duration SIM_SECONDS] [--rtf FACTOR] [--out DIR] [--no-record]
 #                        [--on-timeout stop|free_run] [--route FILE] [--bag DIR]
+#                        [--vessel NAME|FILE]
 #
 #   --duration S   simulated seconds to run (default 100, the paper's experiment; with --route:
 #                  the route's length at the default u_d (0.2 m/s) + 60 s, as los_mpc_paper)
@@ -20,6 +21,10 @@
 #   --bag DIR      the bag directory, which must not exist yet (default OUT/bag)
 #   --route FILE   a route file (YAML, e.g. config/routes/survey.yaml: route.waypoints in odom,
 #                  switch_distance, end_of_route), given to the nodes after config/guidance.yaml
+#   --vessel V     the vessel: a name in config/vessels/ (cybership2, otter) or a path to a
+#                  vessel .yaml (docs/vessels.md). Every node and the twin check get
+#                  vessel.file (its model, u_d, gains, lookahead bounds, MPC weight), the plant
+#                  starts at its u_d. Default: config/guidance.yaml's values (Cybership II)
 #
 # Start barrier: the plant holds simulated time at 0 until the nodes in wait_for_ready (the
 # recorder first) announce on stack/ready that they are ready - the recorder once it has
@@ -81,6 +86,7 @@ record=1
 on_timeout=stop
 route_file=""
 bag_dir=""
+vessel=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --duration) duration="${2:-}"; duration_given=1; shift 2 ;;
@@ -90,6 +96,7 @@ while [ $# -gt 0 ]; do
     --on-timeout) on_timeout="$2"; shift 2 ;;
     --route) route_file="${2:-}"; shift 2 ;;
     --bag) bag_dir="${2:-}"; shift 2 ;;
+    --vessel) vessel="${2:-}"; [ -n "$vessel" ] || { echo "run_stack.sh: --vessel needs a name or a file" >&2; exit 2; }; shift 2 ;;
     -h|--help) sed -n '2,/^set -euo/p' "$0" | sed '$d'; exit 0 ;;
     *) echo "run_stack.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
@@ -267,7 +274,26 @@ elif [ "$check" != 0 ]; then
   echo "[run_stack] warning: could not check ROS_DOMAIN_ID=$domain for a running stack (exit $check): starting anyway" >&2
 fi
 
-# --route without --duration: the whole route (its length at the default u_d + 60 s, the rule
+# --vessel: the file, validated (Theorem 1's bound from its model, ...); its path and u_d
+vessel_file=""
+vessel_u_d=""
+if [ -n "$vessel" ]; then
+  rc=0
+  setup_step KILL "$py" -c '
+import sys
+from los_mpc_guidance.core.vessels import load_vessel
+from los_mpc_guidance.errors import ParameterError
+try:
+    spec = load_vessel(sys.argv[1])
+except ParameterError as err:
+    sys.exit(f"run_stack.sh: --vessel: {err}")
+print(spec.path.resolve(), repr(spec.u_d))
+' "$vessel" >"$setup_tmp" || rc=$?
+  [ "$rc" = 0 ] || exit 2
+  read -r vessel_file vessel_u_d <"$setup_tmp"
+fi
+
+# --route without --duration: the whole route (its length at u_d + 60 s, the rule
 # of los_mpc_paper --route), not the paper's 100 s
 if [ -n "$route_file" ] && [ "$duration_given" = 0 ]; then
   rc=0
@@ -280,8 +306,9 @@ try:
     route = load_route(sys.argv[1])
 except GuidanceError as err:
     sys.exit(f"run_stack.sh: --route: {err}")
-print(round(sum(route.lengths) / GuidanceParams().u_d + 60.0))
-' "$route_file" >"$setup_tmp" || rc=$?
+u_d = float(sys.argv[2]) if sys.argv[2] else GuidanceParams().u_d
+print(round(sum(route.lengths) / u_d + 60.0))
+' "$route_file" "$vessel_u_d" >"$setup_tmp" || rc=$?
   [ "$rc" = 0 ] || exit 2
   duration=$(cat "$setup_tmp")
   echo "[run_stack] --route without --duration: the whole route, ${duration} s of simulated time"
@@ -341,6 +368,10 @@ overlay="$out/run_params.yaml"
   echo "      planner: mpc_planner"
   echo "      autopilot: autopilot"
   echo "      plant: vessel_plant"
+  if [ -n "$vessel_file" ]; then
+    echo "    vessel:   # --vessel: its values replace the vessel.*, guidance.*, ... above"
+    echo "      file: \"$vessel_file\""
+  fi
   if [ "$lockstep" = 1 ]; then
     echo "    lockstep:"
     echo "      enabled: true"
@@ -362,6 +393,10 @@ overlay="$out/run_params.yaml"
   echo "    real_time_factor: $rtf_f"
   echo "    wait_for_ready: \"$wait_nodes\""
   echo "    duration: $(awk "BEGIN{printf \"%.6f\", $duration}")"
+  if [ -n "$vessel_u_d" ]; then
+    echo "    initial:"
+    echo "      u: $vessel_u_d  # the vessel's u_d"
+  fi
 } >"$overlay"
 route_args=()
 [ -n "$route_file" ] && route_args=(--params-file "$route_file")

@@ -55,3 +55,5 @@ stability:
   delta0: {value: 6.0, unit: m, source: 'chosen: three hull lengths, the paper''s Delta(0) in metres'}
 mpc:
   k_y: {value: 0.45, unit: 1/s, source: 'chosen: the paper''s K_y = 0.06 1/s scaled with u_d (0.06 * 1.5 / 0.2), so K_y Delta(0) / u_d = 1.8 as in the paper; with 0.06 the MPC slows the Otter down (docs/vessels.md)'}
+plausibility:
+  max_speed: {value: 3.5, unit: m/s, source: 'chosen: above the model''s top speed max_thrust_u / d11 = 3.086 m/s (the odometry gate must pass the vessel at full thrust, core/plausibility.py), with 0.4 m/s for a current; the default 3.0 m/s is below it'}

@@ -36,7 +36,8 @@ the planner's solve at the switch instant, as in the reference; the rest of that
 one step at a time; after the end with ``end_of_route: stop`` a step with zero thrust runs.
 Not supported (a ``ValueError`` names the option): a ``mu_timeout`` shorter than the MPC's
 sample time (mu would go stale inside a sample), ``mpc.qp_solver = 'osqp'`` and an ``mpc``
-that is not a :class:`BufferedLosMpc` (the reference engine runs them). A state the control law cannot represent (non-finite commands: the
+that is not a :class:`BufferedLosMpc`, and odometry noise (``sim.noise``; the reference
+engine runs them all). A state the control law cannot represent (non-finite commands: the
 reference then zeroes the commands and counts it) raises
 :class:`~los_mpc_guidance.errors.InputError` here. The plausibility gate on odometry is a flag
 of each compiled step (its rules with a 0.1 % margin); where one is down, the reference's
@@ -471,6 +472,9 @@ class EngineTimes:
 
 def check_supported(cfg: SimConfig, mpc: LosMpc | None) -> None:
     """Raise ``ValueError`` naming the first option the compiled engine does not run."""
+    if cfg.noise.enabled:
+        raise ValueError("engine='compiled' does not support odometry noise (sim.noise: "
+                         "position_std, heading_std); use engine='reference'")
     if cfg.delta_mode == 'mpc' and not cfg.mu_timeout > cfg.mpc.sample_time + 1e-6:
         raise ValueError(f"engine='compiled' does not support sim.mu_timeout = "
                          f'{cfg.mu_timeout} <= mpc.sample_time = {cfg.mpc.sample_time} (mu '

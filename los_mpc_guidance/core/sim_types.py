@@ -21,6 +21,7 @@ from .integrators import STEPPERS
 from .metrics import run_metrics
 from .model import VesselModel, VesselParams
 from .mpc import MpcParams, MpcResult
+from .noise import NoiseParams, check_noise_gate
 from .planner import AnytimeMpc, Planner
 from .plausibility import PlausibilityParams
 from .route import Route
@@ -69,6 +70,9 @@ class SimConfig:
     #: the autopilot's plausibility gate on odometry (None: off); an implausible plant state
     #: raises InputError out of :func:`simulate`
     plausibility: PlausibilityParams | None = field(default_factory=PlausibilityParams)
+    #: measurement noise on the odometry the controller and the planner get (the plant's
+    #: ``noise.*``, :mod:`.noise`; default none). Keyed by the odometry stamp in ns.
+    noise: NoiseParams = field(default_factory=NoiseParams)
 
     @property
     def control_period(self) -> float:
@@ -112,6 +116,7 @@ class SimConfig:
                     f'{self.mpc.sample_time}')
         if not (math.isfinite(self.delta0) and self.delta0 > 0.0):
             raise ParameterError(f'sim.delta0 = {self.delta0} must be > 0 (LOS needs Delta > 0)')
+        check_noise_gate(self.noise, self.plausibility)
 
 
 @dataclass

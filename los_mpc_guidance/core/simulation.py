@@ -37,6 +37,7 @@ from . import timebase
 from .controller import ControllerSettings, GuidanceController
 from .frames import NedState, odometry_fields
 from .mpc import LosMpc, MpcStatus
+from .noise import OdometryNoise
 from .plant import Plant
 from .planner import AnytimeMpc, Planner
 from .sim_types import (ENGINES, Progress, SampleLog, SimConfig, SimResult, initial_state,
@@ -89,6 +90,7 @@ def simulate(config: SimConfig | None = None, progress: Progress | None = None,
         cfg.plausibility)
     plant = Plant(plant_model, initial_state(cfg), cfg.dt, cfg.plant_integrator,
                   cfg.current_ned)
+    noise = OdometryNoise(cfg.noise)
     steps_per_control = plant.steps_in(h)
     tick_ns = timebase.period_ns(1.0 / h)
     n_ticks = int(round(cfg.duration / h))
@@ -103,7 +105,9 @@ def simulate(config: SimConfig | None = None, progress: Progress | None = None,
     for k in range(n_ticks + 1):
         t = timebase.ns_seconds(k * tick_ns)
         xv = plant.state
-        st = odometry_fields(xv).to_ned() if cfg.wire_frames else NedState(*(float(c) for c in xv))
+        meas = noise.measure(xv, k * tick_ns)  # the odometry: the state itself without noise
+        st = (odometry_fields(meas).to_ned() if cfg.wire_frames
+              else NedState(*(float(c) for c in meas)))
         ctl.on_odometry(st, t)
         snap = ctl.advance(t)
         # a new leg: a leg switch (not the route's activation at the start)

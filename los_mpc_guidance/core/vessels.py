@@ -9,10 +9,14 @@ A vessel file gives, each number as ``{value: x, unit: '...', source: '...'}``:
 - ``stability``: ``delta1, delta2`` (required), optionally ``delta0`` (Delta(0), default
   6.0 m clamped into ``[delta1, delta2]``), ``delta_bar``, ``alpha``
   (:class:`~.stability.StabilityParams`);
-- ``mpc``: optionally ``k_y``, the convergence weight of the cost (23) (1/s).
+- ``mpc``: optionally ``k_y``, the convergence weight of the cost (23) (1/s);
+- ``plausibility``: optionally ``max_speed`` (m/s), ``max_yaw_rate`` (rad/s),
+  ``jump_tolerance`` (m) of the odometry gate (:class:`~.plausibility.PlausibilityParams`),
+  for a vessel faster than its defaults allow.
 
 plus ``name``, ``title``, ``length`` (m), ``references`` and ``notes``. :func:`load_vessel`
 refuses an unknown key, a number that is not finite or has no source, and a combination that
+lets the odometry gate drop the vessel's own motion (:func:`~.plausibility.check_vessel`),
 breaks Assumption 1 (``X(u_d) < 0``, ``Y(u_d) < 0``) or Theorem 1 (``2 X_d / Y_d < delta1 <
 delta2``, with ``X_d = -X(u_d)``, ``Y_d = -Y(u_d)`` of (3b) computed from the model at u_d), or
 that asks for a speed the surge limit cannot hold (``d11 u_d <= max_thrust_u``). Every error
@@ -34,6 +38,7 @@ from ..errors import ParameterError
 from .guidance import GuidanceParams
 from .model import VesselModel, VesselParams
 from .mpc import MpcParams
+from .plausibility import PlausibilityParams, check_vessel
 from .stability import StabilityParams, StabilitySet
 
 PACKAGE = 'los_mpc_guidance'
@@ -45,8 +50,10 @@ _SECTIONS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     'guidance': (('u_d', 'k_u', 'k_psi', 'k_r', 'ilos_gain'), ('u_d',)),
     'stability': (('delta1', 'delta2', 'delta0', 'delta_bar', 'alpha'), ('delta1', 'delta2')),
     'mpc': (('k_y',), ()),
+    'plausibility': (('max_speed', 'max_yaw_rate', 'jump_tolerance'), ()),
 }
-_TOP = ('name', 'title', 'length', 'references', 'notes', 'model', 'guidance', 'stability', 'mpc')
+_TOP = ('name', 'title', 'length', 'references', 'notes', 'model', 'guidance', 'stability', 'mpc',
+        'plausibility')
 _NUMBER_KEYS = ('value', 'unit', 'source')
 #: Delta(0) when the file gives none (the paper's, clamped into [delta1, delta2])
 DEFAULT_DELTA0 = 6.0
@@ -77,6 +84,13 @@ class VesselSpec:
     units: Mapping[str, str] = field(default_factory=dict)
     references: tuple[str, ...] = ()
     notes: str = ''
+    #: PlausibilityParams fields the file sets (max_speed, ...)
+    plausibility_changes: Mapping[str, float] = field(default_factory=dict)
+
+    @property
+    def plausibility(self) -> PlausibilityParams:
+        """The odometry gate's bounds: the defaults with the file's changes."""
+        return PlausibilityParams(**dict(self.plausibility_changes))
 
     @property
     def u_d(self) -> float:
@@ -101,15 +115,19 @@ class VesselSpec:
 
     def sim_changes(self) -> dict[str, Any]:
         """The :class:`~.simulation.SimConfig` fields this vessel sets: ``vessel``,
-        ``guidance``, ``stability``, ``mpc``, ``delta0`` (``SimConfig(**spec.sim_changes(),
-        ...)``)."""
-        return {'vessel': self.params, 'guidance': self.guidance, 'stability': self.stability,
-                'mpc': self.mpc_params(), 'delta0': self.delta0}
+        ``guidance``, ``stability``, ``mpc``, ``delta0`` and ``plausibility`` if the file sets
+        it (``SimConfig(**spec.sim_changes(), ...)``)."""
+        out: dict[str, Any] = {'vessel': self.params, 'guidance': self.guidance,
+                               'stability': self.stability, 'mpc': self.mpc_params(),
+                               'delta0': self.delta0}
+        if self.plausibility_changes:
+            out['plausibility'] = self.plausibility
+        return out
 
     def ros_parameters(self) -> dict[str, float]:
         """The values as flat ROS parameter names of config/guidance.yaml's ``/**`` block
         (``vessel.m11``, ..., ``guidance.u_d``, ..., ``stability.delta1``, ...) plus
-        ``delta0`` and ``mpc.k_y`` if the file sets it."""
+        ``delta0``, and ``mpc.k_y`` and ``plausibility.*`` where the file sets them."""
         out: dict[str, float] = {}
         for f in dataclasses.fields(VesselParams):
             out[f'vessel.{f.name}'] = float(getattr(self.params, f.name))
@@ -120,6 +138,8 @@ class VesselSpec:
         out['delta0'] = self.delta0
         for name, value in self.mpc_changes.items():
             out[f'mpc.{name}'] = float(value)
+        for name, value in self.plausibility_changes.items():
+            out[f'plausibility.{name}'] = float(value)
         return out
 
 
@@ -284,14 +304,17 @@ def vessel_from_mapping(doc: Any, source: str, path: Path | None = None) -> Vess
             f'{surge:.4g} N, above model.max_thrust_u = {params.max_thrust_u} N (the vessel '
             'cannot hold that speed)')
     mpc_changes = dict(values['mpc'])
+    plausibility_changes = dict(values['plausibility'])
     try:
         MpcParams(**mpc_changes)
+        check_vessel(params, PlausibilityParams(**plausibility_changes))
     except ParameterError as err:
         raise ParameterError(f'{src}: {err}') from err
     return VesselSpec(name=name, title=title, path=path if path is not None else Path(source),
                       params=params, guidance=guidance, stability=stability, delta0=delta0,
                       mpc_changes=mpc_changes, x_u=x_u, y_u=y_u, bound=bound, length=length,
-                      sources=sources, units=units, references=tuple(refs), notes=notes)
+                      sources=sources, units=units, references=tuple(refs), notes=notes,
+                      plausibility_changes=plausibility_changes)
 
 
 def load_vessel(name_or_path: str | Path) -> VesselSpec:

@@ -230,8 +230,11 @@ def _field_default(f: dataclasses.Field[Any]) -> Any:
     raise TypeError(f'field {f.name} has no default')
 
 
-def declare_group(node: Node, group: Group) -> None:
+def declare_group(node: Node, group: Group, fixed: Mapping[str, Any] | None = None) -> None:
     """Declare every field of ``group.cls`` on ``node`` (defaults from the dataclass).
+
+    ``fixed``: values by parameter name that replace both the default and any override (the
+    vessel file's, :func:`declare_vessel_file`).
 
     Raises :class:`ParameterError` naming the parameter when an override (``--params-file``,
     ``-p``) has the wrong type or lies outside the declared range.
@@ -244,6 +247,10 @@ def declare_group(node: Node, group: Group) -> None:
         default = _field_default(f)
         desc = _descriptor(name, default, meta)
         try:
+            if fixed is not None and name in fixed:
+                node.declare_parameter(name, type(default)(fixed[name]), desc,
+                                       ignore_override=True)
+                continue
             node.declare_parameter(name, default, desc)
         except InvalidParameterTypeException as err:
             raise ParameterError(f'{name} {type_rule(default)}: {err}') from err
@@ -443,6 +450,41 @@ def check_parameter_files(node: Node, cli_args: Sequence[str] | None = None) -> 
                     f'{got.name.lower()})')
 
 
+#: the vessel file parameter (a name in config/vessels/ or a path; '' = the vessel.* values)
+VESSEL_FILE = 'vessel.file'
+
+
+def declare_vessel_file(node: Node) -> dict[str, float]:
+    """Declare ``vessel.file`` (read-only string) and return the parameter values of its
+    vessel (:meth:`~..core.vessels.VesselSpec.ros_parameters`: ``vessel.*``, ``guidance.u_d``,
+    the gains, ``stability.*``, ``delta0``, ``mpc.k_y``, ``plausibility.*`` where the file sets
+    them), which then replace whatever a parameter file gives those names; ``{}`` when it is
+    empty.
+
+    Raises:
+        ParameterError: the file is unknown or breaks a rule (core/vessels.py: the message
+            names the file, the key and the rule, e.g. Theorem 1's bound).
+    """
+    from ..core.vessels import load_vessel
+    desc = ParameterDescriptor(
+        name=VESSEL_FILE, type=Parameter.Type.STRING.value, read_only=True,
+        description="vessel file: a name in config/vessels/ ('cybership2', 'otter') or a path "
+                    'to a .yaml; its model, speed, gains, lookahead bounds and MPC weight '
+                    "replace the vessel.*, guidance.*, stability.*, delta0, mpc.k_y parameters "
+                    "('' = use those parameters)")
+    try:
+        value = node.declare_parameter(VESSEL_FILE, '', desc).value
+    except InvalidParameterTypeException as err:
+        raise ParameterError(f'{VESSEL_FILE} must be a string (a vessel name or a path to a '
+                             f'.yaml file): {err}') from err
+    if not value:
+        return {}
+    spec = load_vessel(value)
+    node.get_logger().info(f'{VESSEL_FILE} = {value}: {spec.title} ({spec.path}); its values '
+                           'replace the parameter files\' for the same names')
+    return spec.ros_parameters()
+
+
 T = TypeVar('T')
 Builder = Callable[[Callable[[Group], Any]], T]
 
@@ -465,8 +507,9 @@ class NodeParameters(Generic[T]):
         self._groups = list(groups)
         self._build = build
         self._live_check = live_check
+        fixed = declare_vessel_file(node) if VESSEL in self._groups else {}
         for g in self._groups:
-            declare_group(node, g)
+            declare_group(node, g, fixed)
         check_parameter_files(node, cli_args)
         self._names = [g.name(f.name) for g in self._groups for f in dataclasses.fields(g.cls)]
         self.config: T = self._make({n: node.get_parameter(n).value for n in self._names})

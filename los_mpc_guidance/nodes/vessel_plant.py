@@ -52,6 +52,7 @@ from ..core import frames, timebase
 from ..core.integrators import STEPPERS
 from ..core.lockstep import StepGate, barrier_missing, on_grid
 from ..core.model import VesselModel, VesselParams
+from ..core.noise import NoiseParams, OdometryNoise, check_noise_gate
 from ..core.plant import CommandHold, Plant
 from ..core.plausibility import (PlausibilityParams, check_current, check_point, check_state,
                                  check_vessel)
@@ -210,6 +211,16 @@ CURRENT = Group('current', Current, {
             '- vessel.max_thrust_u / vessel.d11)'),
     'y': _M('ocean current, odom y (north) component, m/s'),
 })
+NOISE = Group('noise', NoiseParams, {
+    'position_std': _M('odometry position noise, standard deviation per axis, m (0: none; '
+                       'plausibility.jump_tolerance must be >= 8 x it; core/noise.py)', 0.0,
+                       1000.0, read_only=True),
+    'heading_std': _M('odometry heading noise, standard deviation, rad (0: none; <= 30 deg)',
+                      0.0, 0.5236, read_only=True),
+    'seed': _M('seed of the odometry noise: the draw of each odometry is a function of the '
+               'seed and its stamp, so a run repeats, and equals its headless twin', 0,
+               2**31 - 1, read_only=True),
+})
 
 
 @dataclass(frozen=True)
@@ -221,12 +232,14 @@ class PlantConfig:
     lockstep: LockstepParams
     trusted: TrustedParams = TrustedParams()
     plausibility: PlausibilityParams = PlausibilityParams()
+    noise: NoiseParams = NoiseParams()
 
 
 def _build(get: Any) -> PlantConfig:
     cfg = PlantConfig(get(VESSEL), get(PLANT), get(INITIAL), get(CURRENT), get(LOCKSTEP),
-                      get(TRUSTED), get(PLAUSIBILITY))
+                      get(TRUSTED), get(PLAUSIBILITY), get(NOISE))
     check_initial(cfg.vessel, cfg.initial, cfg.current, cfg.plausibility)
+    check_noise_gate(cfg.noise, cfg.plausibility)
     return cfg
 
 
@@ -242,7 +255,7 @@ class VesselPlant(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._params = NodeParameters(
-            self, [VESSEL, PLANT, INITIAL, CURRENT, LOCKSTEP, TRUSTED, PLAUSIBILITY], _build,
+            self, [VESSEL, PLANT, INITIAL, CURRENT, LOCKSTEP, TRUSTED, PLAUSIBILITY, NOISE], _build,
             cli_args=kwargs.get('cli_args'))
         cfg = self._params.config
         s = self._settings = cfg.settings
@@ -256,6 +269,8 @@ class VesselPlant(Node):
         self.plant = Plant(VesselModel(cfg.vessel), [x, y, frames.yaw_enu_to_psi_ned(ini.yaw),
                                                      u, v, r],
                            s.dt, s.integrator, self._current_of(cfg.current))
+        #: the measurement noise of the published odometry (none by default)
+        self.noise = OdometryNoise(cfg.noise)
         self.hold = CommandHold(s.cmd_timeout, limits=(cfg.vessel.max_thrust_u,
                                                        cfg.vessel.max_thrust_r))
         #: lockstep: what the current step waits for
@@ -637,7 +652,7 @@ class VesselPlant(Node):
         return self.plant.state.copy()
 
     def _publish_odom(self, t: float) -> None:
-        f = frames.odometry_fields(self.plant.state)
+        f = frames.odometry_fields(self.noise.measure(self.plant.state, timebase.seconds_ns(t)))
         msg = Odometry()
         msg.header.stamp = time_msg(t)
         msg.header.frame_id = self._settings.frame_id

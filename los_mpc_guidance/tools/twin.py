@@ -6,7 +6,8 @@ with rcl's ``--params-file``) and returns the :meth:`SimConfig.stack_twin` that 
 nodes run: the plant's step, integrator, initial state and current (converted as the plant node
 converts them), the autopilot's rate, Delta(0), clamp, timeouts and route (``route.*``, as the
 autopilot reads it; a route given on ``guidance/route`` during a run has no twin), the
-planner's MPC settings.
+planner's MPC settings, the plant's odometry noise (``noise.*``). A node given ``vessel.file``
+gets that vessel's values for the names it sets, as the node does (nodes/params.py).
 No ROS import: the YAML is read as plain data.
 """
 
@@ -22,6 +23,7 @@ from ..core import frames
 from ..core.guidance import GuidanceParams
 from ..core.model import VesselParams
 from ..core.mpc import MpcParams
+from ..core.noise import NoiseParams
 from ..core.plausibility import PlausibilityParams
 from ..core.route import Route
 from ..core.simulation import SimConfig
@@ -39,14 +41,32 @@ def _merge(into: dict[str, Any], new: dict[str, Any]) -> None:
 
 def node_parameters(files: Iterable[Path], node: str) -> dict[str, Any]:
     """The nested parameters ``node`` gets from ``files`` (``/**`` then its own block, per file
-    in order)."""
+    in order); with ``vessel.file`` set, that vessel's values replace the files' for the names
+    the vessel sets (:func:`apply_vessel_file`)."""
     out: dict[str, Any] = {}
     for f in files:
         doc = yaml.safe_load(Path(f).read_text()) or {}
         for block in ('/**', node, '/' + node):
             params = (doc.get(block) or {}).get('ros__parameters') or {}
             _merge(out, params)
-    return out
+    return apply_vessel_file(out)
+
+
+def apply_vessel_file(params: dict[str, Any]) -> dict[str, Any]:
+    """``params`` (nested, one node's) with the values of its ``vessel.file``
+    (:meth:`~..core.vessels.VesselSpec.ros_parameters`) put in, as the node does at start-up."""
+    name = (params.get('vessel') or {}).get('file') if isinstance(params.get('vessel'),
+                                                                  dict) else None
+    if not name:
+        return params
+    from ..core.vessels import load_vessel
+    for dotted, value in load_vessel(str(name)).ros_parameters().items():
+        *path, last = dotted.split('.')
+        d = params
+        for k in path:
+            d = d.setdefault(k, {})
+        d[last] = value
+    return params
 
 
 def _group(cls: type, values: dict[str, Any] | None) -> Any:
@@ -89,4 +109,5 @@ def twin_config(files: Iterable[Path], duration: float) -> SimConfig:
         guidance=_group(GuidanceParams, ap.get('guidance')),
         stability=_group(StabilityParams, ap.get('stability')),
         mpc=_group(MpcParams, planner.get('mpc')),
-        plausibility=_group(PlausibilityParams, ap.get('plausibility')))
+        plausibility=_group(PlausibilityParams, ap.get('plausibility')),
+        noise=_group(NoiseParams, plant.get('noise')))
