@@ -162,11 +162,16 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 def cmd_twin(args: argparse.Namespace) -> int:
     """``twin``: the run against its headless twin (every odometry's y, every tick's mu)."""
+    from los_mpc_guidance.errors import ParameterError
     from los_mpc_guidance.tools.twin_check import compare_with_files, duration_of
     bag = _open(args.bag)
     files = args.params_file or []
     duration = args.duration if args.duration is not None else duration_of(files)
-    result = compare_with_files(bag, files, duration)
+    try:
+        result = compare_with_files(bag, files, duration, vessel=args.vessel)
+    except ParameterError as err:  # a bad --vessel or vessel.file: the rule it breaks
+        print(f'los_mpc_bag: error: twin: {err}', file=sys.stderr, flush=True)
+        return EXIT_USAGE
     print(result.line())
     code = _finish(bag)
     return code if code != EXIT_OK else (EXIT_OK if result.equal else EXIT_DIFFERS)
@@ -246,6 +251,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument('--params-file', type=Path, action='append', required=True,
                    help="the run's parameter files, in order (config, then overlays)")
     s.add_argument('--duration', type=float, help="simulated s (default: the plant's duration)")
+    s.add_argument('--vessel', metavar='NAME|FILE',
+                   help='the vessel the run was started with, if the parameter files do not '
+                        'say it (as scripts/run_stack.sh --vessel: every node with vessel.file, '
+                        "the plant at its u_d); default: the files' values")
     s.set_defaults(func=cmd_twin)
     s = sub.add_parser('recover', help='rebuild summary + metadata.yaml of a damaged bag')
     s.add_argument('bag', type=Path)

@@ -14,6 +14,9 @@ route instead of the paper's line, from 4 m to starboard of its first waypoint (
 y(0)), for the route's length at u_d plus a minute unless ``--duration`` says otherwise; it
 also writes ``track.png`` (the tracks in ``odom``) and the leg switches in ``metrics.json``.
 ``--guidance-mode ilos`` runs integral LOS, ``--current X Y`` a constant current (odom, m/s).
+``--vessel NAME|FILE`` runs every configuration with that vessel file's model, speed, gains,
+lookahead bounds and MPC weight (:mod:`.vessel_option`; the MPC run from its Delta(0), the
+constant runs at 3 and 6 m); without it, the paper's Cybership II.
 """
 
 from __future__ import annotations
@@ -31,7 +34,10 @@ from ..core.mpc import MpcParams
 from ..core.route import Route, load_route
 from ..core.simulation import ENGINES, SimConfig, SimResult, simulate, status_counts
 from ..errors import GuidanceError
+from ..core.vessels import VesselSpec
 from ..progress import ProgressBar
+from .vessel_option import add_vessel_argument, apply_vessel
+from .vessel_option import load as load_vessel_option
 
 RUN_LABELS = {'mpc': 'MPC Delta(t)', 'constant_3': 'Delta = 3 m', 'constant_6': 'Delta = 6 m',
               'stack_twin': 'MPC, the stack\'s twin (50 Hz)'}
@@ -40,25 +46,31 @@ RUN_LABELS = {'mpc': 'MPC Delta(t)', 'constant_3': 'Delta = 3 m', 'constant_6': 
 def paper_configs(duration: float = 100.0, paper_discretisation: bool = False,
                   faithful: bool = False, stack_twin: bool = False, route: Route | None = None,
                   guidance_mode: str = 'los',
-                  current_enu: tuple[float, float] | None = None) -> dict[str, SimConfig]:
+                  current_enu: tuple[float, float] | None = None,
+                  vessel: VesselSpec | None = None) -> dict[str, SimConfig]:
     """The three runs of the experiment (and, with ``stack_twin``, the headless twin of
     ``scripts/run_stack.sh``: config/guidance.yaml, 50-Hz control, the wire's frames).
 
     ``route``: on that route instead of the paper's line (the start relative to its first
-    leg); ``guidance_mode``: 'los' or 'ilos'; ``current_enu``: a constant current (odom, m/s).
+    leg); ``guidance_mode``: 'los' or 'ilos'; ``current_enu``: a constant current (odom, m/s);
+    ``vessel``: a vessel file's values (:func:`.vessel_option.apply_vessel`; None: the paper's).
     """
     mpc = MpcParams.paper() if paper_discretisation else MpcParams()
     extra: dict[str, SimConfig] = {}
     if stack_twin:
         from .stack_bench import default_config
         from .twin import twin_config
-        extra['stack_twin'] = twin_config([default_config()], duration)
+        extra['stack_twin'] = twin_config([default_config()], duration,
+                                          vessel=None if vessel is None else str(vessel.path))
     configs = extra | {
         'mpc': SimConfig(duration=duration, delta_mode='mpc', delta0=6.0, mpc=mpc,
                          clamp_per_step=not faithful),
         'constant_3': SimConfig(duration=duration, delta_mode='constant', delta0=3.0),
         'constant_6': SimConfig(duration=duration, delta_mode='constant', delta0=6.0),
     }
+    if vessel is not None:
+        configs = {n: (cfg if n == 'stack_twin' else apply_vessel(cfg, vessel, delta0=n == 'mpc'))
+                   for n, cfg in configs.items()}
     if route is None and guidance_mode == 'los' and current_enu is None:
         return configs
     current = (None if current_enu is None or current_enu == (0.0, 0.0)
@@ -247,7 +259,8 @@ def run_experiment(out: Path, duration: float = 100.0, paper_discretisation: boo
                    stack_twin: bool = False, route: Route | None = None,
                    guidance_mode: str = 'los',
                    current_enu: tuple[float, float] | None = None,
-                   engine: str = 'compiled') -> dict[str, object]:
+                   engine: str = 'compiled',
+                   vessel: VesselSpec | None = None) -> dict[str, object]:
     """Run the three configurations, write everything to ``out``, return the metrics document.
 
     ``engine``: ``'compiled'`` (default: the compiled loop, equal to the reference to rounding)
@@ -255,7 +268,8 @@ def run_experiment(out: Path, duration: float = 100.0, paper_discretisation: boo
     out.mkdir(parents=True, exist_ok=True)
     results: dict[str, SimResult] = {}
     for name, cfg in paper_configs(duration, paper_discretisation, faithful,
-                                   stack_twin, route, guidance_mode, current_enu).items():
+                                   stack_twin, route, guidance_mode, current_enu,
+                                   vessel).items():
         results[name] = simulate(cfg, progress=_progress(name) if progress else None,
                                  engine=engine)
     doc: dict[str, object] = {'runs': {name: res.metrics() for name, res in results.items()}}
@@ -299,22 +313,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--engine', choices=ENGINES, default='compiled',
                         help="'compiled' (default): the closed loop as one compiled function "
                              "per MPC sample; 'reference': the core objects the nodes wrap")
+    add_vessel_argument(parser)
     args = parser.parse_args(argv)
     try:
+        vessel = load_vessel_option(args.vessel)
         route = load_route(args.route) if args.route is not None else None
         duration = args.duration
+        u_d = 0.2 if vessel is None else vessel.u_d
         if duration is None:
-            duration = 100.0 if route is None else round(sum(route.lengths) / 0.2 + 60.0)
+            duration = 100.0 if route is None else round(sum(route.lengths) / u_d + 60.0)
         doc = run_experiment(args.out, duration, args.paper_discretisation, args.faithful,
                              progress=not args.quiet, stack_twin=args.stack_twin, route=route,
                              guidance_mode=args.guidance_mode,
                              current_enu=tuple(args.current) if args.current else None,
-                             engine=args.engine)
+                             engine=args.engine, vessel=vessel)
     except (GuidanceError, OSError) as err:
         print(f'los_mpc_paper: {err}', file=sys.stderr)
         return 2
     runs = doc['runs']
     assert isinstance(runs, dict)
+    if vessel is not None:
+        print(f'vessel: {vessel.name} ({vessel.path})')
     print(format_summary(runs))
     print(f"MPC samples by status: {doc['_mpc_status_counts']}")
     if 'route' in doc:

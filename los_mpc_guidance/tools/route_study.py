@@ -53,6 +53,8 @@ from ..core.route import Route, load_route
 from ..core.simulation import SimConfig, SimResult, simulate
 from ..errors import GuidanceError
 from ..runend import cut_line, reached
+from .vessel_option import add_vessel_argument, apply_vessel
+from .vessel_option import load as load_vessel_option
 
 DEFAULT_ROUTE = Path(__file__).resolve().parents[2] / 'config' / 'routes' / 'survey.yaml'
 DEFAULT_CURRENTS = (0.0, 0.02, 0.05, 0.1)
@@ -82,11 +84,13 @@ class StudyRun:
     current: float
     direction: float
     duration: float
+    #: a vessel file (name or path; None: the paper's Cybership II)
+    vessel: str | None = None
 
     def config(self, route: Route) -> SimConfig:
         """The run's :class:`SimConfig` (the stack's rates, the route, the current in NED)."""
         delta_mode, delta0, mode = METHODS[self.method]
-        base = SimConfig()
+        base = apply_vessel(SimConfig(), load_vessel_option(self.vessel))
         current = None
         if self.current > 0.0:
             current = frames.enu_to_ned_position(self.current * math.cos(self.direction),
@@ -151,8 +155,10 @@ def route_time(route: Route, current: float, direction: float, u_d: float) -> fl
 
 
 def plan(route: Route, currents: Sequence[float], direction_deg: float,
-         methods: Sequence[str], duration: float | None) -> list[StudyRun]:
-    """Every (current, method) run, in table order; errors name the bad argument."""
+         methods: Sequence[str], duration: float | None,
+         vessel: str | None = None) -> list[StudyRun]:
+    """Every (current, method) run, in table order; errors name the bad argument (``vessel``:
+    a vessel file for every run, its rule if it breaks one)."""
     bad = [m for m in methods if m not in METHODS]
     if bad:
         raise GuidanceError(f'--methods: unknown {bad}; choose from {list(METHODS)}')
@@ -166,12 +172,15 @@ def plan(route: Route, currents: Sequence[float], direction_deg: float,
     if not math.isfinite(direction_deg):
         raise GuidanceError(f'--current-direction: {direction_deg!r} must be finite (degrees)')
     if duration is None:  # the whole route in the strongest current's time, + 120 s
-        u_d = SimConfig().guidance.u_d
+        spec = load_vessel_option(vessel)
+        u_d = SimConfig().guidance.u_d if spec is None else spec.u_d
         duration = round(max(route_time(route, c, math.radians(direction_deg), u_d)
                              for c in currents) + 120.0)
     if not (math.isfinite(duration) and duration > 0.0):
         raise GuidanceError(f'--duration: {duration!r} must be a positive number of seconds')
-    return [StudyRun(m, float(c), math.radians(direction_deg), float(duration))
+    if vessel is not None:
+        load_vessel_option(vessel)  # refused here, with its rule, not in a worker
+    return [StudyRun(m, float(c), math.radians(direction_deg), float(duration), vessel)
             for c in currents for m in methods]
 
 
@@ -418,10 +427,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help='LocalCluster worker processes (default one per core; 0: run '
                              'here, one after the other)')
     parser.add_argument('--quiet', action='store_true', help='no progress bar')
+    add_vessel_argument(parser)
     args = parser.parse_args(argv)
     try:
         route = load_route(args.route)
-        runs = plan(route, args.currents, args.current_direction, args.methods, args.duration)
+        runs = plan(route, args.currents, args.current_direction, args.methods, args.duration,
+                    args.vessel)
         if args.workers is not None and args.workers < 0:
             raise GuidanceError(f'--workers = {args.workers} must be >= 0')
         args.out.mkdir(parents=True, exist_ok=False)

@@ -39,9 +39,11 @@ def _merge(into: dict[str, Any], new: dict[str, Any]) -> None:
             into[k] = v
 
 
-def node_parameters(files: Iterable[Path], node: str) -> dict[str, Any]:
+def node_parameters(files: Iterable[Path], node: str, vessel: str | None = None
+                    ) -> dict[str, Any]:
     """The nested parameters ``node`` gets from ``files`` (``/**`` then its own block, per file
-    in order); with ``vessel.file`` set, that vessel's values replace the files' for the names
+    in order; ``vessel``: a ``vessel.file`` given after them); with ``vessel.file`` set, that
+    vessel's values replace the files' for the names
     the vessel sets (:func:`apply_vessel_file`)."""
     out: dict[str, Any] = {}
     for f in files:
@@ -49,6 +51,11 @@ def node_parameters(files: Iterable[Path], node: str) -> dict[str, Any]:
         for block in ('/**', node, '/' + node):
             params = (doc.get(block) or {}).get('ros__parameters') or {}
             _merge(out, params)
+    if vessel is not None:
+        v = out.get('vessel')
+        if not isinstance(v, dict):
+            v = out['vessel'] = {}
+        v['file'] = vessel
     return apply_vessel_file(out)
 
 
@@ -74,12 +81,17 @@ def _group(cls: type, values: dict[str, Any] | None) -> Any:
     return cls(**{k: v for k, v in (values or {}).items() if k in names})
 
 
-def twin_config(files: Iterable[Path], duration: float) -> SimConfig:
-    """The :class:`SimConfig` of the stack started with these parameter files."""
+def twin_config(files: Iterable[Path], duration: float, vessel: str | None = None
+                ) -> SimConfig:
+    """The :class:`SimConfig` of the stack started with these parameter files; ``vessel``
+    (a vessel name or file): as ``scripts/run_stack.sh --vessel`` starts it, every node with
+    ``vessel.file`` and the plant at the vessel's ``u_d``."""
     files = list(files)
-    plant = node_parameters(files, 'vessel_plant')
-    ap = node_parameters(files, 'autopilot')
-    planner = node_parameters(files, 'mpc_planner')
+    plant = node_parameters(files, 'vessel_plant', vessel)
+    ap = node_parameters(files, 'autopilot', vessel)
+    planner = node_parameters(files, 'mpc_planner', vessel)
+    if vessel is not None:
+        plant.setdefault('initial', {})['u'] = plant['guidance']['u_d']
     ini = plant.get('initial', {})
     x, y = frames.enu_to_ned_position(float(ini.get('x', 0.0)), float(ini.get('y', -4.0)))
     u, v, r = frames.flu_to_frd_velocity(float(ini.get('u', 0.2)), float(ini.get('v', 0.0)),

@@ -108,9 +108,11 @@ def _against(recorded: dict[int, float], t: Iterable[float], values: Iterable[fl
     return diffs, missing, same
 
 
-def compare_with_files(bag: Bag, params_files: Iterable[Path], duration: float) -> TwinComparison:
-    """:func:`compare` with the twin of the stack started with ``params_files``."""
-    return compare(bag, simulate(twin_config(list(params_files), duration)))
+def compare_with_files(bag: Bag, params_files: Iterable[Path], duration: float,
+                       vessel: str | None = None) -> TwinComparison:
+    """:func:`compare` with the twin of the stack started with ``params_files`` (and
+    ``vessel``, :func:`~.twin.twin_config`)."""
+    return compare(bag, simulate(twin_config(list(params_files), duration, vessel)))
 
 
 def duration_of(params_files: Iterable[Path]) -> float:
