@@ -47,6 +47,7 @@ setup(
             'los_mpc_tune = los_mpc_guidance.tools.tune:main',
             'los_mpc_campaign = los_mpc_guidance.tools.campaign:main',
             'los_mpc_route_study = los_mpc_guidance.tools.route_study:main',
+            'los_mpc_vessel_study = los_mpc_guidance.tools.vessel_study:main',
             'los_mpc_perf = los_mpc_guidance.tools.perf:main',
         ],
         # the pytest plugin of the public testing API (los_mpc_guidance.testing)

@@ -4,7 +4,7 @@
 #
 #   scripts/run_stack.sh [--duration SIM_SECONDS] [--rtf FACTOR] [--out DIR] [--no-record]
 #                        [--on-timeout stop|free_run] [--route FILE] [--bag DIR]
-#                        [--vessel NAME|FILE]
+#                        [--vessel NAME|FILE] [--noise POS_M HEADING_DEG SEED]
 #
 #   --duration S   simulated seconds to run (default 100, the paper's experiment; with --route:
 #                  the route's length at the default u_d (0.2 m/s) + 60 s, as los_mpc_paper)
@@ -25,6 +25,9 @@
 #                  vessel .yaml (docs/vessels.md). Every node and the twin check get
 #                  vessel.file (its model, u_d, gains, lookahead bounds, MPC weight), the plant
 #                  starts at its u_d. Default: config/guidance.yaml's values (Cybership II)
+#   --noise P H S  odometry noise (core/noise.py): position std P m, heading std H degrees,
+#                  seed S (an integer); plausibility.jump_tolerance becomes 8 P m if that is more
+#                  than config/guidance.yaml's. Seeded: a lockstep run still equals its twin
 #
 # Start barrier: the plant holds simulated time at 0 until the nodes in wait_for_ready (the
 # recorder first) announce on stack/ready that they are ready - the recorder once it has
@@ -87,6 +90,7 @@ on_timeout=stop
 route_file=""
 bag_dir=""
 vessel=""
+noise=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --duration) duration="${2:-}"; duration_given=1; shift 2 ;;
@@ -96,6 +100,7 @@ while [ $# -gt 0 ]; do
     --on-timeout) on_timeout="$2"; shift 2 ;;
     --route) route_file="${2:-}"; shift 2 ;;
     --bag) bag_dir="${2:-}"; shift 2 ;;
+    --noise) noise="${2:-} ${3:-} ${4:-}"; shift $(( $# < 4 ? $# : 4 )) ;;
     --vessel) vessel="${2:-}"; [ -n "$vessel" ] || { echo "run_stack.sh: --vessel needs a name or a file" >&2; exit 2; }; shift 2 ;;
     -h|--help) sed -n '2,/^set -euo/p' "$0" | sed '$d'; exit 0 ;;
     *) echo "run_stack.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
@@ -112,6 +117,18 @@ if [ -n "$route_file" ]; then
   [ -f "$route_file" ] && [ -r "$route_file" ] || {
     echo "run_stack.sh: --route $route_file: no such (readable) file" >&2; exit 2; }
   route_file=$(cd "$(dirname "$route_file")" && pwd)/$(basename "$route_file")
+fi
+noise_pos=""; noise_rad=""; noise_seed=""; noise_jump=""
+if [ -n "$noise" ]; then
+  read -r noise_pos noise_deg noise_seed <<<"$noise"
+  { is_number "${noise_pos:-x}" && is_number "${noise_deg:-x}" && [[ "${noise_seed:-x}" =~ ^[0-9]+$ ]]; } || {
+    echo "run_stack.sh: --noise needs three numbers: POS_M (>= 0) HEADING_DEG (>= 0) SEED (an integer >= 0)" >&2; exit 2; }
+  noise_pos=$(awk "BEGIN{printf \"%.17g\", $noise_pos}")
+  noise_rad=$(awk "BEGIN{printf \"%.17g\", $noise_deg * atan2(0, -1) / 180}")
+  noise_jump=$(awk "BEGIN{j = 8 * $noise_pos; if (j > 1.0) printf \"%.17g\", j}")
+  [[ "$noise_pos" == *.* || "$noise_pos" == *e* ]] || noise_pos="$noise_pos.0"
+  [[ "$noise_rad" == *.* || "$noise_rad" == *e* ]] || noise_rad="$noise_rad.0"
+  [ -z "$noise_jump" ] || [[ "$noise_jump" == *.* || "$noise_jump" == *e* ]] || noise_jump="$noise_jump.0"
 fi
 case "$on_timeout" in stop|free_run) ;; *) echo "run_stack.sh: --on-timeout must be stop or free_run" >&2; exit 2 ;; esac
 # floats for ROS parameters ("10" would be an integer parameter)
@@ -372,6 +389,10 @@ overlay="$out/run_params.yaml"
     echo "    vessel:   # --vessel: its values replace the vessel.*, guidance.*, ... above"
     echo "      file: \"$vessel_file\""
   fi
+  if [ -n "$noise_jump" ]; then
+    echo "    plausibility:  # --noise: two fixes differ by the noise of both (core/noise.py)"
+    echo "      jump_tolerance: $noise_jump"
+  fi
   if [ "$lockstep" = 1 ]; then
     echo "    lockstep:"
     echo "      enabled: true"
@@ -396,6 +417,12 @@ overlay="$out/run_params.yaml"
   if [ -n "$vessel_u_d" ]; then
     echo "    initial:"
     echo "      u: $vessel_u_d  # the vessel's u_d"
+  fi
+  if [ -n "$noise_pos" ]; then
+    echo "    noise:  # --noise"
+    echo "      position_std: $noise_pos"
+    echo "      heading_std: $noise_rad"
+    echo "      seed: $noise_seed"
   fi
 } >"$overlay"
 route_args=()
