@@ -14,7 +14,7 @@ The odometry carries the noise of :mod:`los_mpc_guidance.core.noise`: ``--positi
 ``plausibility.jump_tolerance`` is set to 8 position standard deviations (the rule of
 :func:`~los_mpc_guidance.core.noise.check_noise_gate`). The runs use the reference engine (the
 compiled one does not run noise). The band is measured on the TRUE cross-track error (the
-plant's position, not the measurement) over ``t >= --steady-from`` s (default 100): its RMS, the
+plant's position, not the measurement) over ``t >= --steady-from`` s (default 150): its RMS, the
 95th percentile of |y| (the band) and the largest |y|, pooled over the seeds; and the mean |mu|
 (how much the MPC moves Delta) and Delta's mean.
 
@@ -173,8 +173,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help='noise seeds, pooled (default 1 2 3)')
     parser.add_argument('--duration', type=float, default=300.0,
                         help='simulated seconds per run (default 300)')
-    parser.add_argument('--steady-from', type=float, default=100.0, metavar='S',
-                        help='the steady window starts here, s (default 100)')
+    parser.add_argument('--steady-from', type=float, default=150.0, metavar='S',
+                        help='the steady window starts here, s (default 150: the Cybership II '
+                             "MPC run's overshoot has decayed)")
     args = parser.parse_args(argv)
     try:
         noises = [NoiseParams.degrees(args.position_std, args.heading_std, s)
