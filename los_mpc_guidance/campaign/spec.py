@@ -5,6 +5,7 @@ A spec is a YAML mapping (see ``config/campaigns/*.yaml``)::
     name: monte_carlo            # a label
     seed: 2009                   # numpy.random.default_rng(seed) draws the random samples
     engine: reference            # reference | compiled (simulate(cfg, engine=...))
+    vessel: otter                # optional: a vessel file (name or path, core/vessels.py)
     base:                        # settings shared by every scenario, one block per dataclass
       sim: {duration: 400.0, dt: 0.005}     # SimConfig's scalar fields
       vessel: {}                 # VesselParams: the autopilot's and the MPC's model
@@ -41,6 +42,12 @@ vector of n values from the same generator; scenario ``index = sample * n_grid +
 constant-Delta runs of the same initial condition) and ``id = f'{seed}-{index:06d}'``. A
 scenario carries its own values, so it is the same on any worker.
 
+``vessel`` (a name in ``config/vessels/`` or a path to a vessel ``.yaml``) fills
+``base.vessel``, ``base.guidance`` (u_d, gains), ``base.stability`` and ``base.mpc`` (k_y) with
+the file's values before the spec's own base blocks, which win where they set a field; a file
+that breaks a rule (Theorem 1's bound from its model, ...) is refused naming the rule. Delta(0)
+stays the ``delta0`` factor (default 6 m).
+
 Every error is a :class:`~los_mpc_guidance.errors.SpecError` whose message starts with the
 path of the offending key.
 """
@@ -70,7 +77,8 @@ from ..core.stability import StabilityParams, StabilitySet
 
 ENGINES = ('reference', 'compiled')
 
-TOP_KEYS = ('name', 'description', 'seed', 'engine', 'base', 'fixed', 'grid', 'random', 'traces')
+TOP_KEYS = ('name', 'description', 'seed', 'engine', 'vessel', 'base', 'fixed', 'grid', 'random',
+            'traces')
 RANDOM_KEYS = ('n', 'factors')
 TRACE_KEYS = ('count', 'every_s')
 DISTRIBUTIONS = ('uniform', 'loguniform', 'integers', 'choice')
@@ -423,6 +431,28 @@ def load_spec(path: str | Path, validate_scenarios: bool = True) -> CampaignSpec
     return parse_spec(doc, validate_scenarios)
 
 
+def _vessel_base(vessel: Any, base_doc: Mapping[str, Any]) -> Mapping[str, Any]:
+    """``base_doc`` with the blocks of the vessel file ``vessel`` under it (None: as is)."""
+    if vessel is None:
+        return base_doc
+    if not isinstance(vessel, str) or not vessel:
+        raise SpecError(f'vessel = {vessel!r} must be a vessel name or the path of a vessel '
+                        '.yaml file')
+    from ..core.vessels import load_vessel
+    try:
+        v = load_vessel(vessel)
+    except ParameterError as err:
+        raise SpecError(f'vessel: {err}') from err
+    guidance = {k: getattr(v.guidance, k) for k in ('u_d', 'k_u', 'k_psi', 'k_r', 'ilos_gain')}
+    blocks = {'vessel': dataclasses.asdict(v.params), 'guidance': guidance,
+              'stability': dataclasses.asdict(v.stability), 'mpc': dict(v.mpc_changes)}
+    out = dict(base_doc)
+    for sec, values in blocks.items():
+        own = base_doc.get(sec)
+        out[sec] = {**values, **(own if isinstance(own, Mapping) else {})}
+    return out
+
+
 def parse_spec(doc: Any, validate_scenarios: bool = True) -> CampaignSpec:
     """Validate a spec document (a mapping as YAML gives it) and return the spec.
 
@@ -448,7 +478,7 @@ def parse_spec(doc: Any, validate_scenarios: bool = True) -> CampaignSpec:
         raise SpecError(f'engine = {engine!r} must be one of {list(ENGINES)}')
 
     # base blocks, each validated by building its dataclass
-    base_doc = _mapping(top.get('base'), 'base')
+    base_doc = _vessel_base(top.get('vessel'), _mapping(top.get('base'), 'base'))
     base: dict[str, dict[str, Any]] = {}
     field_paths: dict[str, str] = {}
     for sec, block in base_doc.items():
