@@ -76,14 +76,17 @@ def test_simconfig_refuses_noise_the_gate_would_drop() -> None:
 
 def test_zero_noise_leaves_a_run_bit_identical_and_noise_is_seeded() -> None:
     base = SimConfig.stack_twin(duration=4.0, plausibility=GATE)
-    plain = simulate(base)
-    zero = simulate(dataclasses.replace(base, noise=NoiseParams(0.0, 0.0, seed=99)))
+
+    def run(cfg: SimConfig):  # a fresh MPC each (a reused one differs in the last bits)
+        return simulate(cfg)
+    plain = run(base)
+    zero = run(dataclasses.replace(base, noise=NoiseParams(0.0, 0.0, seed=99)))
     for f in ('x', 'y_ned', 'psi', 'cross_track', 'delta', 'thrust_r', 'sample_mu'):
         assert np.array_equal(getattr(plain, f), getattr(zero, f)), f
-    noisy = [simulate(dataclasses.replace(base, noise=NOISY)) for _ in range(2)]
+    noisy = [run(dataclasses.replace(base, noise=NOISY)) for _ in range(2)]
     for f in ('x', 'y_ned', 'cross_track', 'sample_mu'):
         assert np.array_equal(getattr(noisy[0], f), getattr(noisy[1], f)), f
-    other = simulate(dataclasses.replace(base, noise=dataclasses.replace(NOISY, seed=8)))
+    other = run(dataclasses.replace(base, noise=dataclasses.replace(NOISY, seed=8)))
     assert not np.array_equal(other.cross_track, noisy[0].cross_track)
     # the controller's y is the measurement: off the true one by the position noise
     path = base.path

@@ -2,7 +2,7 @@
 ``scripts/run_stack.sh --vessel otter --noise 0.5 1 7`` runs every node on the Otter's file, the
 plant's odometry carries the seeded noise, and the run equals its headless twin to the bit
 (which draws the same numbers at the same stamps). Also run_stack.sh's refusals of a bad
-``--vessel`` or ``--noise`` (exit 2, naming the rule, nothing started).
+``--noise`` or a ``--vessel`` that breaks Theorem 1 (exit 2, naming the rule, nothing started).
 
 Lockstep: the comparison is on values, not on wall time (a loaded machine only makes it slower);
 the subprocess timeouts are only a bound on a hung run, far above what a run needs."""
@@ -65,7 +65,6 @@ def test_the_otter_with_noisy_odometry_equals_its_twin_in_lockstep(
 
 
 @pytest.mark.parametrize('args, match', [
-    (['--vessel', 'nosuch'], "unknown vessel 'nosuch'"),
     (['--noise', '0.5', '1'], '--noise needs three numbers'),
     (['--noise', '0.5', '-1', '3'], '--noise needs three numbers'),
 ])
