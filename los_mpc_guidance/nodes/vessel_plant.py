@@ -8,6 +8,9 @@ through the core's :class:`~los_mpc_guidance.core.plant.CommandHold` (older than
 -> 0, NaN/inf dropped, saturated to ``vessel.max_thrust_u`` / ``max_thrust_r`` and counted;
 :class:`~los_mpc_guidance.core.plant.Plant` saturates every thrust it integrates, the lockstep
 ``cmd/stamped`` path too). The twist is the velocity relative to the water (nu of the model).
+With ``noise.*`` (:mod:`~los_mpc_guidance.core.noise`) the published position and heading carry
+seeded measurement noise (the state stays exact); ``vessel.file`` selects the model from a
+vessel file (nodes/params.py).
 
 Time. ``publish_clock: false``: the plant follows its node clock (honours ``use_sim_time``),
 integrating the elapsed time in whole ``dt`` steps. ``publish_clock: true``: the plant *is* the
