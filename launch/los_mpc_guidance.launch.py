@@ -18,7 +18,10 @@ Arguments (``ros2 launch los_mpc_guidance los_mpc_guidance.launch.py --show-args
   ``runs/bags/los_mpc_<UTC time>`` under the current directory;
 - ``duration``: simulated seconds, 0 = until Ctrl-C; default 100 (the paper's experiment), or with
   a route its length at the nominal ``u_d`` + 60 s (the rule of ``los_mpc_paper --route``);
-- ``params_file``: the parameter file (default: the installed ``config/guidance.yaml``).
+- ``params_file``: the parameter file (default: the installed ``config/guidance.yaml``);
+- ``vessel``: a vessel file's name (``cybership2``, ``otter``) or path: every node gets
+  ``vessel.file`` and the plant starts at its ``u_d``, as ``run_stack.sh --vessel`` (default:
+  the params file's vessel).
 """
 
 from __future__ import annotations
@@ -49,6 +52,8 @@ ARGUMENTS = (
     ('duration', '', 'simulated seconds, 0 = until stopped; empty: 100, or with a route its '
      'length at u_d + 60 s'),
     ('params_file', '', 'parameter file; empty: share/los_mpc_guidance/config/guidance.yaml'),
+    ('vessel', '', 'a vessel file name (cybership2, otter) or path (docs/vessels.md); empty: '
+     "the params file's vessel"),
 )
 
 
@@ -76,7 +81,20 @@ def _route_file(share: str, text: str) -> str:
                      f'(shipped: {", ".join(names)})')
 
 
-def _duration(text: str, route_file: str) -> float:
+def _vessel(text: str) -> tuple[str, float | None]:
+    """``(vessel file path, its u_d)`` of the ``vessel`` argument (``('', None)``: none)."""
+    if not text:
+        return '', None
+    from los_mpc_guidance.core.vessels import load_vessel
+    from los_mpc_guidance.errors import ParameterError
+    try:
+        spec = load_vessel(text)
+    except ParameterError as err:
+        raise ValueError(f'launch argument vessel:={text!r}: {err}') from err
+    return str(spec.path.resolve()), spec.u_d
+
+
+def _duration(text: str, route_file: str, u_d: float | None = None) -> float:
     """Simulated seconds of the run (see the module docstring)."""
     if text:
         try:
@@ -90,7 +108,8 @@ def _duration(text: str, route_file: str) -> float:
         return 100.0
     from los_mpc_guidance.core.guidance import GuidanceParams
     from los_mpc_guidance.core.route import load_route
-    return float(round(sum(load_route(route_file).lengths) / GuidanceParams().u_d + 60.0))
+    speed = GuidanceParams().u_d if u_d is None else u_d
+    return float(round(sum(load_route(route_file).lengths) / speed + 60.0))
 
 
 def _nodes(context: LaunchContext) -> list:
@@ -100,7 +119,8 @@ def _nodes(context: LaunchContext) -> list:
     lockstep = _flag('lockstep', arg['lockstep'])
     record = _flag('record', arg['record'])
     route_file = _route_file(share, arg['route'])
-    duration = _duration(arg['duration'], route_file)
+    vessel_file, vessel_u_d = _vessel(arg['vessel'])
+    duration = _duration(arg['duration'], route_file, vessel_u_d)
     namespace = arg['namespace']
 
     # what run_stack.sh puts in its overlay, given after the params file and the route file
@@ -112,13 +132,17 @@ def _nodes(context: LaunchContext) -> list:
     }
     if lockstep:
         shared['lockstep.enabled'] = True
+    if vessel_file:
+        shared['vessel.file'] = vessel_file
+    plant_only = {} if vessel_u_d is None else {'initial.u': vessel_u_d}
     files = [params_file] + ([route_file] if route_file else [])
     waits = (['mcap_recorder'] if record else []) + ['autopilot', 'mpc_planner']
     plant = Node(
         package=PACKAGE, executable='vessel_plant', name='vessel_plant', namespace=namespace,
         output='screen',
         parameters=[*files, {**shared, 'publish_clock': True, 'real_time_factor': 1.0,
-                             'wait_for_ready': ','.join(waits), 'duration': duration}])
+                             'wait_for_ready': ','.join(waits), 'duration': duration,
+                             **plant_only}])
     actions: list = []
     if record:
         rec: dict = dict(shared)

@@ -139,7 +139,7 @@ def test_the_launch_file_declares_its_arguments_and_defaults_to_the_installed_gu
                 if isinstance(n, ast.Assign) and getattr(n.targets[0], 'id', '') == 'ARGUMENTS')
     declared = {name: default for name, default, _ in ast.literal_eval(args)}
     assert declared == {'namespace': '', 'lockstep': 'true', 'record': 'true', 'route': '',
-                        'output_dir': '', 'duration': '', 'params_file': ''}
+                        'output_dir': '', 'duration': '', 'params_file': '', 'vessel': ''}
     # the default parameter file: os.path.join(share, 'config', 'guidance.yaml')
     joins = [[ast.literal_eval(a) for a in n.args[1:]] for n in ast.walk(tree)
              if isinstance(n, ast.Call) and ast.unparse(n.func) == 'os.path.join'
