@@ -40,6 +40,8 @@ def _run_stack(env: dict[str, str], *args: str, timeout: float = 900.0
                           start_new_session=True)
 
 
+@pytest.mark.timeout(900)  # one 10-s lockstep run with the recorder: 100 s on a loaded 2-core
+# machine, over 180 s beside other work (a bound on a hung run, not on its pace)
 def test_the_otter_with_noisy_odometry_equals_its_twin_in_lockstep(
         ros_env: dict[str, str], tmp_path: Path) -> None:
     out = tmp_path / 'run'
