@@ -6,7 +6,8 @@ with rcl's ``--params-file``) and returns the :meth:`SimConfig.stack_twin` that 
 nodes run: the plant's step, integrator, initial state and current (converted as the plant node
 converts them), the autopilot's rate, Delta(0), clamp, timeouts and route (``route.*``, as the
 autopilot reads it; a route given on ``guidance/route`` during a run has no twin), the
-planner's MPC settings.
+planner's MPC settings, the plant's odometry noise (``noise.*``). A node given ``vessel.file``
+gets that vessel's values for the names it sets, as the node does (nodes/params.py).
 No ROS import: the YAML is read as plain data.
 """
 
@@ -22,6 +23,7 @@ from ..core import frames
 from ..core.guidance import GuidanceParams
 from ..core.model import VesselParams
 from ..core.mpc import MpcParams
+from ..core.noise import NoiseParams
 from ..core.plausibility import PlausibilityParams
 from ..core.route import Route
 from ..core.simulation import SimConfig
@@ -37,16 +39,41 @@ def _merge(into: dict[str, Any], new: dict[str, Any]) -> None:
             into[k] = v
 
 
-def node_parameters(files: Iterable[Path], node: str) -> dict[str, Any]:
+def node_parameters(files: Iterable[Path], node: str, vessel: str | None = None
+                    ) -> dict[str, Any]:
     """The nested parameters ``node`` gets from ``files`` (``/**`` then its own block, per file
-    in order)."""
+    in order; ``vessel``: a ``vessel.file`` given after them); with ``vessel.file`` set, that
+    vessel's values replace the files' for the names
+    the vessel sets (:func:`apply_vessel_file`)."""
     out: dict[str, Any] = {}
     for f in files:
         doc = yaml.safe_load(Path(f).read_text()) or {}
         for block in ('/**', node, '/' + node):
             params = (doc.get(block) or {}).get('ros__parameters') or {}
             _merge(out, params)
-    return out
+    if vessel is not None:
+        v = out.get('vessel')
+        if not isinstance(v, dict):
+            v = out['vessel'] = {}
+        v['file'] = vessel
+    return apply_vessel_file(out)
+
+
+def apply_vessel_file(params: dict[str, Any]) -> dict[str, Any]:
+    """``params`` (nested, one node's) with the values of its ``vessel.file``
+    (:meth:`~..core.vessels.VesselSpec.ros_parameters`) put in, as the node does at start-up."""
+    name = (params.get('vessel') or {}).get('file') if isinstance(params.get('vessel'),
+                                                                  dict) else None
+    if not name:
+        return params
+    from ..core.vessels import load_vessel
+    for dotted, value in load_vessel(str(name)).ros_parameters().items():
+        *path, last = dotted.split('.')
+        d = params
+        for k in path:
+            d = d.setdefault(k, {})
+        d[last] = value
+    return params
 
 
 def _group(cls: type, values: dict[str, Any] | None) -> Any:
@@ -54,12 +81,17 @@ def _group(cls: type, values: dict[str, Any] | None) -> Any:
     return cls(**{k: v for k, v in (values or {}).items() if k in names})
 
 
-def twin_config(files: Iterable[Path], duration: float) -> SimConfig:
-    """The :class:`SimConfig` of the stack started with these parameter files."""
+def twin_config(files: Iterable[Path], duration: float, vessel: str | None = None
+                ) -> SimConfig:
+    """The :class:`SimConfig` of the stack started with these parameter files; ``vessel``
+    (a vessel name or file): as ``scripts/run_stack.sh --vessel`` starts it, every node with
+    ``vessel.file`` and the plant at the vessel's ``u_d``."""
     files = list(files)
-    plant = node_parameters(files, 'vessel_plant')
-    ap = node_parameters(files, 'autopilot')
-    planner = node_parameters(files, 'mpc_planner')
+    plant = node_parameters(files, 'vessel_plant', vessel)
+    ap = node_parameters(files, 'autopilot', vessel)
+    planner = node_parameters(files, 'mpc_planner', vessel)
+    if vessel is not None:
+        plant.setdefault('initial', {})['u'] = plant['guidance']['u_d']
     ini = plant.get('initial', {})
     x, y = frames.enu_to_ned_position(float(ini.get('x', 0.0)), float(ini.get('y', -4.0)))
     u, v, r = frames.flu_to_frd_velocity(float(ini.get('u', 0.2)), float(ini.get('v', 0.0)),
@@ -89,4 +121,5 @@ def twin_config(files: Iterable[Path], duration: float) -> SimConfig:
         guidance=_group(GuidanceParams, ap.get('guidance')),
         stability=_group(StabilityParams, ap.get('stability')),
         mpc=_group(MpcParams, planner.get('mpc')),
-        plausibility=_group(PlausibilityParams, ap.get('plausibility')))
+        plausibility=_group(PlausibilityParams, ap.get('plausibility')),
+        noise=_group(NoiseParams, plant.get('noise')))
