@@ -99,7 +99,8 @@ mcap_recorder:
     topics: [odom, cmd/surge, cmd/rudder, cmd/stamped, guidance/mu, guidance/mu_stamped,
              guidance/delta, guidance/cross_track_error, guidance/state,
              guidance/predicted_delta, guidance/mu_bounds, /diagnostics, /clock,
-             guidance/route_active, guidance/predicted_path, guidance/los_point]
+             guidance/route_active, guidance/predicted_path, guidance/los_point,
+             visualization/hull]
     all: false               # true: every discovered topic (also later ones) except `exclude`
     exclude: [/rosout, /parameter_events]
     chunk_size_kb: 64        # KiB (uncompressed) per zstd chunk

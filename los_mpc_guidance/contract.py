@@ -71,6 +71,9 @@ ROUTE_ACTIVE = 'guidance/route_active'
 PREDICTED_PATH = 'guidance/predicted_path'
 #: the LOS point, Delta ahead of the vessel's projection on the active leg (``PointStamped``)
 LOS_POINT = 'guidance/los_point'
+#: the vessel's hull outline (``visualization_msgs/Marker``, a closed LINE_STRIP in ``odom`` with
+#: the vessel's pose; the plant, at ``hull.rate``)
+HULL = 'visualization/hull'
 #: setpoints for another heading/speed controller (``Float64``): the LOS heading (ENU yaw,
 #: rad), its rate (rad/s, ENU/FLU: positive counter-clockwise) and u_d (m/s)
 HEADING_SETPOINT = 'guidance/heading_setpoint'
@@ -102,6 +105,7 @@ TYPES: dict[str, str] = {
     ROUTE_ACTIVE: 'nav_msgs/msg/Path',
     PREDICTED_PATH: 'nav_msgs/msg/Path',
     LOS_POINT: 'geometry_msgs/msg/PointStamped',
+    HULL: 'visualization_msgs/msg/Marker',
     HEADING_SETPOINT: 'std_msgs/msg/Float64',
     YAW_RATE_SETPOINT: 'std_msgs/msg/Float64',
     SPEED_SETPOINT: 'std_msgs/msg/Float64',
@@ -113,7 +117,7 @@ TYPES: dict[str, str] = {
 RECORDED: tuple[str, ...] = (
     ODOM, CMD_SURGE, CMD_RUDDER, CMD_STAMPED, MU, MU_STAMPED, DELTA, CROSS_TRACK,
     GUIDANCE_STATE, PREDICTED_DELTA, MU_BOUNDS, DIAGNOSTICS, CLOCK, ROUTE_ACTIVE,
-    PREDICTED_PATH, LOS_POINT)
+    PREDICTED_PATH, LOS_POINT, HULL)
 
 #: element labels of the stamped records (``layout.dim[0].label``, space-separated)
 LAYOUTS: dict[str, tuple[str, ...]] = {

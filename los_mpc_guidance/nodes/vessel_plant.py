@@ -66,6 +66,8 @@ from .common import (ERROR, LATEST_QOS, LOCKSTEP_PUB_QOS, LOCKSTEP_QOS, OK, PROG
 from .params import (LOCKSTEP, TRUSTED, VESSEL, Group, LockstepParams, Meta, NodeParameters,
                      TrustedParams, finite_nonneg, finite_positive)
 from .params import PLAUSIBILITY
+from ..hull_marker import HullParams
+from .hull import HULL, HullOutput
 
 NODE_NAME = 'vessel_plant'
 
@@ -221,11 +223,12 @@ class PlantConfig:
     lockstep: LockstepParams
     trusted: TrustedParams = TrustedParams()
     plausibility: PlausibilityParams = PlausibilityParams()
+    hull: HullParams = HullParams()
 
 
 def _build(get: Any) -> PlantConfig:
     cfg = PlantConfig(get(VESSEL), get(PLANT), get(INITIAL), get(CURRENT), get(LOCKSTEP),
-                      get(TRUSTED), get(PLAUSIBILITY))
+                      get(TRUSTED), get(PLAUSIBILITY), get(HULL))
     check_initial(cfg.vessel, cfg.initial, cfg.current, cfg.plausibility)
     return cfg
 
@@ -242,7 +245,7 @@ class VesselPlant(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._params = NodeParameters(
-            self, [VESSEL, PLANT, INITIAL, CURRENT, LOCKSTEP, TRUSTED, PLAUSIBILITY], _build,
+            self, [VESSEL, PLANT, INITIAL, CURRENT, LOCKSTEP, TRUSTED, PLAUSIBILITY, HULL], _build,
             cli_args=kwargs.get('cli_args'))
         cfg = self._params.config
         s = self._settings = cfg.settings
@@ -270,6 +273,7 @@ class VesselPlant(Node):
         self.out = Outputs(self, LOCKSTEP_PUB_QOS if self._ls.enabled else PUB_QOS)
         self.out.add(c.ODOM, Odometry)
         self.out.add(c.DIAGNOSTICS, DiagnosticArray)
+        self.hull = HullOutput(self.out, cfg.hull, s.odom_rate, s.frame_id)
         tr = cfg.trusted
         # a second node of a stack node's name (trusted, awaited or this one) ends the run
         self.trust = Trust(self, stack=(_names(s.wait_for_ready) | _names(s.wait_for_nodes)
@@ -602,7 +606,8 @@ class VesselPlant(Node):
             self._diagnostics(self.sim_time())
             # reliable delivery needs the writer alive until its readers have the last samples
             # (bounded: a killed reader never acknowledges)
-            if not wait_for_acks([self.out.publisher(t) for t in (c.ODOM, c.CLOCK, c.DIAGNOSTICS)
+            if not wait_for_acks([self.out.publisher(t) for t in (c.ODOM, c.CLOCK, c.DIAGNOSTICS,
+                                                                  c.HULL)
                                   if t in self.out.topics], 2.0):
                 self.get_logger().warning('a reader did not acknowledge the last samples within '
                                           '2 s (a reader that was killed?): stopping anyway')
@@ -648,6 +653,7 @@ class VesselPlant(Node):
         msg.twist.twist.linear.x, msg.twist.twist.linear.y = f.u, f.v
         msg.twist.twist.angular.z = f.r
         self.out.publish(c.ODOM, msg)
+        self.hull.on_odometry(self.plant.state, msg.header.stamp)
 
     def _maybe_diagnostics(self, t: float) -> None:
         if not 0.0 <= t - self._last_diag < self._settings.diagnostics_period:
