@@ -1,6 +1,6 @@
 """The shipped Foxglove layout (config/foxglove/los_mpc_guidance.json) fits what the stack
 records: every panel of the layout tree is configured, the 3D panel shows the odometry, the route,
-the predicted path and the LOS point in ``odom``, and the plots read the ``data`` field of
+the predicted path, the LOS point and the hull marker in ``odom``, and the plots read the ``data`` field of
 Float64 topics the recorder records by default."""
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ def test_the_3d_panel_shows_the_guidance_topics_in_odom() -> None:
     assert scene['followTf'] == 'odom'
     shown = {t for t, cfg in scene['topics'].items() if cfg['visible']}
     assert shown == {'/odom', '/guidance/route_active', '/guidance/predicted_path',
-                     '/guidance/los_point'}
+                     '/guidance/los_point', '/visualization/hull'}
     assert shown <= _recorded()
 
 
