@@ -11,6 +11,7 @@
 name: cybership2
 title: Cybership II, calibrated to the paper's X(u_d) = -0.144, Y(u_d) = -0.093 at u_d = 0.2 m/s
 length: {value: 1.255, unit: m, source: 'Cybership II hull length (Skjetne, Smogeli, Fossen 2004)'}
+beam: {value: 0.29, unit: m, source: 'Cybership II hull beam (Skjetne, Smogeli, Fossen 2004)'}
 references:
   - 'E. Pavlov, H. Nordahl, M. Breivik, MPC-based optimal path following for underactuated vessels, 2009 (the paper)'
   - 'R. Skjetne, O. Smogeli, T. I. Fossen, Modeling, identification, and adaptive maneuvering of Cybership II, MCMC 2004'

@@ -10,6 +10,7 @@
 name: otter
 title: Maritime Robotics Otter USV with a 25-kg payload, 3-DOF linear reduction of Fossen (2021)
 length: {value: 2.0, unit: m, source: 'otter.py:92 (L)'}
+beam: {value: 1.08, unit: m, source: 'otter.py (B)'}
 references:
   - 'T. I. Fossen, Handbook of Marine Craft Hydrodynamics and Motion Control, 2nd ed., Wiley 2021 (Ch. 3 rigid body, Ch. 6 added mass and damping, Ch. 7 3-DOF manoeuvring models)'
   - 'T. I. Fossen, PythonVehicleSimulator, src/python_vehicle_simulator/vehicles/otter.py, commit c717e073d7a839dcb5956cf20c595132f1fa249a'

@@ -52,7 +52,7 @@ _SECTIONS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     'mpc': (('k_y',), ()),
     'plausibility': (('max_speed', 'max_yaw_rate', 'jump_tolerance'), ()),
 }
-_TOP = ('name', 'title', 'length', 'references', 'notes', 'model', 'guidance', 'stability', 'mpc',
+_TOP = ('name', 'title', 'length', 'beam', 'references', 'notes', 'model', 'guidance', 'stability', 'mpc',
         'plausibility')
 _NUMBER_KEYS = ('value', 'unit', 'source')
 #: Delta(0) when the file gives none (the paper's, clamped into [delta1, delta2])
@@ -80,6 +80,7 @@ class VesselSpec:
     y_u: float
     bound: float  # m
     length: float | None = None  # m
+    beam: float | None = None  # m
     sources: Mapping[str, str] = field(default_factory=dict)
     units: Mapping[str, str] = field(default_factory=dict)
     references: tuple[str, ...] = ()
@@ -127,7 +128,8 @@ class VesselSpec:
     def ros_parameters(self) -> dict[str, float]:
         """The values as flat ROS parameter names of config/guidance.yaml's ``/**`` block
         (``vessel.m11``, ..., ``guidance.u_d``, ..., ``stability.delta1``, ...) plus
-        ``delta0``, and ``mpc.k_y`` and ``plausibility.*`` where the file sets them."""
+        ``delta0``, and ``mpc.k_y``, ``plausibility.*`` and the hull marker's ``hull.length``
+        and ``hull.beam`` where the file sets them."""
         out: dict[str, float] = {}
         for f in dataclasses.fields(VesselParams):
             out[f'vessel.{f.name}'] = float(getattr(self.params, f.name))
@@ -140,6 +142,10 @@ class VesselSpec:
             out[f'mpc.{name}'] = float(value)
         for name, value in self.plausibility_changes.items():
             out[f'plausibility.{name}'] = float(value)
+        if self.length is not None:  # the plant's hull marker (nodes/hull.py)
+            out['hull.length'] = self.length
+        if self.beam is not None:
+            out['hull.beam'] = self.beam
         return out
 
 
@@ -258,11 +264,14 @@ def vessel_from_mapping(doc: Any, source: str, path: Path | None = None) -> Vess
             values[section][key] = v
             sources[f'{section}.{key}'] = text
             units[f'{section}.{key}'] = unit
-    length = None
-    if 'length' in doc:
-        length, units['length'], sources['length'] = _number(src, 'length', doc['length'])
-        if not length > 0.0:
-            raise ParameterError(f'{src}: length = {length} must be > 0 (m)')
+    size: dict[str, float | None] = {'length': None, 'beam': None}
+    for key in size:
+        if key in doc:
+            v, units[key], sources[key] = _number(src, key, doc[key])
+            if not v > 0.0:
+                raise ParameterError(f'{src}: {key} = {v} must be > 0 (m)')
+            size[key] = v
+    length = size['length']
 
     try:
         params = VesselParams(**values['model'])
@@ -313,6 +322,7 @@ def vessel_from_mapping(doc: Any, source: str, path: Path | None = None) -> Vess
     return VesselSpec(name=name, title=title, path=path if path is not None else Path(source),
                       params=params, guidance=guidance, stability=stability, delta0=delta0,
                       mpc_changes=mpc_changes, x_u=x_u, y_u=y_u, bound=bound, length=length,
+                      beam=size['beam'],
                       sources=sources, units=units, references=tuple(refs), notes=notes,
                       plausibility_changes=plausibility_changes)
 

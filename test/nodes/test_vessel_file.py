@@ -43,6 +43,9 @@ def test_every_node_takes_the_otters_values_over_the_config_file(ros_context: Co
         assert planner.get_parameter('mpc.k_y').value == 0.45
         assert plant.get_parameter('plausibility.max_speed').value == 3.5
         assert plant.plant.model.params == spec.params
+        # the hull marker takes the Otter's outline (otter.py's L and B), not Cybership II's
+        assert (plant.get_parameter('hull.length').value,
+                plant.get_parameter('hull.beam').value) == (2.0, 1.08)
         assert plant.get_parameter('vessel.file').value == 'otter'
         assert plant.describe_parameter('vessel.file').read_only
     finally:
