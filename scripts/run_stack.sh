@@ -4,6 +4,7 @@
 #
 #   scripts/run_stack.sh [--duration SIM_SECONDS] [--rtf FACTOR] [--out DIR] [--no-record]
 #                        [--on-timeout stop|free_run] [--route FILE] [--bag DIR]
+#                        [--lockstep-timeout S]
 #
 #   --duration S   simulated seconds to run (default 100, the paper's experiment; with --route:
 #                  the route's length at the default u_d (0.2 m/s) + 60 s, as los_mpc_paper)
@@ -13,6 +14,8 @@
 #                  time (1 = real time); the planner's deadline then depends on the machine
 #   --on-timeout   lockstep: what happens when a node stops answering for lockstep.timeout s:
 #                  stop (default: the run is cut, exit 1) or free_run (exit 6, see below)
+#   --lockstep-timeout S  lockstep.timeout (wall s, default config/guidance.yaml's 10): how long
+#                  a node may answer no step - and the plant publish nothing - before the cut
 #   --out DIR      output directory, which must not exist yet (default runs/<UTC timestamp>,
 #                  with -2, -3, ... appended when that exists; $LMG_RUNS_DIR instead of runs/):
 #                  logs/<node>.log, bag/, report/
@@ -81,6 +84,7 @@ record=1
 on_timeout=stop
 route_file=""
 bag_dir=""
+ls_timeout=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --duration) duration="${2:-}"; duration_given=1; shift 2 ;;
@@ -90,6 +94,7 @@ while [ $# -gt 0 ]; do
     --on-timeout) on_timeout="$2"; shift 2 ;;
     --route) route_file="${2:-}"; shift 2 ;;
     --bag) bag_dir="${2:-}"; shift 2 ;;
+    --lockstep-timeout) ls_timeout="${2:-}"; shift 2 ;;
     -h|--help) sed -n '2,/^set -euo/p' "$0" | sed '$d'; exit 0 ;;
     *) echo "run_stack.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
@@ -105,6 +110,10 @@ if [ -n "$route_file" ]; then
   [ -f "$route_file" ] && [ -r "$route_file" ] || {
     echo "run_stack.sh: --route $route_file: no such (readable) file" >&2; exit 2; }
   route_file=$(cd "$(dirname "$route_file")" && pwd)/$(basename "$route_file")
+fi
+if [ -n "$ls_timeout" ]; then
+  is_number "$ls_timeout" && awk "BEGIN{exit !($ls_timeout > 0)}" || {
+    echo "run_stack.sh: --lockstep-timeout must be a number > 0 (wall s)" >&2; exit 2; }
 fi
 case "$on_timeout" in stop|free_run) ;; *) echo "run_stack.sh: --on-timeout must be stop or free_run" >&2; exit 2 ;; esac
 # floats for ROS parameters ("10" would be an integer parameter)
@@ -345,6 +354,7 @@ overlay="$out/run_params.yaml"
     echo "    lockstep:"
     echo "      enabled: true"
     echo "      on_timeout: $on_timeout"
+    [ -n "$ls_timeout" ] && echo "      timeout: $(awk "BEGIN{printf \"%.6f\", $ls_timeout}")"
   fi
   if [ "$lockstep" = 1 ]; then
     # in lockstep a step's odometry is paired by its stamp; the node clock comes from the
@@ -450,6 +460,7 @@ span=$("$py" -m los_mpc_guidance.runend span "$plant_log" 2>/dev/null) || span="
 reached=0
 [ -n "$span" ] && awk "BEGIN{exit !($span >= $duration - 1e-6)}" && reached=1
 cut=""            # the run-cut line (empty: the run simulated --duration)
+refused=""        # the plant's start barrier refused the run (run refused: ...)
 left=""           # lockstep gave way to free-running (--on-timeout free_run)
 cut_at() { cut="run cut at t = ${span:-?} of $d_fmt s: $1"; }
 if [ -n "$early" ]; then
@@ -458,12 +469,20 @@ if [ -n "$early" ]; then
       || why="the bag cannot be written (mcap_recorder exit 5; its log is incomplete: $bag_dir full?)"
     cut_at "$why"
     status=5
+  elif why=$("$py" -m los_mpc_guidance.runend reason "$out/logs/$early.log" 2>/dev/null); then
+    # the node cut the run itself (the autopilot's watch on a stopped or hung plant): its
+    # reason; the span from the plant's end line, else the last step that node saw
+    [ -n "$span" ] || span=$("$py" -m los_mpc_guidance.runend span "$out/logs/$early.log" 2>/dev/null) || span=""
+    cut_at "$why"
+    status=1
   else
     cut_at "$early exited (exit $early_rc) before the plant had simulated the run; see $out/logs/$early.log"
     status=1
   fi
 elif [ "$interrupted" = 1 ]; then
   cut_at "interrupted (SIGINT/SIGTERM to run_stack.sh)"
+elif [ "$plant_rc" = 2 ] && refused=$("$py" -m los_mpc_guidance.runend refused "$plant_log" 2>/dev/null); then
+  status=2  # the start barrier refused the run: nothing was simulated, nothing to report
 elif [ "$plant_rc" != 0 ]; then
   cut=$("$py" -m los_mpc_guidance.runend cut "$plant_log" 2>/dev/null) \
     || cut_at "vessel_plant failed (exit $plant_rc); see $plant_log"
@@ -475,7 +494,7 @@ else
   left=$("$py" -m los_mpc_guidance.runend left "$plant_log" 2>/dev/null) || left=""
 fi
 echo "[run_stack] logs: $out/logs"
-if [ "$recording" = 1 ]; then
+if [ "$recording" = 1 ] && [ -z "$refused" ]; then
   echo "[run_stack] bag: $bag_dir"
   if [ -n "$bag_tool" ]; then
     set +e
@@ -509,7 +528,9 @@ if [ -n "$span" ]; then echo "[run_stack] simulated $span of $d_fmt s"
 else echo "[run_stack] simulated ? of $d_fmt s (the plant wrote no end line)"; fi
 # the last line: why the run was cut, else the audit's verdict on an incomplete bag, else that
 # lockstep gave way to free-running
-if [ -n "$cut" ]; then
+if [ -n "$refused" ]; then
+  echo "[run_stack] $refused (refused to start: exit 2)" >&2
+elif [ -n "$cut" ]; then
   echo "[run_stack] $cut" >&2
 elif [ -n "$audit_line" ]; then
   echo "[run_stack] $audit_line" >&2

@@ -41,6 +41,7 @@ have (``plausibility.*``, core/plausibility.py) is dropped and counted; no good 
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -49,6 +50,7 @@ from geometry_msgs.msg import PointStamped
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as NavPath
 from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Float64, Float64MultiArray
 
@@ -62,10 +64,12 @@ from ..core.plausibility import PlausibilityParams
 from ..core.rules import require_bool
 from ..core.stability import StabilityParams, StabilitySet
 from ..errors import InputError, ParameterError
+from ..runend import PlantWatch
 from .common import (ERROR, LATCHED_QOS, LATEST_QOS, LOCKSTEP_PUB_QOS, LOCKSTEP_QOS, OK,
-                     PUB_QOS, RELIABLE_QOS, WARN, DiagnosticsWatch,
+                     PUB_QOS, RELIABLE_QOS, WARN, DiagnosticsWatch, RunFailed,
                      OdomCheck, Outputs, Readiness, Trust, diagnostic_array, now_seconds,
-                     odometry_state, path_msg, path_points, run_node, stamped_record, time_msg)
+                     odometry_state, path_msg, path_points, run_node, stamp_seconds,
+                     stamped_record, time_msg)
 from .params import (GUIDANCE, LOCKSTEP, PATH, PLAUSIBILITY, ROUTE, STABILITY, TRUSTED, VESSEL,
                      Group, LockstepParams, Meta, NodeParameters, TrustedParams,
                      check_plausibility, check_theorem1, declare_route, finite_positive)
@@ -274,6 +278,30 @@ class AutopilotNode(Node):
         #: a status also without steps (no odometry, a lockstep wait, the clock held at 0)
         self.diag_watch = DiagnosticsWatch(self, cfg.settings.diagnostics_period,
                                            lambda: self._diagnostics(now_seconds(self)))
+        #: lockstep: the watch on the plant (a stopped or hung plant cuts the run, runend.py)
+        self.plant_watch: PlantWatch | None = None
+        if self._lockstep:
+            self._watch_plant(cfg)
+
+    def _watch_plant(self, cfg: AutopilotConfig) -> None:
+        """Lockstep: cut the run when the plant publishes neither a step nor a status for
+        ``lockstep.timeout`` wall s (:class:`~los_mpc_guidance.runend.PlantWatch`)."""
+        plant = cfg.trusted.plant or 'vessel_plant'
+        ns = self.get_namespace().rstrip('/')
+        status_name = f'{ns}/{plant}'
+        watch = self.plant_watch = PlantWatch(cfg.lockstep.timeout, plant)
+
+        def on_status(msg: DiagnosticArray) -> None:
+            for st in msg.status:
+                if st.name == status_name:
+                    watch.status(time.monotonic(), st.message)
+
+        def check() -> None:
+            if watch.overdue(time.monotonic()) is not None:
+                raise RunFailed(watch.cut())
+        self.create_subscription(DiagnosticArray, c.DIAGNOSTICS, on_status, RELIABLE_QOS)
+        self.create_timer(min(0.5, max(0.02, cfg.lockstep.timeout / 10.0)), check,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _followed(self, cfg: AutopilotConfig) -> StraightPath | Route:
         """What the controller follows: the route in force, else the ``path.*`` line."""
@@ -303,6 +331,8 @@ class AutopilotNode(Node):
 
     # --- inputs ----------------------------------------------------------------------------
     def _on_odom(self, msg: Odometry) -> None:
+        if self.plant_watch is not None:
+            self.plant_watch.step(stamp_seconds(msg.header.stamp), time.monotonic())
         try:
             state, stamp = odometry_state(msg, now_seconds(self), self._check)
             self._ctl.on_odometry(state, stamp)  # the plausibility gate (core/plausibility.py)

@@ -166,6 +166,12 @@ class RunFailed(Exception):
     lockstep plant that gave up waiting for a node; the message says why."""
 
 
+class RunRefused(RunFailed):
+    """Raised from a callback when a node refuses to start the run (exit
+    :data:`EXIT_BAD_PARAMETERS`, 2: a refusal to start), e.g. the start barrier of a recorded
+    run whose recorder is not ready; the message says why."""
+
+
 class NodeFinished(Exception):
     """Raised from a callback when a node has done its job (e.g. the plant simulated its
     ``duration``); :func:`run_node` then exits with code 0."""
@@ -215,6 +221,9 @@ def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = No
         _signal_note(node)
     except NodeFinished as done:
         node.get_logger().info(str(done))
+    except RunRefused as err:
+        node.get_logger().error(str(err))
+        code = EXIT_BAD_PARAMETERS
     except RunFailed as err:
         node.get_logger().error(str(err))
         code = 1

@@ -30,7 +30,10 @@ clock; each step integrates ``1 / odom_rate`` simulated seconds, publishes ``/cl
 Start hold: simulated time stays at 0, and nothing is published (so that a recording holds the
 whole run) until ``odom`` has ``wait_for_subscribers`` subscribers, each of ``wait_for_nodes`` subscribes
 to it and each of ``wait_for_ready`` has announced ``ready`` on ``stack/ready`` (the recorder:
-with every other named node's publishers matched), or ``wait_timeout`` wall s have passed.
+with every other named node's publishers matched), or ``wait_timeout`` wall s have passed: then
+the run starts without the missing nodes - unless the recorder is in ``wait_for_ready`` and not
+ready: a recorded run does not start without its recorder, the plant exits 2 with
+``run refused: ...`` naming what is missing (:func:`~los_mpc_guidance.runend.barrier_verdict`).
 """
 
 from __future__ import annotations
@@ -57,10 +60,12 @@ from ..core.plausibility import (PlausibilityParams, check_current, check_point,
                                  check_vessel)
 from ..core.rules import TURN, finite_angle, require_bool
 from ..errors import InputError, ParameterError
-from ..runend import cut_line, fmt_s, left_lockstep_line, signalled_line
+from ..runend import (PLANT_DONE_STATUS, barrier_verdict, cut_line, fmt_s, left_lockstep_line,
+                      refused_line, signalled_line)
 from .common import (ERROR, LATEST_QOS, LOCKSTEP_PUB_QOS, LOCKSTEP_QOS, OK, PROGRESS_QOS, PUB_QOS,
                      READY_SUB_QOS, WARN, DiagnosticsWatch,
-                     NodeFinished, Outputs, RunFailed, Seconds, Trust, diagnostic_array,
+                     NodeFinished, Outputs, RunFailed, RunRefused, Seconds, Trust,
+                     diagnostic_array,
                      now_seconds,
                      run_node, time_msg, wait_for_acks)
 from .params import (LOCKSTEP, TRUSTED, VESSEL, Group, LockstepParams, Meta, NodeParameters,
@@ -366,14 +371,24 @@ class VesselPlant(Node):
         missing = sorted(self._wait_nodes - present)
         not_ready = sorted(self._not_ready())
         waited = time.monotonic() - self._wait_start
-        ready = n >= s.wait_for_subscribers and not missing and not not_ready
+        gaps = not_ready + missing + (['odom subscribers'] if n < s.wait_for_subscribers else [])
+        verdict = barrier_verdict(gaps, waited, s.wait_timeout,
+                                  RECORDER if RECORDER in self._wait_ready else None)
+        ready = verdict == 'start'
+        if verdict == 'refuse':
+            self._finished = True
+            self._timer.cancel()
+            raise RunRefused(refused_line(
+                f'{RECORDER} not ready after wait_timeout = {fmt_s(s.wait_timeout)} s (a recorded '
+                f'run does not start without its recorder; not ready: {not_ready}; missing '
+                f'nodes: {missing or "-"}; odom subscribers {n} of {s.wait_for_subscribers})'))
         if not ready and waited >= self._next_hold_note:
             self._next_hold_note += 5.0
             self.get_logger().info(
                 f'start barrier: {waited:.0f} s; odom subscribers {n} of '
                 f'{s.wait_for_subscribers}; missing nodes: {missing or "-"}; not ready: '
                 f'{not_ready or "-"}')
-        if ready or waited > s.wait_timeout:
+        if verdict != 'wait':
             # a node of this stack's name seen now refuses the run before its first step,
             # not at the next once-a-second check after it
             self.trust.check_impostors()
@@ -599,7 +614,8 @@ class VesselPlant(Node):
         if d > 0.0 and elapsed >= d - 1e-9:
             self._finished = True
             self._timer.cancel()
-            self._diagnostics(self.sim_time())
+            self._diagnostics(self.sim_time(), done=True)  # the last status: the watch on
+            # the plant (runend.PlantWatch) ends here
             # reliable delivery needs the writer alive until its readers have the last samples
             # (bounded: a killed reader never acknowledges)
             if not wait_for_acks([self.out.publisher(t) for t in (c.ODOM, c.CLOCK, c.DIAGNOSTICS)
@@ -665,7 +681,7 @@ class VesselPlant(Node):
         self._diagnostics(self.sim_time(), waiting=waiting)
 
     def _diagnostics(self, t: float, waiting: str = '',
-                     level: int | None = None) -> None:
+                     level: int | None = None, done: bool = False) -> None:
         self._last_diag = t
         self.diag_watch.sent()
         stale = self.hold.stale() if not (self._settings.publish_clock and self._lockstep_on) \
@@ -682,6 +698,8 @@ class VesselPlant(Node):
             msg = 'no fresh command on ' + ', '.join(f'cmd/{k}' for k in stale) + ' (using 0)'
         else:
             msg = 'running'
+        if done:
+            msg = f'{PLANT_DONE_STATUS}: simulated {fmt_s(t)} s'
         if foreign:
             msg = '; '.join(foreign + [msg])
         values: list[tuple[str, object]] = [
