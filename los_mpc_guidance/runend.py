@@ -146,6 +146,11 @@ class PlantWatch:
     cut, however slow its steps: only no sign at all counts. After the plant's last status
     (:data:`PLANT_DONE_STATUS`: it simulated its duration) nothing is watched any more.
 
+    The watcher can be stopped or starved too: :meth:`check` is called periodically (every
+    ``timeout / 10`` s at most 0.5 s), and when it was not called for more than half the
+    timeout, what the watcher has not taken yet may be waiting in its queues, so the silence
+    is counted afresh from then - a late watcher delays a cut, it never makes one.
+
     All times are wall seconds of one monotonic clock (``now``); ``stamp`` is simulated s.
     """
 
@@ -157,6 +162,7 @@ class PlantWatch:
         #: the stamp of the last step seen, simulated s (None: none yet)
         self.last_step: float | None = None
         self._heard: float | None = None  # wall s of the last step or status
+        self._checked: float | None = None  # wall s of the last check()
         self.done = False
 
     def step(self, stamp: float, now: float) -> None:
@@ -180,14 +186,22 @@ class PlantWatch:
             return None
         return self.reason()
 
+    def check(self, now: float) -> str | None:
+        """The periodic check: :meth:`overdue`, after a gap of more than ``timeout / 2`` since
+        the last check (this watcher did not run) counted as hearing the plant now."""
+        if (self._checked is not None and self._heard is not None
+                and now - self._checked > self.timeout / 2.0):
+            self._heard = max(self._heard, now)
+        self._checked = now
+        return self.overdue(now)
+
     def reason(self) -> str:
-        last = ('no step seen' if self.last_step is None
-                else f'last step t = {fmt_s(self.last_step)} s')
-        return (f'{self.plant} published no step for {fmt_s(self.timeout)} s (lockstep.timeout; '
-                f'{last}, and no status either: stopped or hung)')
+        first = '' if self.last_step is not None else ', not even its first one'
+        return (f'{self.plant} published no step for {fmt_s(self.timeout)} s{first} '
+                '(lockstep.timeout; no status either: stopped or hung)')
 
     def cut(self, duration: float | None = None) -> str:
-        """The run-cut line at the last step seen."""
+        """The run-cut line at the last step seen (``t = ?`` before the first)."""
         return cut_line(self.last_step, duration, self.reason())
 
 

@@ -47,8 +47,11 @@
 #   run cut at t = 58.0 of 70.0 s: autopilot answered no step for 10.0 s (...)
 # and the summary says `simulated T of D s` (read from the plant's end line). Exit codes:
 #   0  simulated --duration, bag complete, (lockstep) equal to its headless twin
-#   1  run cut: the lockstep watchdog, a node exited or failed, the plant ended short
-#   2  refused to start: bad option, --out/--bag exists, another stack on the domain
+#   1  run cut: the lockstep watchdog, the autopilot's watch on a stopped or hung plant (no
+#      step and no status for lockstep.timeout s), a node exited or failed, the plant ended short
+#   2  refused to start: bad option, --out/--bag exists, another stack on the domain, or (the
+#      plant's start barrier) a recorded run whose recorder was not ready by wait_timeout:
+#      `run refused: mcap_recorder not ready ...` printed last
 #   3  bag INCOMPLETE (the audit's line is printed last)
 #   4  the lockstep run differs from its headless twin
 #   5  the bag cannot be written (`disk full at t = ...`, or unwritable): the recorder exits
@@ -471,7 +474,8 @@ if [ -n "$early" ]; then
     status=5
   elif why=$("$py" -m los_mpc_guidance.runend reason "$out/logs/$early.log" 2>/dev/null); then
     # the node cut the run itself (the autopilot's watch on a stopped or hung plant): its
-    # reason; the span from the plant's end line, else the last step that node saw
+    # reason; the span from the plant's end line (a plant continued by the stop writes one),
+    # else the last step that node saw
     [ -n "$span" ] || span=$("$py" -m los_mpc_guidance.runend span "$out/logs/$early.log" 2>/dev/null) || span=""
     cut_at "$why"
     status=1

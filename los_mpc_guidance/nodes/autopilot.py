@@ -297,7 +297,7 @@ class AutopilotNode(Node):
                     watch.status(time.monotonic(), st.message)
 
         def check() -> None:
-            if watch.overdue(time.monotonic()) is not None:
+            if watch.check(time.monotonic()) is not None:
                 raise RunFailed(watch.cut())
         self.create_subscription(DiagnosticArray, c.DIAGNOSTICS, on_status, RELIABLE_QOS)
         self.create_timer(min(0.5, max(0.02, cfg.lockstep.timeout / 10.0)), check,

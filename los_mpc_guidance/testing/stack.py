@@ -20,7 +20,7 @@ from typing import Any, Iterator, Mapping
 import yaml
 
 from ..errors import GuidanceError
-from ..runend import cut_line, plant_cut, plant_span, reached
+from ..runend import cut_line, cut_reason, plant_cut, plant_span, reached
 from .domains import leased_domain
 from .run import RunData, read_run
 
@@ -183,7 +183,11 @@ def _run(duration: float, workdir: Path, dom: Domain, params: dict[str, dict[str
         while plant.alive():
             dead = [n for n in stack.dead() if n != 'vessel_plant']
             if dead:
-                why = ', '.join(f'{n} exited (exit {stack[n].returncode()})' for n in dead)
+                # a node that cut the run itself (the autopilot's watch on a stopped plant)
+                # says why; the others by their exit
+                why = ', '.join(cut_reason(plant_cut(stack[n].log_text()) or '')
+                                if plant_cut(stack[n].log_text()) else
+                                f'{n} exited (exit {stack[n].returncode()})' for n in dead)
                 break
             if end is not None and time.monotonic() > end:
                 why = f'the caller\'s timeout of {timeout:g} s (wall) ran out'

@@ -106,9 +106,8 @@ def test_a_stopped_plant_cuts_the_run_naming_it_and_the_span(
     m = re.fullmatch(CUT_RE, lines[-1])
     assert m, text
     assert m['d'] == '100.0' and seen <= float(m['t']) < 100.0, (seen, lines[-1])
-    assert re.fullmatch(r'vessel_plant published no step for 3\.0 s \(lockstep\.timeout; last '
-                        r'step t = [0-9.]+ s, and no status either: stopped or hung\)',
-                        m['why']), m['why']
+    assert m['why'] == ('vessel_plant published no step for 3.0 s (lockstep.timeout; no status '
+                        'either: stopped or hung)'), m['why']
     assert f'[run_stack] simulated {m["t"]} of 100.0 s' in lines
     assert 'twin:' not in text
     pids = _pids(text)

@@ -21,8 +21,8 @@ def test_a_silent_plant_is_cut_after_the_timeout_naming_it_and_the_last_step() -
     w.step(3.4, 100.5)
     assert w.overdue(110.5) is None  # exactly the timeout: not yet
     why = w.overdue(110.6)
-    assert why == ('vessel_plant published no step for 10.0 s (lockstep.timeout; last step '
-                   't = 3.4 s, and no status either: stopped or hung)')
+    assert why == ('vessel_plant published no step for 10.0 s (lockstep.timeout; no status '
+                   'either: stopped or hung)')
     assert w.cut(100.0) == f'run cut at t = 3.4 of 100.0 s: {why}'
     assert w.cut() == f'run cut at t = 3.4 s: {why}'
 
@@ -45,12 +45,46 @@ def test_a_slow_plant_is_never_cut_its_statuses_keep_it_alive() -> None:
     assert w.overdue(t + 60.0 + 10.1) is not None
 
 
+def _checks(w: PlantWatch, start: float, end: float, period: float = 0.25) -> str | None:
+    """``w.check`` every ``period`` wall s from ``start`` to ``end``: the first reason, if any."""
+    t = start
+    while t <= end + 1e-9:
+        why = w.check(t)
+        if why is not None:
+            return why
+        t += period
+    return None
+
+
+def test_the_periodic_check_cuts_a_plant_silent_for_the_timeout_and_not_before() -> None:
+    w = PlantWatch(3.0)
+    w.step(0.0, 0.0)
+    for k in range(1, 40):  # a slow plant: one step every wall second
+        assert _checks(w, k - 1.0, k - 0.01) is None
+        w.step(0.02 * k, float(k))
+    assert _checks(w, 39.0, 41.9) is None
+    assert _checks(w, 42.0, 42.5) is not None  # 3 s after its last step
+
+
+def test_a_watcher_that_was_itself_stopped_does_not_cut_at_once() -> None:
+    """The watcher stopped for 20 s (SIGSTOP on the autopilot; what the plant sent meanwhile
+    waits in its queues): its first check after that counts the silence afresh; a plant that
+    is still silent is cut a timeout later."""
+    w = PlantWatch(3.0)
+    w.step(1.0, 0.0)
+    assert _checks(w, 0.0, 1.0) is None
+    assert w.check(21.0) is None  # not a cut: the watcher did not look for 20 s
+    w.status(21.1)  # its queued messages, taken now
+    assert _checks(w, 21.25, 24.0) is None
+    assert _checks(w, 24.25, 24.5) is not None
+
+
 def test_nothing_is_cut_before_the_plant_was_heard_nor_after_it_finished() -> None:
     w = PlantWatch(2.0)
     assert w.overdue(1e6) is None  # not started yet (a slow start-up is not a stopped plant)
     w.status(0.0, 'lockstep: waiting for the start barrier (simulated time held at 0)')
     assert w.overdue(2.5) is not None  # stopped in the start barrier: cut, no step seen
-    assert 'no step seen' in w.reason() and w.cut(30.0).startswith('run cut at t = ? of 30.0 s')
+    assert 'not even its first one' in w.reason() and w.cut(30.0).startswith('run cut at t = ? of 30.0 s')
     w.step(0.0, 3.0)
     w.status(4.0, f'{runend.PLANT_DONE_STATUS}: simulated 30.0 s')
     assert w.done and w.overdue(1e6) is None
