@@ -685,7 +685,7 @@ def run_lockstep(sim_s: float, domain_id: int, workdir: Path, config: Path | Non
         meter = CpuMeter({n: p.pid for n, p in stack.procs.items()})
         plant = stack['vessel_plant']
         # the start barrier: until the first odometry, or a node is gone (the plant starts
-        # after its wait_timeout at the latest)
+        # after its wait_timeout at the latest, or refuses a recorded run then)
         obs.wait_for(lambda: obs.count('odom') > 0 or bool(stack.dead()), math.inf)
         t0 = time.monotonic()
         meter.reset()
