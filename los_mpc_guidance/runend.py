@@ -17,7 +17,7 @@ plant's own watchdog cannot report a plant that is stopped (SIGSTOP) or hung, so
 watches the plant and cuts the run when the plant has published nothing at all - no step and no
 status - for ``lockstep.timeout`` wall s. :func:`barrier_verdict`, the start barrier: a run that
 waits for the recorder (it was asked to be recorded) is refused (:func:`refused_line`) rather
-than started without it when ``wait_timeout`` runs out.
+than started without it, once the barrier has made no progress for ``wait_timeout`` s.
 """
 
 from __future__ import annotations
@@ -206,22 +206,25 @@ class PlantWatch:
 
 
 def barrier_verdict(missing: list[str], waited: float, wait_timeout: float,
-                    recorder: str | None) -> str:
-    """What the start barrier does now: ``'start'`` (nothing ``missing``), ``'wait'`` (within
-    ``wait_timeout`` wall s), ``'start anyway'`` (``wait_timeout`` has run out: the run starts
-    without the missing nodes, whom the lockstep watchdog then names) or ``'refuse'``: the run
-    was asked to be recorded (``recorder``, the recorder's name, awaited) and the recorder is
-    among the ``missing`` when ``wait_timeout`` runs out - a recorded run never starts without
-    its recorder (its bag would not hold the run). ``missing`` as
-    :func:`~los_mpc_guidance.core.lockstep.barrier_missing` names them (``name`` or
-    ``name (matched ...)``)."""
+                    recorder: str | None, stalled: float | None = None) -> str:
+    """What the start barrier does now (``missing`` as
+    :func:`~los_mpc_guidance.core.lockstep.barrier_missing` names them: ``name`` or
+    ``name (matched ...)``; ``waited``: wall s since the barrier began; ``stalled``: wall s
+    since ``missing`` last changed, default ``waited``):
+
+    - ``'start'``: nothing is missing;
+    - a recorded run (``recorder``, the recorder's name, is awaited) whose recorder is among the
+      ``missing``: ``'wait'`` while the barrier makes progress, ``'refuse'`` once it has made
+      none for ``wait_timeout`` s - a recorded run never starts without its recorder (its bag
+      would not hold the run), and a slow start that progresses is never refused;
+    - otherwise ``'wait'`` for ``wait_timeout`` s, then ``'start anyway'``: the run starts
+      without the missing nodes, whom the lockstep watchdog then names.
+    """
     if not missing:
         return 'start'
-    if waited <= wait_timeout:
-        return 'wait'
     if recorder and any(m == recorder or m.startswith(recorder + ' ') for m in missing):
-        return 'refuse'
-    return 'start anyway'
+        return 'refuse' if (waited if stalled is None else stalled) > wait_timeout else 'wait'
+    return 'start anyway' if waited > wait_timeout else 'wait'
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -50,8 +50,8 @@
 #   1  run cut: the lockstep watchdog, the autopilot's watch on a stopped or hung plant (no
 #      step and no status for lockstep.timeout s), a node exited or failed, the plant ended short
 #   2  refused to start: bad option, --out/--bag exists, another stack on the domain, or (the
-#      plant's start barrier) a recorded run whose recorder was not ready by wait_timeout:
-#      `run refused: mcap_recorder not ready ...` printed last
+#      plant's start barrier) a recorded run whose recorder is not ready, the barrier making
+#      no progress for wait_timeout s: `run refused: mcap_recorder not ready, ...` printed last
 #   3  bag INCOMPLETE (the audit's line is printed last)
 #   4  the lockstep run differs from its headless twin
 #   5  the bag cannot be written (`disk full at t = ...`, or unwritable): the recorder exits

@@ -32,7 +32,8 @@ whole run) until ``odom`` has ``wait_for_subscribers`` subscribers, each of ``wa
 to it and each of ``wait_for_ready`` has announced ``ready`` on ``stack/ready`` (the recorder:
 with every other named node's publishers matched), or ``wait_timeout`` wall s have passed: then
 the run starts without the missing nodes - unless the recorder is in ``wait_for_ready`` and not
-ready: a recorded run does not start without its recorder, the plant exits 2 with
+ready: a recorded run does not start without its recorder; once the barrier has made no
+progress (what it waits for unchanged) for ``wait_timeout`` s the plant exits 2 with
 ``run refused: ...`` naming what is missing (:func:`~los_mpc_guidance.runend.barrier_verdict`).
 """
 
@@ -190,7 +191,9 @@ PLANT = Group('', PlantSettings, {
     'wait_for_ready': _M('with publish_clock: hold simulated time at 0 until each of these nodes '
                          '(comma-separated, e.g. "autopilot,mpc_planner,mcap_recorder") has '
                          'announced ready on stack/ready', read_only=True),
-    'wait_timeout': _M('give up waiting for subscribers after this long (wall clock), s',
+    'wait_timeout': _M('give up waiting for subscribers after this long (wall clock), s, and '
+                       'start; a recorded run (mcap_recorder in wait_for_ready) is refused (exit '
+                       '2) instead once the barrier has made no progress for this long',
                        0.0, 3600.0, read_only=True),
     'frame_id': _M('odometry header.frame_id (REP-105 odom frame, ENU)', read_only=True),
     'child_frame_id': _M('odometry child_frame_id (REP-105 base_link, FLU)', read_only=True),
@@ -298,6 +301,9 @@ class VesselPlant(Node):
             self._waiting = (s.wait_for_subscribers > 0 or bool(self._wait_nodes)
                              or bool(self._wait_ready))
             self._wait_start = time.monotonic()
+            #: what the start barrier last waited for, and since when (wall s): its progress
+            self._gaps: list[str] | None = None
+            self._gaps_since = self._wait_start
             self._next_hold_note = 5.0  # the hold says what it waits for every 5 s
             self._lockstep_on = self._ls.enabled
             self._settle_until: float | None = None
@@ -371,17 +377,23 @@ class VesselPlant(Node):
         missing = sorted(self._wait_nodes - present)
         not_ready = sorted(self._not_ready())
         waited = time.monotonic() - self._wait_start
-        gaps = not_ready + missing + (['odom subscribers'] if n < s.wait_for_subscribers else [])
+        gaps = not_ready + missing + ([f'odom subscribers {n} of {s.wait_for_subscribers}']
+                                      if n < s.wait_for_subscribers else [])
+        now = time.monotonic()
+        if gaps != self._gaps:  # progress: what the barrier waits for has changed
+            self._gaps, self._gaps_since = gaps, now
         verdict = barrier_verdict(gaps, waited, s.wait_timeout,
-                                  RECORDER if RECORDER in self._wait_ready else None)
+                                  RECORDER if RECORDER in self._wait_ready else None,
+                                  stalled=now - self._gaps_since)
         ready = verdict == 'start'
         if verdict == 'refuse':
             self._finished = True
             self._timer.cancel()
             raise RunRefused(refused_line(
-                f'{RECORDER} not ready after wait_timeout = {fmt_s(s.wait_timeout)} s (a recorded '
-                f'run does not start without its recorder; not ready: {not_ready}; missing '
-                f'nodes: {missing or "-"}; odom subscribers {n} of {s.wait_for_subscribers})'))
+                f'{RECORDER} not ready, and the start barrier made no progress for wait_timeout '
+                f'= {fmt_s(s.wait_timeout)} s (a recorded run does not start without its '
+                f'recorder; not ready: {not_ready}; missing nodes: {missing or "-"}; odom '
+                f'subscribers {n} of {s.wait_for_subscribers}; waited {waited:.1f} s)'))
         if not ready and waited >= self._next_hold_note:
             self._next_hold_note += 5.0
             self.get_logger().info(

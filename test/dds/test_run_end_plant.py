@@ -2,8 +2,8 @@
 mid-run (SIGSTOP) is seen by the autopilot's watch on it (no step and no status for
 ``lockstep.timeout`` s): ``scripts/run_stack.sh`` prints a last line naming vessel_plant and the
 simulated span, exits 1, every node ends and the bag stays readable; a recorded run whose
-recorder is not ready when the start barrier's ``wait_timeout`` runs out is refused (exit 2, the
-refusal naming the recorder) and publishes no step.
+recorder is not ready, the start barrier making no progress for ``wait_timeout`` s, is refused
+(exit 2, the refusal naming the recorder) and publishes no step.
 
 The waits are events (odometry counted by an observer, a process's exit); the wall-clock
 bounds are only against a hung test.
@@ -130,10 +130,10 @@ def _overlay(tmp: Path) -> Path:
 
 def test_a_recorded_run_without_its_recorder_is_refused_and_publishes_no_step(
         procs: Processes, spin: Spin, tmp_path: Path) -> None:
-    """The plant waits for mcap_recorder (a recorded run), which never starts: when
-    wait_timeout = 3 s runs out the plant refuses the run (exit 2, `run refused: mcap_recorder
-    not ready ...`) and publishes no odometry - its statuses reach the observer, their odom
-    counter stays 0."""
+    """The plant waits for mcap_recorder (a recorded run), which never starts: once the barrier
+    has made no progress for wait_timeout = 3 s the plant refuses the run (exit 2, `run
+    refused: mcap_recorder not ready ...`) and publishes no odometry - its statuses reach the
+    observer, their odom counter stays 0."""
     obs = spin.add(Observer(spin.ctx, sim_time=False))
     overlay = _overlay(tmp_path)
     for n in ('vessel_plant', 'autopilot', 'mpc_planner'):
@@ -142,9 +142,9 @@ def test_a_recorded_run_without_its_recorder_is_refused_and_publishes_no_step(
     wait_for(lambda: plant.poll() is not None, RUN_BOUND_S, 'the plant to refuse the run')
     log = procs.log('vessel_plant')
     assert plant.returncode == 2, log
-    assert re.search(r'run refused: mcap_recorder not ready after wait_timeout = 3\.0 s \(a '
-                     r'recorded run does not start without its recorder; not ready: \[[^]]*'
-                     r"'mcap_recorder'", log), log
+    assert re.search(r'run refused: mcap_recorder not ready, and the start barrier made no '
+                     r'progress for wait_timeout = 3\.0 s \(a recorded run does not start '
+                     r"without its recorder; not ready: \[[^]]*'mcap_recorder'", log), log
     assert 'simulated time starts' not in log and 'Traceback' not in log
     statuses = [v for _, name, _, v in obs.rec.diag if name == '/vessel_plant']
     assert statuses, 'no status of the plant reached the observer'
@@ -206,9 +206,9 @@ def test_run_stack_refuses_a_recorded_run_whose_recorder_is_not_ready(
             p.wait(5)
     lines = text.strip().splitlines()
     assert p.returncode == 2, text
-    assert re.fullmatch(r'\[run_stack\] run refused: mcap_recorder not ready after '
-                        r'wait_timeout = 3\.0 s \(.*\) \(refused to start: exit 2\)',
-                        lines[-1]), text
+    assert re.fullmatch(r'\[run_stack\] run refused: mcap_recorder not ready, and the start '
+                        r'barrier made no progress for wait_timeout = 3\.0 s \(.*\) '
+                        r'\(refused to start: exit 2\)', lines[-1]), text
     assert 'run cut' not in text and 'twin:' not in text and 'bag:' not in text
     assert '[run_stack] simulated 0.0 of 10.0 s' in lines
     plant_log = (tmp_path / 'run' / 'logs' / 'vessel_plant.log').read_text()

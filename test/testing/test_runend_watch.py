@@ -99,25 +99,31 @@ def test_the_watch_names_the_trusted_plant_and_refuses_a_bad_timeout() -> None:
             PlantWatch(bad)
 
 
-@pytest.mark.parametrize('missing, waited, recorder, verdict', [
-    ([], 0.0, 'mcap_recorder', 'start'),
-    ([], 99.0, 'mcap_recorder', 'start'),
-    (['mcap_recorder'], 29.0, 'mcap_recorder', 'wait'),
-    (['mcap_recorder'], 31.0, 'mcap_recorder', 'refuse'),
-    (['mcap_recorder (matched autopilot)'], 31.0, 'mcap_recorder', 'refuse'),
-    (['autopilot'], 31.0, 'mcap_recorder', 'start anyway'),  # the watchdog names it then
-    (['autopilot', 'mcap_recorder'], 31.0, 'mcap_recorder', 'refuse'),
-    (['mcap_recorder'], 31.0, None, 'start anyway'),  # not recorded: not awaited
-    (['mcap_recorder_2'], 31.0, 'mcap_recorder', 'start anyway'),
+@pytest.mark.parametrize('missing, waited, stalled, recorder, verdict', [
+    ([], 0.0, 0.0, 'mcap_recorder', 'start'),
+    ([], 99.0, 99.0, 'mcap_recorder', 'start'),
+    (['mcap_recorder'], 29.0, 29.0, 'mcap_recorder', 'wait'),
+    (['mcap_recorder'], 31.0, 31.0, 'mcap_recorder', 'refuse'),
+    (['mcap_recorder (matched autopilot)'], 31.0, 31.0, 'mcap_recorder', 'refuse'),
+    # a slow start that progresses (the recorder matched a node 5 s ago) is not refused
+    (['mcap_recorder (matched autopilot)'], 300.0, 5.0, 'mcap_recorder', 'wait'),
+    (['autopilot'], 31.0, 31.0, 'mcap_recorder', 'start anyway'),  # the watchdog names it
+    (['autopilot'], 31.0, 1.0, 'mcap_recorder', 'start anyway'),
+    (['autopilot', 'mcap_recorder'], 31.0, 31.0, 'mcap_recorder', 'refuse'),
+    (['mcap_recorder'], 31.0, 31.0, None, 'start anyway'),  # not recorded: not awaited
+    (['mcap_recorder_2'], 31.0, 31.0, 'mcap_recorder', 'start anyway'),
 ])
 def test_the_barrier_refuses_a_recorded_run_without_its_recorder(
-        missing: list[str], waited: float, recorder: str | None, verdict: str) -> None:
-    assert barrier_verdict(missing, waited, 30.0, recorder) == verdict
+        missing: list[str], waited: float, stalled: float, recorder: str | None,
+        verdict: str) -> None:
+    assert barrier_verdict(missing, waited, 30.0, recorder, stalled=stalled) == verdict
+    if stalled == waited:
+        assert barrier_verdict(missing, waited, 30.0, recorder) == verdict
 
 
 REFUSED_LOG = """[INFO] [1.0] [vessel_plant]: plant: dt=0.005 s (euler), odom 50.0 Hz, lockstep
 [INFO] [6.0] [vessel_plant]: start barrier: 5 s; ...; not ready: ['mcap_recorder']
-[ERROR] [31.0] [vessel_plant]: run refused: mcap_recorder not ready after wait_timeout = 30.0 s (...)
+[ERROR] [31.0] [vessel_plant]: run refused: mcap_recorder not ready, and the start barrier made no progress for wait_timeout = 30.0 s (...)
 """
 AUTOPILOT_LOG = """[INFO] [1.0] [autopilot]: ...
 [ERROR] [20.0] [autopilot]: run cut at t = 3.4 s: vessel_plant published no step for 10.0 s (x)
@@ -126,8 +132,9 @@ AUTOPILOT_LOG = """[INFO] [1.0] [autopilot]: ...
 
 def test_refusal_and_a_nodes_cut_read_back_from_the_logs(tmp_path: Path) -> None:
     assert runend.refused_line('why') == 'run refused: why'
-    assert runend.plant_refused(REFUSED_LOG) == ('run refused: mcap_recorder not ready after '
-                                                 'wait_timeout = 30.0 s (...)')
+    assert runend.plant_refused(REFUSED_LOG) == (
+        'run refused: mcap_recorder not ready, and the start barrier made no progress for '
+        'wait_timeout = 30.0 s (...)')
     assert runend.plant_span(REFUSED_LOG) == 0.0  # nothing was simulated
     assert runend.plant_refused(AUTOPILOT_LOG) is None
     assert runend.plant_span(AUTOPILOT_LOG) == 3.4
