@@ -346,16 +346,6 @@ overlay="$out/run_params.yaml"
     echo "      enabled: true"
     echo "      on_timeout: $on_timeout"
   fi
-  if [ "$lockstep" = 1 ]; then
-    # in lockstep a step's odometry is paired by its stamp; the node clock comes from the
-    # best-effort /clock, which a reader whose queue overflowed on a loaded machine can receive
-    # many steps late (seen: 0.52 s): the stamp-in-the-future check must not drop the step
-    for n in autopilot mpc_planner; do
-      echo "$n:"
-      echo "  ros__parameters:"
-      echo "    odom_max_future: 5.0"
-    done
-  fi
   echo "vessel_plant:"
   echo "  ros__parameters:"
   echo "    publish_clock: true"

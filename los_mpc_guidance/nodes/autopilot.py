@@ -33,9 +33,10 @@ waits for that tick's ``guidance/mu_stamped`` before commanding; a newer odometr
 
 Faults (the controller's): mu older than ``mu_timeout`` -> mu = 0 (Delta held, still stable);
 odometry that is not finite, has a bad quaternion, a stamp outside [now - ``odom_max_age``,
-now + ``odom_max_future``], unexpected frames, or a position, speed or jump the vessel cannot
-have (``plausibility.*``, core/plausibility.py) is dropped and counted; no good odometry for
-``odom_timeout`` -> zero commands, Delta held.
+now + ``odom_max_future``] (the future bound free-running only: in lockstep the step's
+odometry is paired by its stamp, ``OdomCheck.paired_by_stamp``), unexpected frames, or a
+position, speed or jump the vessel cannot have (``plausibility.*``, core/plausibility.py) is
+dropped and counted; no good odometry for ``odom_timeout`` -> zero commands, Delta held.
 """
 
 from __future__ import annotations
@@ -131,7 +132,8 @@ AUTOPILOT = Group('', AutopilotSettings, {
                        0.0, 3600.0),
     'odom_max_age': _M('odometry stamped more than this before the node clock is dropped, s',
                        0.0, 3600.0),
-    'odom_max_future': _M('odometry stamped more than this after the node clock is dropped, s',
+    'odom_max_future': _M('odometry stamped more than this after the node clock is dropped, s '
+                          '(free-running; in lockstep the step odometry is paired by its stamp)',
                           0.0, 3600.0),
     'frame_id': _M('expected odometry header.frame_id', read_only=True),
     'child_frame_id': _M("expected odometry child_frame_id ('' accepts any)", read_only=True),
@@ -244,7 +246,7 @@ class AutopilotNode(Node):
         self.trust = Trust(self)
         odom_sub = self.trust.subscribe(Odometry, c.ODOM, self._on_odom,
                                         LOCKSTEP_QOS if self._lockstep else LATEST_QOS, tr.plant)
-        self.trust.watch(c.CLOCK, tr.plant)
+        self.trust.clock(tr.plant, self._lockstep)
         if self._lockstep:
             mu_sub = self.trust.subscribe(Float64MultiArray, c.MU_STAMPED,
                                           self._on_mu_stamped, LOCKSTEP_QOS, tr.planner)
@@ -282,7 +284,8 @@ class AutopilotNode(Node):
     @staticmethod
     def _odom_check(cfg: AutopilotConfig) -> OdomCheck:
         s = cfg.settings
-        return OdomCheck(s.frame_id, s.child_frame_id, s.odom_max_age, s.odom_max_future)
+        return OdomCheck(s.frame_id, s.child_frame_id, s.odom_max_age, s.odom_max_future,
+                         paired_by_stamp=cfg.lockstep.enabled)
 
     # --- parameters ------------------------------------------------------------------------
     def _live_check(self, cfg: AutopilotConfig) -> None:

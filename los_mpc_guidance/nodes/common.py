@@ -34,6 +34,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.time import Time
+from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
 from .. import contract
@@ -69,19 +70,29 @@ def stamp_seconds(stamp: object) -> float:
 @dataclass(frozen=True)
 class OdomCheck:
     """What makes an odometry message usable: its frames and how far its stamp may lie in the
-    past or the future of the receiving node's clock (s)."""
+    past or the future of the receiving node's clock (s).
+
+    ``paired_by_stamp`` (lockstep): the odometry is the pinned plant's step, paired with the
+    other answers of the step by its stamp, and its stamp *is* the step's time; the node clock
+    (``/clock``, another writer of the plant's, taken on its own) may lag it without anything
+    being wrong, so a stamp ahead of the node clock is no reason to drop the step (a dropped
+    step is never answered: the run would stall). ``max_future`` applies only free-running,
+    where the node clock is the time base and a stamp ahead of it is a wrong or foreign clock.
+    """
 
     frame_id: str = 'odom'
     child_frame_id: str = 'base_link'
     max_age: float = 1.0
     max_future: float = 0.5
+    paired_by_stamp: bool = False
 
 
 def odometry_state(msg: Odometry, now_s: float, check: OdomCheck,
                    gate: OdometryGate | None = None) -> tuple[NedState, float]:
     """``(state in NED/FRD, stamp in s)`` of an Odometry, or :class:`InputError` saying why it
-    cannot be used (wrong frame, stamp too old or in the future, NaN/inf, bad quaternion, and
-    with ``gate`` a position, speed or jump the vessel cannot have: core/plausibility.py)."""
+    cannot be used (wrong frame, stamp too old or - unless ``check.paired_by_stamp`` - in the
+    future, NaN/inf, bad quaternion, and with ``gate`` a position, speed or jump the vessel
+    cannot have: core/plausibility.py)."""
     if msg.header.frame_id != check.frame_id:
         raise InputError(f'frame_id {msg.header.frame_id!r}, expected {check.frame_id!r}')
     if check.child_frame_id and msg.child_frame_id != check.child_frame_id:
@@ -90,7 +101,7 @@ def odometry_state(msg: Odometry, now_s: float, check: OdomCheck,
     t = stamp_seconds(msg.header.stamp)
     if t < now_s - check.max_age:
         raise InputError(f'stamp {t:.3f} s is {now_s - t:.3f} s old (limit {check.max_age} s)')
-    if t > now_s + check.max_future:
+    if t > now_s + check.max_future and not check.paired_by_stamp:
         raise InputError(
             f'stamp {t:.3f} s is {t - now_s:.3f} s in the future (limit {check.max_future} s)')
     p, q, tw = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
@@ -240,6 +251,13 @@ LOCKSTEP_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
 LOCKSTEP_PUB_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.TRANSIENT_LOCAL,
                               history=HistoryPolicy.KEEP_LAST, depth=1000)
+#: ``/clock`` when free-running (:meth:`Trust.clock`): best effort, so that any publisher connects
+#: (as rclpy's time source's reader), and a queue of 100, not 1: the queue is shared by all
+#: writers, and a foreign writer's samples must not push the trusted writer's out of it before
+#: the node takes them (drained at each wake-up, :mod:`.gid_take`)
+CLOCK_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
+                       durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST,
+                       depth=100)
 #: the recorder's progress (``stack/recorded``): only the newest value matters
 PROGRESS_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST,
@@ -413,12 +431,11 @@ class Trust:
     :meth:`subscribe` is ``create_subscription`` whose callback gets only the messages the rule
     accepts: with writer GIDs (:mod:`.gid_take`, when :func:`run_node` spins its
     :class:`~.gid_take.GidExecutor`) only the pinned writer's, else (the fallback, logged once)
-    the topic-level rule. :meth:`watch` trust-checks ``/clock``, which rclpy's time source takes:
-    with GIDs a foreign writer's clock is dropped before the time source sees it, without them it
-    is reported only. :meth:`subscribe_ready` takes ``stack/ready``, where each node may announce
-    only itself. The graph is read again every second (steady clock), and at once when a
-    subscription's count of matched writers changes or a message comes from a writer it does not
-    know. A foreign publisher is logged once as an error naming its node; :meth:`problems` and
+    the topic-level rule. :meth:`clock` is the node's time under ``use_sim_time``: ``/clock``
+    taken by the node's own subscription under the same rule (rclpy's time source detached).
+    :meth:`subscribe_ready` takes ``stack/ready``, where each node may announce only itself.
+    The graph is read again every second (steady clock), and at once when a subscription's count
+    of matched writers changes or a message comes from a writer it does not know. A foreign publisher is logged once as an error naming its node; :meth:`problems` and
     :meth:`values` put it and the drops (``foreign_dropped``) into the node's diagnostics.
 
     ``stack`` names the nodes (besides this one and the trusted ones) of which a second node of
@@ -439,7 +456,6 @@ class Trust:
         self._fatal = fatal
         self._started = started or (lambda: True)
         self._impostors_told: set[str] = set()
-        self._clock: tuple[TrustedSource, Any] | None = None
         self._ready_dropped: Counter[str] = Counter()
         #: the latest stack/ready announcement of each writer the graph has not named yet
         self._ready_pending: dict[bytes, Any] = {}
@@ -507,30 +523,32 @@ class Trust:
         self._refresh(src, sub)
         return sub
 
-    def watch(self, topic: str, trusted: str) -> None:
-        """``/clock`` (``topic``) from ``trusted`` only: the time source's subscription is
-        taken through the rule once it exists (with GIDs), else foreign writers are reported."""
-        if trusted:
-            src = TrustedSource(self._node.resolve_topic_name(topic), self.trusted_name(trusted),
-                                with_gid=self._gid)
-            self._clock = (src, None)
-            self._entries.append((src, None))
-            self._guard_clock()
-            self._refresh(src, None)
+    def clock(self, trusted: str, lockstep: bool = False) -> Any:
+        """The node's time under ``use_sim_time``: ``/clock`` from ``trusted`` only, taken by a
+        subscription of this node through the rule (:meth:`subscribe`) in place of rclpy's time
+        source's, whose messages nothing checks. rclpy's ``TimeSource`` is detached from the
+        node (its ``/clock`` subscription destroyed; ``use_sim_time`` is read-only, so it is
+        never re-created) and fed by this subscription (``TimeSource.clock_callback``: the node
+        clock and every clock attached to it follow the trusted writer's time).
 
-    def _guard_clock(self) -> None:
-        """Put the time source's ``/clock`` subscription under the rule (with GIDs)."""
-        if self._clock is None or not self._gid:
-            return
-        src, sub = self._clock
-        ts = getattr(self._node, '_time_source', None)
-        cs = getattr(ts, '_clock_sub', None)
-        if cs is None or cs is sub:
-            return
-        gid_take.register(cs, lambda gid: self._allowed(src, cs, gid),
-                          lambda msg, gid: cs.callback(msg))
-        self._clock = (src, cs)
-        self._entries = [(s, cs if s is src else x) for s, x in self._entries]
+        QoS: in lockstep :data:`LOCKSTEP_QOS` (reliable, keep all: every sample of the plant
+        is taken, none pushed out of the reader's queue by a foreign writer's flood - with
+        rclpy's best-effort keep-last-1 reader a foreign writer's samples overwrote the plant's
+        before the node took them, and the node clock lagged the steps by up to seconds), else
+        :data:`CLOCK_QOS` (best effort, so that any ``/clock`` publisher connects, as rclpy's).
+        Without ``use_sim_time`` nothing is subscribed; a foreign ``/clock`` publisher is then
+        reported only. Returns the subscription (None without ``use_sim_time``)."""
+        if not self._node.get_parameter('use_sim_time').value:
+            if trusted:
+                src = TrustedSource(self._node.resolve_topic_name(contract.CLOCK),
+                                    self.trusted_name(trusted), with_gid=self._gid)
+                self._entries.append((src, None))
+                self._refresh(src, None)
+            return None
+        ts = self._node._time_source  # rclpy's, created and subscribed by Node.__init__
+        ts.detach_node()
+        return self.subscribe(ClockMsg, contract.CLOCK, ts.clock_callback,
+                              LOCKSTEP_QOS if lockstep else CLOCK_QOS, trusted)
 
     def subscribe_ready(self, callback: Callable[[Any], None], qos: QoSProfile) -> Any:
         """``stack/ready``: an announcement ``"<node> ..."`` is used only from a writer of that
@@ -631,10 +649,9 @@ class Trust:
             self._node.get_logger().error(
                 f'foreign publisher {name} on {src.topic}: only {src.trusted} may publish there'
                 + (': its messages are not used' if sub is not None else
-                   ' (reported only: rclpy takes this topic itself)'))
+                   ' (reported only: this node does not read it)'))
 
     def refresh(self) -> None:
-        self._guard_clock()
         for gid, msg in list(self._ready_pending.items()):  # writers named since (above)
             if self._writer_of(contract.READY, gid) is not None and self._ready_retry is not None:
                 self._ready_retry(msg, gid)

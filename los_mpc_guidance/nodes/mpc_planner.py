@@ -109,7 +109,8 @@ PLANNER = Group('', PlannerSettings, {
                         0.0, 3600.0),
     'odom_max_age': _M('odometry stamped more than this before the node clock is dropped, s',
                        0.0, 3600.0),
-    'odom_max_future': _M('odometry stamped more than this after the node clock is dropped, s',
+    'odom_max_future': _M('odometry stamped more than this after the node clock is dropped, s '
+                          '(free-running; in lockstep the step odometry is paired by its stamp)',
                           0.0, 3600.0),
     'frame_id': _M('expected odometry header.frame_id', read_only=True),
     'child_frame_id': _M("expected odometry child_frame_id ('' accepts any)", read_only=True),
@@ -219,7 +220,7 @@ class MpcPlanner(Node):
         odom_sub = self.trust.subscribe(Odometry, c.ODOM, self._on_odom, qos, cfg.trusted.plant)
         state_sub = self.trust.subscribe(Float64MultiArray, c.GUIDANCE_STATE, self._on_state,
                                          qos, cfg.trusted.autopilot)
-        self.trust.watch(c.CLOCK, cfg.trusted.plant)
+        self.trust.clock(cfg.trusted.plant, self._lockstep)
         self.ready = Readiness(self, [odom_sub, state_sub],
                                [self.out.publisher(c.MU_STAMPED if self._lockstep else c.MU)],
                                self.trust)
@@ -255,7 +256,8 @@ class MpcPlanner(Node):
     @staticmethod
     def _odom_check(cfg: PlannerConfig) -> OdomCheck:
         s = cfg.settings
-        return OdomCheck(s.frame_id, s.child_frame_id, s.odom_max_age, s.odom_max_future)
+        return OdomCheck(s.frame_id, s.child_frame_id, s.odom_max_age, s.odom_max_future,
+                         paired_by_stamp=cfg.lockstep.enabled)
 
     def _maybe_reconfigure(self) -> None:
         """A live parameter change: new planner and checks now; a new solver (built here, on

@@ -284,7 +284,7 @@ class VesselPlant(Node):
         self._last_diag = -math.inf
         if s.publish_clock:
             self.out.add(c.CLOCK, ClockMsg)
-            self.trust.watch(c.CLOCK, tr.plant)
+            self.trust.clock(tr.plant, self._ls.enabled)
             self._wait_nodes = _names(s.wait_for_nodes)
             self._wait_ready = _names(s.wait_for_ready)
             self._ready: dict[str, c.Ready] = {}
