@@ -113,4 +113,6 @@ def test_a_foreign_clock_writer_neither_steers_nor_stalls_a_lockstep_run(
     # 0 or 5 s back; the bound, one planner period of simulated time, is wide on purpose
     delays = [float(kv['publish_delay_node_ms']) for kv in diag.ticks]
     assert len(delays) >= int(SIM), diag.ticks
+    print(f'planner ticks: node clock - tick stamp at publication in [{min(delays):.0f}, '
+          f'{max(delays):.0f}] ms over {len(delays)} ticks')
     assert max(abs(d) for d in delays) < 1000.0, delays
