@@ -62,7 +62,7 @@ from .common import (ERROR, LATEST_QOS, LOCKSTEP_PUB_QOS, LOCKSTEP_QOS, OK, PUB_
                      OdomCheck, Outputs, Readiness,
                      DiagnosticsWatch, Seconds, Trust,
                      diagnostic_array, now_seconds, odometry_state, path_msg, run_node,
-                     stamped_record)
+                     stamp_seconds, stamped_record)
 from .params import (GUIDANCE, LOCKSTEP, MPC, PATH, PLAUSIBILITY, STABILITY, TRUSTED, VESSEL,
                      Group, LockstepParams, Meta, NodeParameters, TrustedParams,
                      check_plausibility, check_theorem1, finite_nonneg, finite_positive)
@@ -206,6 +206,9 @@ class MpcPlanner(Node):
         self.fallbacks = 0
         self.busy_ticks = 0
         self.odom_dropped = 0
+        #: lockstep: (stamp s, why) of the last odometry dropped; steps answered without one
+        self._refused: tuple[float, str] | None = None
+        self.refused_steps = 0
         self.last_status = ''
         self._solve_q: queue.Queue[_Job | None] = queue.Queue()
 
@@ -287,6 +290,9 @@ class MpcPlanner(Node):
         except InputError as err:
             self.odom_dropped += 1
             self.get_logger().warning(f'dropped odometry: {err}', throttle_duration_sec=2.0)
+            if self._lockstep:  # the step is still answered (_maybe_lockstep_tick)
+                self._refused = (stamp_seconds(msg.header.stamp), str(err))
+                self._maybe_lockstep_tick()
             return
         self._after_input()
 
@@ -323,6 +329,10 @@ class MpcPlanner(Node):
 
     def _maybe_lockstep_tick(self) -> None:
         odom, snap = self._odom, self._snap
+        refused = self._refused
+        if refused is not None and snap is not None and c.same_stamp(refused[0], snap.stamp):
+            self._answer_refused_step(refused[0], refused[1], snap)
+            return
         if odom is None or snap is None or not c.same_stamp(odom[1], snap.stamp):
             return
         t = odom[1]
@@ -343,6 +353,24 @@ class MpcPlanner(Node):
         res = self._anytime.solve(req)
         assert res is not None
         self._publish(req, res, t, time.monotonic(), req.state.delta)
+
+    def _answer_refused_step(self, t: float, why: str, snap: GuidanceSnapshot) -> None:
+        """Lockstep: the odometry of the step ``t`` was dropped (``why``). A planner instant
+        (or a leg switch) is still answered, with mu = 0 (the fallback for a missing input):
+        unanswered, the autopilot would wait for its mu and the plant's watchdog would cut the
+        run naming the autopilot. The run then differs from its headless twin, which the twin
+        check reports; the planner's log and diagnostics (``refused_steps``) say why."""
+        n = t / self._cfg.mpc.sample_time
+        if (abs(n - round(n)) > 1e-6 and not snap.switched) or \
+                c.same_stamp(t, self._last_lockstep_stamp):
+            return
+        self._last_lockstep_stamp = t
+        self.refused_steps += 1
+        self.fallbacks += 1
+        msg = f'lockstep: the odometry of t = {t:.2f} s was dropped ({why}): mu = 0 for it'
+        self.get_logger().error(msg)
+        self._publish(None, zero_result(snap.delta, self._cfg.mpc.horizon, msg), t,
+                      time.monotonic(), snap.delta)
 
     def _request(self, now: float, odom: tuple[NedState, float] | None,
                  snap: GuidanceSnapshot | None) -> PlanRequest | MpcResult:
@@ -482,6 +510,7 @@ class MpcPlanner(Node):
                 ('no_state_ticks', self._planner.no_state_ticks),
                 ('odom_dropped', self.odom_dropped),
                 ('odom_implausible', self.gate.dropped),
+                ('refused_steps', self.refused_steps),
                 ('leg', leg), ('switch_ticks', self.switch_ticks),
                 ('state_dropped', self.state_dropped),
                 ('rejected_mu', self._anytime.rejected),

@@ -478,7 +478,12 @@ class VesselPlant(Node):
         if not missing:
             return
         stamp = self.gate.stamp
-        who = (self._node_of(c.CMD_STAMPED, f'cmd/stamped for t = {stamp:.2f} s')
+        # at a planner instant the autopilot's commands wait for the planner's mu: with neither
+        # in, the planner is named too (it may be the one that did not answer)
+        also = ('' if missing != 'commands' or self.gate.mu_in else
+                f'; at this planner instant it waits for {self._names_of(c.MU_STAMPED)}\'s '
+                f'guidance/mu_stamped, which has not come either')
+        who = (self._node_of(c.CMD_STAMPED, f'cmd/stamped for t = {stamp:.2f} s' + also)
                if missing == 'commands' else
                self._node_of(c.MU_STAMPED, f'guidance/mu_stamped for t = {stamp:.2f} s'))
         waited = self.gate.waited(now)
@@ -489,7 +494,7 @@ class VesselPlant(Node):
         if waited > self._ls.timeout:
             topic = c.CMD_STAMPED if missing == 'commands' else c.MU_STAMPED
             why = (f'{self._names_of(topic)} answered no step for {fmt_s(self._ls.timeout)} s '
-                   f'(lockstep.timeout; no {topic} for t = {stamp:.2f} s'
+                   f'(lockstep.timeout; no {topic} for t = {stamp:.2f} s' + also
                    + ('; it has left the graph)' if 'left the graph' in who else ')'))
             self._diagnostics(self.sim_time(), waiting=who, level=ERROR)
             d = self._settings.duration

@@ -110,3 +110,42 @@ def test_the_node_clock_is_fed_by_the_nodes_own_clock_subscription(spinner: Spin
         pub.publish(Clock(clock=Time(sec=42)))
         return planner.get_clock().now().nanoseconds == 42 * 10**9
     wait_for(advanced, 10.0, 'the planner clock at the published /clock time')
+
+
+def _state(t: float) -> Any:
+    from los_mpc_guidance import contract as c
+    from los_mpc_guidance.nodes.common import stamped_record
+    return stamped_record(c.GUIDANCE_STATE, [t, 6.0, 0.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+
+
+@pytest.mark.ros
+def test_a_lockstep_step_whose_odometry_the_planner_drops_is_still_answered(
+        spinner: Spinner) -> None:
+    """The odometry of the planner instant t = 1 s dropped (a frame the planner does not
+    expect): the tick is answered with mu = 0 (counted in ``refused_steps``), so the autopilot,
+    waiting for that mu, is not left to be blamed by the plant's watchdog; a step off the
+    planner grid is not answered (the plant waits for no mu there), nor a step twice."""
+    from los_mpc_guidance import contract as c
+    planner = _node(MpcPlanner, spinner, True)
+    sent = lambda: dict(planner.out.counters())[f'published./{c.MU_STAMPED}']  # noqa: E731
+    bad = _odom(1.0)
+    bad.header.frame_id = 'map'
+    planner._on_state(_state(1.0))
+    planner._on_odom(bad)
+    assert planner.odom_dropped == 1 and planner.refused_steps == 1 and sent() == 1
+    assert planner.last_status == 'fallback_zero'
+    planner._on_odom(bad)  # the same step again: answered once
+    assert planner.refused_steps == 1 and sent() == 1
+    off = _odom(1.02)
+    off.header.frame_id = 'map'
+    planner._on_odom(off)  # off the grid first, its state after
+    planner._on_state(_state(1.02))
+    assert planner.refused_steps == 1 and sent() == 1
+    bad2 = _odom(2.0)
+    bad2.header.frame_id = 'map'
+    planner._on_odom(bad2)  # the odometry first, its state after
+    planner._on_state(_state(2.0))
+    assert planner.refused_steps == 2 and sent() == 2
+    planner._on_odom(_odom(3.0))  # good odometry and its state: a solved tick
+    planner._on_state(_state(3.0))
+    assert planner.refused_steps == 2 and sent() == 3 and planner.last_status != 'fallback_zero'
