@@ -56,9 +56,8 @@ otherwise. ``--trusted`` runs the stack with ``trusted.*`` set (then every fuzze
 refused while the fuzzer publishes on it: docs/topics.md, "Who may command").
 
 ``--lockstep`` instead runs a short lockstep run with ``trusted.*`` set against foreign writers
-with the stack's node names in ``/fuzz``, a fake handshake and bad routes (``/clock`` with
-``--clock``); the run
-must equal its headless twin (:mod:`.fuzz_lockstep`; ``--same-name``: also a node of the stack's
+with the stack's node names in ``/fuzz``, a fake handshake, a foreign ``/clock`` (unless
+``--no-clock``) and bad routes; the run must equal its headless twin (:mod:`.fuzz_lockstep`; ``--same-name``: also a node of the stack's
 own fully qualified name, which the plant must refuse).
 """
 
@@ -148,9 +147,9 @@ def main(argv: list[str] | None = None) -> int:
                          'equal its headless twin (tools/fuzz_lockstep.py)')
     ap.add_argument('--lockstep-duration', type=float, default=12.0,
                     help='simulated s of the --lockstep run')
-    ap.add_argument('--clock', action='store_true',
-                    help='with --lockstep: also fuzz /clock (not checked by rclpy\'s time source: '
-                         'can cut the run; tools/fuzz_lockstep.py)')
+    ap.add_argument('--clock', action=argparse.BooleanOptionalAction, default=True,
+                    help='with --lockstep: also fuzz /clock (default; --no-clock leaves it out: '
+                         'tools/fuzz_lockstep.py)')
     ap.add_argument('--same-name', action='store_true',
                     help='with --lockstep: also check that a node named /mpc_planner before '
                          'the start makes the plant refuse the run')

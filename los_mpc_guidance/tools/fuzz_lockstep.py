@@ -10,10 +10,8 @@ writers by the rule) and, at every step of the run (each real odometry message),
 - ``odom``: a copy of the step's odometry 0.5 m to the side, and a wild one (NaN, 1e308, ...);
 - ``guidance/mu_stamped`` (mu = 10 at each planner instant, and wild records), ``guidance/mu``;
 - ``cmd/stamped`` (full thrust at the step's stamp, and wild), ``guidance/state`` (wild);
-- ``/clock`` (the step's time + 100 s, and 0), only with ``--clock``: the nodes name a foreign
-  ``/clock`` writer but rclpy's time source still takes its messages, and a run with it was cut
-  at t = 1.0 s in 1 of 4 tries (the planner's clock moved, it dropped the odometry as "in the
-  future", the autopilot waited for its mu), so it is not in the default lockstep fuzz;
+- ``/clock`` (the step's time + 100 s, and 0; left out with ``--no-clock``): the nodes read
+  ``/clock`` through the trust rule (docs/security.md, "/clock"), so their time is the plant's;
 - the handshake: ``stack/ready`` fake ``"<node> ready"`` strings, ``stack/recorded`` = 1e9,
   NaN, -1;
 - ``guidance/route`` (``trusted.route`` empty: any node may send a route, but each of these
@@ -56,7 +54,7 @@ LABEL = 'fuzz'
 NS = '/fuzz'
 #: (node, topics it writes) of the foreign nodes
 WRITERS: dict[str, tuple[str, ...]] = {
-    'vessel_plant': (c.ODOM, c.CLOCK),  # (/clock only with --clock, see the module docstring)
+    'vessel_plant': (c.ODOM, c.CLOCK),  # (/clock not with --no-clock)
     'mpc_planner': (c.MU_STAMPED, c.MU),
     'autopilot': (c.CMD_STAMPED, c.GUIDANCE_STATE),
     'mcap_recorder': (c.READY, c.RECORDED_UP_TO),

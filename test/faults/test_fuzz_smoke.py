@@ -80,6 +80,9 @@ def test_fuzz_lockstep_run_equals_its_twin(tmp_path: Path) -> None:
                      re.M), out
     m = re.search(r'^foreign writers .*: (\d+) messages over (\d+) steps; named: (\d+) of (\d+) ',
                   out, re.M)
-    assert m and int(m.group(1)) > 1000 and m.group(3) == m.group(4) == '6', out
+    # 7 writer@topic: /fuzz/vessel_plant's odom and /clock (fuzzed by default), mu_stamped,
+    # cmd/stamped, guidance/state, stack/ready, stack/recorded
+    assert m and int(m.group(1)) > 1000 and m.group(3) == m.group(4) == '7', out
+    assert ', /clock fuzzed' in out, out
     assert 'routes: 5 sent (' in out and '), 5 refused' in out, out
     assert 'same-name impostor /mpc_planner: refused: ' in out, out
