@@ -258,6 +258,11 @@ LOCKSTEP_PUB_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
 CLOCK_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST,
                        depth=100)
+#: ``/clock`` when free-running without writer GIDs (rclpy's take, one message per wake-up):
+#: rclpy's time source's QoS, only the newest sample kept
+CLOCK_QOS_ONE = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
+                           durability=DurabilityPolicy.VOLATILE,
+                           history=HistoryPolicy.KEEP_LAST, depth=1)
 #: the recorder's progress (``stack/recorded``): only the newest value matters
 PROGRESS_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST,
@@ -535,7 +540,9 @@ class Trust:
         is taken, none pushed out of the reader's queue by a foreign writer's flood - with
         rclpy's best-effort keep-last-1 reader a foreign writer's samples overwrote the plant's
         before the node took them, and the node clock lagged the steps by up to seconds), else
-        :data:`CLOCK_QOS` (best effort, so that any ``/clock`` publisher connects, as rclpy's).
+        :data:`CLOCK_QOS` (best effort, so that any ``/clock`` publisher connects, as rclpy's;
+        :data:`CLOCK_QOS_ONE` without writer GIDs). The subscription is drained at each wake-up
+        (:mod:`.gid_take`) also when ``trusted`` is ``''``.
         Without ``use_sim_time`` nothing is subscribed; a foreign ``/clock`` publisher is then
         reported only. Returns the subscription (None without ``use_sim_time``)."""
         if not self._node.get_parameter('use_sim_time').value:
@@ -547,8 +554,14 @@ class Trust:
             return None
         ts = self._node._time_source  # rclpy's, created and subscribed by Node.__init__
         ts.detach_node()
-        return self.subscribe(ClockMsg, contract.CLOCK, ts.clock_callback,
-                              LOCKSTEP_QOS if lockstep else CLOCK_QOS, trusted)
+        # a queue deeper than 1 only where it is drained at each wake-up (GidExecutor): rclpy's
+        # own take is one message per wake-up, and a busy node would then step through old
+        # /clock samples, its clock lagging ever more
+        qos = LOCKSTEP_QOS if lockstep else CLOCK_QOS if self._gid else CLOCK_QOS_ONE
+        sub = self.subscribe(ClockMsg, contract.CLOCK, ts.clock_callback, qos, trusted)
+        if self._gid and not gid_take.registered(sub):  # trusted '': any writer, drained too
+            gid_take.register(sub, lambda gid: True, lambda msg, gid: ts.clock_callback(msg))
+        return sub
 
     def subscribe_ready(self, callback: Callable[[Any], None], qos: QoSProfile) -> Any:
         """``stack/ready``: an announcement ``"<node> ..."`` is used only from a writer of that

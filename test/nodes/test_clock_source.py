@@ -101,8 +101,8 @@ def test_the_node_clock_is_fed_by_the_nodes_own_clock_subscription(spinner: Spin
     if lockstep:
         assert qos.reliability == ReliabilityPolicy.RELIABLE
         assert qos.history == HistoryPolicy.KEEP_ALL
-    else:
-        assert qos.reliability == ReliabilityPolicy.BEST_EFFORT and qos.depth == 100
+    else:  # (in-process: no GidExecutor, so rclpy's one-per-wake-up take: keep-last 1)
+        assert qos.reliability == ReliabilityPolicy.BEST_EFFORT and qos.depth == 1
     src = spinner.add(Node('clock_source', context=spinner.ctx))
     pub = src.create_publisher(Clock, '/clock', LOCKSTEP_PUB_QOS)
 
