@@ -244,9 +244,9 @@ class AutopilotNode(Node):
         self.out.add(c.ROUTE_ACTIVE, NavPath, LATCHED_QOS)
         tr = cfg.trusted
         self.trust = Trust(self)
+        self.trust.clock(tr.plant, self._lockstep)  # (first: Trust.clock)
         odom_sub = self.trust.subscribe(Odometry, c.ODOM, self._on_odom,
                                         LOCKSTEP_QOS if self._lockstep else LATEST_QOS, tr.plant)
-        self.trust.clock(tr.plant, self._lockstep)
         if self._lockstep:
             mu_sub = self.trust.subscribe(Float64MultiArray, c.MU_STAMPED,
                                           self._on_mu_stamped, LOCKSTEP_QOS, tr.planner)

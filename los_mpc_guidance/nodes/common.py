@@ -542,7 +542,10 @@ class Trust:
         before the node took them, and the node clock lagged the steps by up to seconds), else
         :data:`CLOCK_QOS` (best effort, so that any ``/clock`` publisher connects, as rclpy's;
         :data:`CLOCK_QOS_ONE` without writer GIDs). The subscription is drained at each wake-up
-        (:mod:`.gid_take`) also when ``trusted`` is ``''``.
+        (:mod:`.gid_take`) also when ``trusted`` is ``''``. Call this before the node's other
+        subscriptions, as rclpy's time source subscribes in ``Node.__init__``: the executor
+        handles a node's ready subscriptions in the order they were created, so the clock is
+        then set before the odometry of the same wake-up is checked against it.
         Without ``use_sim_time`` nothing is subscribed; a foreign ``/clock`` publisher is then
         reported only. Returns the subscription (None without ``use_sim_time``)."""
         if not self._node.get_parameter('use_sim_time').value:

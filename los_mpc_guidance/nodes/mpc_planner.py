@@ -220,10 +220,10 @@ class MpcPlanner(Node):
             self.out.add(topic, typ)
         qos = LOCKSTEP_QOS if self._lockstep else LATEST_QOS
         self.trust = Trust(self)
+        self.trust.clock(cfg.trusted.plant, self._lockstep)  # (first: Trust.clock)
         odom_sub = self.trust.subscribe(Odometry, c.ODOM, self._on_odom, qos, cfg.trusted.plant)
         state_sub = self.trust.subscribe(Float64MultiArray, c.GUIDANCE_STATE, self._on_state,
                                          qos, cfg.trusted.autopilot)
-        self.trust.clock(cfg.trusted.plant, self._lockstep)
         self.ready = Readiness(self, [odom_sub, state_sub],
                                [self.out.publisher(c.MU_STAMPED if self._lockstep else c.MU)],
                                self.trust)
