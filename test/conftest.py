@@ -15,6 +15,7 @@ from typing import Iterator
 import pytest
 
 from lmg_install import LIB
+from shared_runs import child_env
 from los_mpc_guidance.testing.domains import leased_domain
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -85,14 +86,4 @@ def ros_domain_id() -> Iterator[int]:
 @pytest.fixture
 def ros_env(tmp_path: Path, ros_domain_id: int) -> Iterator[dict[str, str]]:
     """Environment for child processes: own domain, own ROS_HOME/log dir, loopback discovery."""
-    env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(ros_domain_id)
-    # this test holds the domain's lease for its children: a run_stack.sh among them takes
-    # <id>.start.lock instead of the lease itself (see scripts/run_stack.sh)
-    env['LMG_DOMAIN_LEASED'] = str(ros_domain_id)
-    env['ROS_HOME'] = str(tmp_path / 'ros_home')
-    env['ROS_LOG_DIR'] = str(tmp_path / 'ros_log')
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    env['OPENBLAS_NUM_THREADS'] = '1'
-    env['PYTHONUNBUFFERED'] = '1'
-    yield env
+    yield child_env(tmp_path, ros_domain_id)

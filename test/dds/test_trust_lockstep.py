@@ -17,6 +17,7 @@ import struct
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -28,6 +29,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.context import Context
 from rclpy.node import Node
+from shared_runs import shared_domain
 from std_msgs.msg import Float64, Float64MultiArray, String
 from test_lockstep import RawObserver, _cross_track, _lockstep_overlay
 
@@ -204,24 +206,6 @@ def _foreign(diag: Diagnostics, node: str) -> tuple[int, str]:
     return int(d.get('foreign_dropped', '0')), d.get('foreign_publishers', '')
 
 
-def test_a_foreign_odom_writer_joining_mid_run_changes_nothing(
-        procs: Processes, spin: Spin, tmp_path: Path) -> None:
-    obs = spin.add(Observer(spin.ctx))
-    diag = spin.add(Diagnostics(spin.ctx))
-    _start(procs, tmp_path, SIM_S)
-    wait_for(lambda: len(obs.raw[c.ODOM]) >= 200 or procs.procs['vessel_plant'].poll() is not None,
-             180.0, 'the run at t = 4 s')
-    intruder = spin.add(Attacker(spin.ctx, 'intruder', odom=True))
-    _finish(procs, spin, obs, SIM_S)
-    assert intruder.sent > 100, intruder.sent
-    _assert_equals_twin(obs, tmp_path, SIM_S)
-    for node in ('/autopilot', '/mpc_planner'):
-        wait_for(lambda: _foreign(diag, node)[0] > 0, 20.0,
-                 lambda: f'{node} counting the intruder: {diag.last.get(node)}')
-        assert '/intruder@/odom' in _foreign(diag, node)[1]
-    assert 'pinned the writer' in procs.log('autopilot')
-
-
 def test_a_1_khz_odom_flood_from_a_plant_impostor_elsewhere_changes_nothing(
         procs: Processes, spin: Spin, tmp_path: Path) -> None:
     """A node named vessel_plant in /other (its own process, flood_writer.py) floods odom at
@@ -246,38 +230,26 @@ def test_a_1_khz_odom_flood_from_a_plant_impostor_elsewhere_changes_nothing(
         assert '/other/vessel_plant@/odom:' in diag.last[node]['foreign_dropped_by'], diag.last
 
 
-def test_impostors_in_another_namespace_neither_steer_nor_drive(
+def test_impostors_with_stack_nodes_names_before_the_run_stop_it_from_starting(
         procs: Processes, spin: Spin, tmp_path: Path) -> None:
-    """mpc_planner in /other publishes mu = 10 at every planner instant, autopilot in /other
-    full thrust on cmd/stamped at every step, both from before the run: the run equals its
-    twin, and each node names them among its foreign publishers."""
-    obs = spin.add(Observer(spin.ctx))
-    diag = spin.add(Diagnostics(spin.ctx))
-    planner = spin.add(Attacker(spin.ctx, 'mpc_planner', '/other', mu=True))
-    autopilot = spin.add(Attacker(spin.ctx, 'autopilot', '/other', cmd=True))
-    _start(procs, tmp_path, SIM_S)
-    _finish(procs, spin, obs, SIM_S)
-    assert planner.sent >= 10 and autopilot.sent >= 500, (planner.sent, autopilot.sent)
-    _assert_equals_twin(obs, tmp_path, SIM_S)
-    wait_for(lambda: '/other/mpc_planner@/guidance/mu_stamped' in _foreign(diag, '/autopilot')[1]
-             and '/other/autopilot@/cmd/stamped' in _foreign(diag, '/vessel_plant')[1], 20.0,
-             lambda: f'the impostors named: {diag.last}')
-
-
-@pytest.mark.parametrize('name', ['mpc_planner', 'vessel_plant'])
-def test_an_impostor_with_a_stack_nodes_name_before_the_run_stops_it_from_starting(
-        procs: Processes, spin: Spin, tmp_path: Path, name: str) -> None:
-    # the impostor first: the graph information of this process (one participant) that names
-    # the observer, whose 'ready' the plant's barrier waits for, then names the impostor too,
-    # so the impostor is in the plant's graph before its first step on any machine's pace
-    spin.add(Attacker(spin.ctx, name, mu=name == 'mpc_planner', odom=name == 'vessel_plant'))
+    """A second /mpc_planner and a second /vessel_plant (the plant's own name) in the graph
+    before the run: the plant refuses to start it, naming both (one check of the graph covers
+    every stack name, the plant's own included)."""
+    # the impostors first: the graph information of this process (one participant) that names
+    # the observer, whose 'ready' the plant's barrier waits for, then names the impostors too,
+    # so they are in the plant's graph before its first step on any machine's pace
+    for name in ('mpc_planner', 'vessel_plant'):
+        spin.add(Attacker(spin.ctx, name, mu=name == 'mpc_planner', odom=name == 'vessel_plant'))
     obs = spin.add(Observer(spin.ctx))
     plant = _start(procs, tmp_path, SIM_S)
     wait_for(lambda: plant.poll() is not None, 120.0,
              lambda: 'the plant to refuse the run:\n' + procs.log('vessel_plant'))
     log = procs.log('vessel_plant')
     assert plant.returncode == 1, log
-    assert f'refusing to start the run: two nodes are named /{name} in the graph' in log, log
+    refusal = [ln for ln in log.splitlines() if 'refusing to start the run: ' in ln]
+    assert refusal, log
+    for name in ('mpc_planner', 'vessel_plant'):
+        assert f'two nodes are named /{name} in the graph' in refusal[0], log
     assert _real(obs.decoded(c.ODOM)) == [], 'no step was simulated'
 
 
@@ -354,3 +326,85 @@ def test_fake_ready_and_recorded_change_nothing(procs: Processes, spin: Spin,
     assert cmp.identical and cmp.odometry_missing == 0, cmp
     log = procs.log('vessel_plant')
     assert 'foreign publisher /fake_recorder on /stack/recorded' in log, log
+
+
+# --- one run, several foreign writers: each test below checks one property of it -------------
+
+@dataclass
+class AttackedRun:
+    """The run of :func:`attacked`: its processes (alive until the module ends), records and
+    attackers."""
+    procs: Processes
+    obs: Observer
+    diag: Diagnostics
+    tmp: Path
+    intruder: Attacker
+    planner: Attacker
+    autopilot: Attacker
+
+
+@pytest.fixture(scope='module')
+def attacked(tmp_path_factory: pytest.TempPathFactory) -> Iterator[AttackedRun]:
+    """One lockstep run against two kinds of foreign writers (one run instead of one each: every
+    check of each is made on it, and the run must equal its twin with both at once):
+
+    - impostors in another namespace, from before the run: ``/other/mpc_planner`` publishes
+      mu = 10 at every planner instant, ``/other/autopilot`` full thrust on cmd/stamped at every
+      step;
+    - a foreign ``odom`` writer, ``/intruder``, joining mid-run (at t = 4 s).
+    """
+    tmp = tmp_path_factory.mktemp('attacked')
+    with shared_domain(tmp) as (dom, env):
+        procs = Processes(env, tmp / 'logs')
+        ctx = Context()
+        rclpy.init(context=ctx, domain_id=dom)
+        spin = GidSpin(ctx)
+        try:
+            obs = spin.add(Observer(spin.ctx))
+            diag = spin.add(Diagnostics(spin.ctx))
+            planner = spin.add(Attacker(spin.ctx, 'mpc_planner', '/other', mu=True))
+            autopilot = spin.add(Attacker(spin.ctx, 'autopilot', '/other', cmd=True))
+            _start(procs, tmp, SIM_S)
+            wait_for(lambda: len(obs.raw[c.ODOM]) >= 200
+                     or procs.procs['vessel_plant'].poll() is not None,
+                     180.0, 'the run at t = 4 s')
+            intruder = spin.add(Attacker(spin.ctx, 'intruder', odom=True))
+            _finish(procs, spin, obs, SIM_S, diag)
+            yield AttackedRun(procs, obs, diag, tmp, intruder, planner, autopilot)
+        finally:
+            procs.close()
+            spin.close()
+            rclpy.try_shutdown(context=ctx)
+
+
+def test_foreign_writers_and_impostors_elsewhere_leave_the_run_equal_to_its_twin(
+        attacked: AttackedRun) -> None:
+    a = attacked
+    assert a.intruder.sent > 100, a.intruder.sent
+    assert a.planner.sent >= 10 and a.autopilot.sent >= 500, (a.planner.sent, a.autopilot.sent)
+    _assert_equals_twin(a.obs, a.tmp, SIM_S)
+
+
+def _dropped_from(diag: Diagnostics, node: str, writer: str) -> int:
+    m = re.search(rf'(?:^| ){re.escape(writer)}:(\d+)',
+                  diag.last.get(node, {}).get('foreign_dropped_by', ''))
+    return int(m.group(1)) if m else 0
+
+
+def test_a_foreign_odom_writer_joining_mid_run_is_dropped_and_named(
+        attacked: AttackedRun) -> None:
+    a = attacked
+    for node in ('/autopilot', '/mpc_planner'):
+        # its own drop count (the impostors' drops are counted too, by writer)
+        wait_for(lambda: _dropped_from(a.diag, node, '/intruder@/odom') > 0, 20.0,
+                 lambda: f'{node} counting the intruder: {a.diag.last.get(node)}')
+        assert _foreign(a.diag, node)[0] > 0
+        assert '/intruder@/odom' in _foreign(a.diag, node)[1]
+    assert 'pinned the writer' in a.procs.log('autopilot')
+
+
+def test_impostors_in_another_namespace_are_named(attacked: AttackedRun) -> None:
+    a = attacked
+    wait_for(lambda: '/other/mpc_planner@/guidance/mu_stamped' in _foreign(a.diag, '/autopilot')[1]
+             and '/other/autopilot@/cmd/stamped' in _foreign(a.diag, '/vessel_plant')[1], 20.0,
+             lambda: f'the impostors named: {a.diag.last}')

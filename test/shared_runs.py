@@ -1,0 +1,40 @@
+"""Helpers of the tests that share one run among several tests (module- or session-scoped
+fixtures): the child processes' environment on a leased ROS domain.
+
+A shared run checks several properties of one run, each in a test of its own; the run is made
+once, at the first test that asks for it, and its processes stopped when the scope ends.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from pathlib import Path
+from typing import Iterator
+
+from los_mpc_guidance.testing.domains import leased_domain
+
+
+def child_env(tmp: Path, domain: int) -> dict[str, str]:
+    """Environment for child processes on ``domain`` (leased by the caller): own ROS_HOME/log
+    dir under ``tmp``, loopback discovery."""
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(domain)
+    # the caller holds the domain's lease for its children: a run_stack.sh among them takes
+    # <id>.start.lock instead of the lease itself (see scripts/run_stack.sh)
+    env['LMG_DOMAIN_LEASED'] = str(domain)
+    env['ROS_HOME'] = str(tmp / 'ros_home')
+    env['ROS_LOG_DIR'] = str(tmp / 'ros_log')
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE',
+                                                          'LOCALHOST')
+    env['OPENBLAS_NUM_THREADS'] = '1'
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+@contextlib.contextmanager
+def shared_domain(tmp: Path) -> Iterator[tuple[int, dict[str, str]]]:
+    """``(domain, env)``: a ROS domain leased for the block (the whole fixture scope) and the
+    children's environment on it."""
+    with leased_domain() as d:
+        yield d, child_env(tmp, d)
