@@ -296,8 +296,12 @@ def test_fake_ready_and_recorded_change_nothing(procs: Processes, spin: Spin,
     liar.start()
     obs = spin.add(Observer(spin.ctx))
     overlay = _lockstep_overlay(tmp_path, SIM_S, timeout=30.0)
+    # the recorder in the barrier in the observer's place: the recorder's announcement must list
+    # the publishers of every other node the barrier names, and the observer publishes nothing
+    # it records (with the observer named, the barrier could pass only by its wait_timeout);
+    # the observer's readiness is awaited below, before the recorder starts
     text = overlay.read_text().replace('autopilot,mpc_planner,test_observer',
-                                       'mcap_recorder,autopilot,mpc_planner,test_observer')
+                                       'mcap_recorder,autopilot,mpc_planner')
     overlay.write_text(text)
     try:
         for n in NODES:
@@ -312,6 +316,8 @@ def test_fake_ready_and_recorded_change_nothing(procs: Processes, spin: Spin,
                  or plant.poll() is not None, 60.0,
                  lambda: 'the barrier to wait for the recorder:\n' + procs.log('vessel_plant'))
         assert plant.poll() is None and obs.raw[c.ODOM] == [], 'started without a recorder'
+        wait_for(lambda: obs.ready.ready, 60.0, lambda: 'the observer matched: '
+                 + obs.barrier(procs))
         procs.start('mcap_recorder', stack_argv(overlay) + [
             '-p', f'output_dir:={tmp_path / "bag"}'])
         _finish(procs, spin, obs, SIM_S)
@@ -326,6 +332,8 @@ def test_fake_ready_and_recorded_change_nothing(procs: Processes, spin: Spin,
     assert cmp.identical and cmp.odometry_missing == 0, cmp
     log = procs.log('vessel_plant')
     assert 'foreign publisher /fake_recorder on /stack/recorded' in log, log
+    # the barrier passed on the real recorder's announcement, not on its wait_timeout
+    assert 'simulated time starts' in log and 'starting after' not in log, log
 
 
 # --- one run, several foreign writers: each test below checks one property of it -------------
