@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import fcntl
 import os
+import signal
+import subprocess
 import time
 from pathlib import Path
 from typing import Iterator
@@ -15,7 +17,7 @@ from typing import Iterator
 import pytest
 
 from lmg_install import LIB
-from shared_runs import child_env
+from shared_runs import MAIN_JOB_BOUND_S, MainJob, child_env, shared_domain
 from los_mpc_guidance.testing.domains import leased_domain
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -87,3 +89,25 @@ def ros_domain_id() -> Iterator[int]:
 def ros_env(tmp_path: Path, ros_domain_id: int) -> Iterator[dict[str, str]]:
     """Environment for child processes: own domain, own ROS_HOME/log dir, loopback discovery."""
     yield child_env(tmp_path, ros_domain_id)
+
+
+@pytest.fixture(scope='session')
+def main_job(tmp_path_factory: pytest.TempPathFactory) -> MainJob:
+    """The README's main job, run once for the tests that check different properties of it
+    (test/dds/test_run_end.py: its end to end outcome; test/bag/test_bag_reproduces_mu.py: its
+    bag reproduces every planner decision). A test that uses it needs a timeout of
+    ``MAIN_JOB_BOUND_S`` and more: whichever runs first makes the run."""
+    tmp = tmp_path_factory.mktemp('main_job')
+    with shared_domain(tmp) as (_, env):
+        env.pop('ROS_LOG_DIR', None)  # the script's own, in the run's folder
+        env['LMG_RUNS_DIR'] = str(tmp / 'runs')
+        p = subprocess.Popen([str(REPO / 'scripts' / 'run_stack.sh')], env=env,
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                             start_new_session=True)
+        try:
+            text, _ = p.communicate(timeout=MAIN_JOB_BOUND_S)
+        finally:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait(5)
+    return MainJob(p.returncode, text, tmp / 'runs')

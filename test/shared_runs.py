@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
@@ -38,3 +39,23 @@ def shared_domain(tmp: Path) -> Iterator[tuple[int, dict[str, str]]]:
     children's environment on it."""
     with leased_domain() as d:
         yield d, child_env(tmp, d)
+
+
+#: a bound against a hung main job only (lockstep: 100 simulated s, about 40 s of wall time on
+#: an idle machine, 280 s seen at a load of 16-23)
+MAIN_JOB_BOUND_S = 1100.0
+
+
+@dataclass
+class MainJob:
+    """``scripts/run_stack.sh`` with no option: its exit code, its output (stdout and stderr)
+    and ``LMG_RUNS_DIR``, under which it made its run's folder."""
+    returncode: int
+    text: str
+    runs_dir: Path
+
+    @property
+    def out(self) -> Path:
+        """The run's folder, as the script's ``output:`` line names it."""
+        assert 'output: ' in self.text, self.text
+        return Path(self.text.rsplit('output: ', 1)[1].splitlines()[0].strip())

@@ -5,13 +5,16 @@ order, the recorded ``odom`` and ``guidance/state`` of each tick's stamp compute
 the admissible ``[low, high]`` that ``guidance/mu_stamped`` recorded at that tick, and the plan
 over the horizon that ``guidance/predicted_delta`` recorded (Delta_k, k = 0..H_p), to the bit.
 
-A lockstep run is recorded (the pace is not the point: in lockstep the planner ticks on the
+The run is the README's main job (``scripts/run_stack.sh`` with no option: 100 simulated s in
+lockstep, recorded; test/conftest.py's ``main_job``, whose end to end outcome
+test/dds/test_run_end.py checks). The pace is not the point: in lockstep the planner ticks on the
 odometry and guidance/state of one stamp, a multiple of T_s, and solves to the end, so a tick's
-inputs are exactly the two recorded messages of its stamp). The recorded inputs are decoded as
+inputs are exactly the two recorded messages of its stamp. The recorded inputs are decoded as
 the node decodes them (frame conversion of ``odom``, the ``guidance/state`` record of
 ``contract.LAYOUTS``) and handed to the ROS-free core (``Planner.request``, then
-``AnytimeMpc.solve`` without a budget) of a planner built from ``config/guidance.yaml`` by the
-twin's YAML reader, not by the node's parameter code. One solver takes the ticks in order: the
+``AnytimeMpc.solve`` without a budget) of a planner built from the run's parameter files
+(``config/guidance.yaml`` and the script's ``run_params.yaml``) by the twin's YAML reader, not by
+the node's parameter code. One solver takes the ticks in order: the
 SQP warm-starts from the previous tick's solution, in the node as here. Equality is exact
 (``==``): the same float code on the same inputs in the same order; anything else means an input
 the bag does not carry, or a planner that does not do what its parameter files say.
@@ -19,11 +22,11 @@ the bag does not carry, or a planner that does not do what its parameter files s
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO
+from lmg_install import REPO
+from shared_runs import MAIN_JOB_BOUND_S, MainJob
 
 from los_mpc_guidance import contract as c
 from los_mpc_guidance.bag.reader import open_bag
@@ -33,25 +36,26 @@ from los_mpc_guidance.core.guidance import StraightPath
 from los_mpc_guidance.core.model import VesselModel
 from los_mpc_guidance.core.mpc import LosMpc, MpcResult
 from los_mpc_guidance.core.planner import AnytimeMpc, Planner
-from los_mpc_guidance.testing import private_domain, run_stack
 from los_mpc_guidance.tools.twin import twin_config
 
 # lockstep: the result does not depend on the machine's pace (scripts/test.sh: the CPU-bound half)
 pytestmark = [pytest.mark.dds, pytest.mark.lockstep]
 
 CONFIG = REPO / 'config' / 'guidance.yaml'
-SIM_S = 30.0  # s: 31 ticks; mu at its lower bound first, inside its interval from 17 s
+SIM_S = 100.0  # s, the main job's: 101 ticks; mu at its lower bound first, inside its interval
+# from 17 s
 
 
 def _ns(sec: int, nanosec: int) -> int:
     return int(sec) * 1_000_000_000 + int(nanosec)
 
 
-def test_recorded_inputs_reproduce_every_recorded_mu(tmp_path: Path) -> None:
-    with private_domain() as dom:
-        run = run_stack(SIM_S, workdir=tmp_path, domain=dom, config=CONFIG)
-    assert run.bag is not None
-    bag = open_bag(run.bag, strict=True)
+@pytest.mark.timeout(MAIN_JOB_BOUND_S + 300)  # the main job's run, if this test is the first
+def test_recorded_inputs_reproduce_every_recorded_mu(main_job: MainJob) -> None:
+    assert main_job.returncode == 0, main_job.text
+    params = [CONFIG, main_job.out / 'run_params.yaml']
+    assert params[1].is_file(), main_job.text
+    bag = open_bag(main_job.out / 'bag', strict=True)
     odom: dict[int, tuple[object, float]] = {}
     state: dict[int, tuple[GuidanceSnapshot, StraightPath | None]] = {}
     ticks: list[tuple[float, float, float, float]] = []
@@ -84,7 +88,7 @@ def test_recorded_inputs_reproduce_every_recorded_mu(tmp_path: Path) -> None:
     assert stamps == [float(k) for k in range(int(SIM_S) + 1)], stamps[:5]
     assert len(plans) == len(ticks), (len(plans), len(ticks))
 
-    cfg = twin_config([CONFIG], SIM_S)
+    cfg = twin_config(params, SIM_S)
     mpc = LosMpc(VesselModel(cfg.vessel), cfg.guidance, cfg.stability, cfg.mpc)
     anytime = AnytimeMpc(mpc)
     planner = Planner(mpc.stability, cfg.path, cfg.mpc.sample_time, cfg.mpc.horizon,

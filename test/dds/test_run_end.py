@@ -21,6 +21,7 @@ from pathlib import Path
 
 import pytest
 from dds_helpers import LIB, REPO, wait_for
+from shared_runs import MainJob
 
 pytestmark = pytest.mark.dds
 
@@ -312,20 +313,19 @@ def test_stop_order_sigint_then_sigterm_after_5_s_then_sigkill_recorder_last(
 
 @pytest.mark.lockstep
 @pytest.mark.timeout(1200)  # the default 100 simulated s in lockstep; a loaded machine's pace
-def test_the_main_job_runs_the_paper_end_to_end(ros_env: dict[str, str], tmp_path: Path) -> None:
+def test_the_main_job_runs_the_paper_end_to_end(main_job: MainJob) -> None:
     """`scripts/run_stack.sh` with no option (the README's main job: 100 simulated s, lockstep,
     recorded, into runs/<UTC time>): exit 0, the bag complete, the run bit-identical to its
     headless twin, the summary `simulated 100.0 of 100.0 s` last. No wall-clock bound: the
-    test's own bound is only against a hung run."""
-    env = dict(_env(ros_env), LMG_RUNS_DIR=str(tmp_path / 'runs'))
-    p = _start(env)
-    text = _finish(p, 1100.0)
+    test's own bound is only against a hung run. (The run: test/conftest.py's ``main_job``,
+    shared with test/bag/test_bag_reproduces_mu.py.)"""
+    text = main_job.text
     lines = text.strip().splitlines()
-    assert p.returncode == 0, text
+    assert main_job.returncode == 0, text
     assert 'bag complete' in text
     assert re.search(r'^twin: equal to its headless twin \(bit-identical\): 5001 odometry, '
                      r'max \|y - y_twin\| = 0 m; 100 ticks', text, re.M), text
     assert lines[-1] == '[run_stack] simulated 100.0 of 100.0 s', text
     assert 'run cut' not in text
-    out = Path(text.rsplit('output: ', 1)[1].splitlines()[0].strip())
-    assert out.parent == tmp_path / 'runs' and (out / 'bag' / 'metadata.yaml').is_file()
+    out = main_job.out
+    assert out.parent == main_job.runs_dir and (out / 'bag' / 'metadata.yaml').is_file()
