@@ -13,13 +13,17 @@ import re
 import signal
 import subprocess
 import threading
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 import pytest
+import rclpy
 from dds_helpers import CONFIG, Processes, Spin, stack_argv, wait_for, write_overlay
+from rclpy.context import Context
 from rclpy.node import Node
+from shared_runs import shared_domain
 
 from los_mpc_guidance.nodes.common import Readiness
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -32,8 +36,9 @@ from los_mpc_guidance.tools.twin import twin_config
 # lockstep: results do not depend on the machine's pace (scripts/test.sh: the CPU-bound half)
 pytestmark = [pytest.mark.dds, pytest.mark.lockstep]
 
-SIM_S = 30.0  # s: 1501 steps and 30 ticks compared; the MPC shortens Delta first
-BYTE_S = 10  # s: each of the two byte-compared runs (501 steps, 11 ticks, every topic)
+#: s: each of the two runs, compared with their twin and with each other (501 steps, 11 ticks,
+#: every topic); the MPC shortens Delta first
+BYTE_S = 10
 #: the raw payloads compared between runs
 RAW_TOPICS = (c.ODOM, c.CMD_SURGE, c.CMD_RUDDER, c.CMD_STAMPED, c.DELTA, c.CROSS_TRACK,
               c.GUIDANCE_STATE, c.MU, c.MU_STAMPED, c.MU_BOUNDS, c.PREDICTED_DELTA)
@@ -153,10 +158,46 @@ def _cross_track(msgs: list[Any], path: frames.StraightPath) -> tuple[np.ndarray
     return np.array(ts), np.array(ys)
 
 
-def test_lockstep_run_equals_its_headless_twin(procs: Processes, spin: Spin,
-                                               tmp_path: Path) -> None:
-    obs = _run(procs, spin, tmp_path, SIM_S)
-    twin = simulate(twin_config([CONFIG, tmp_path / 'lockstep.yaml'], SIM_S))
+@dataclass
+class TwoRuns:
+    """Two lockstep runs of ``BYTE_S`` on one domain, the second beside two busy loops, and the
+    overlays they ran with (``<tmp>/a``, ``<tmp>/b``)."""
+    first: RawObserver
+    second: RawObserver
+    tmp: Path
+
+
+@pytest.fixture(scope='module')
+def two_runs(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TwoRuns]:
+    """The runs of the two tests below (each checks its own property of them)."""
+    tmp = tmp_path_factory.mktemp('two_runs')
+    with shared_domain(tmp) as (dom, env):
+        procs = Processes(env, tmp / 'logs')
+        ctx = Context()
+        rclpy.init(context=ctx, domain_id=dom)
+        spin = Spin(ctx)
+        try:
+            (tmp / 'a').mkdir()
+            first = _run(procs, spin, tmp / 'a', BYTE_S)
+            busy = [subprocess.Popen(['sh', '-c', 'while :; do :; done'], start_new_session=True)
+                    for _ in range(2)]
+            try:
+                procs.procs.clear()
+                (tmp / 'b').mkdir()
+                second = _run(procs, spin, tmp / 'b', BYTE_S)
+            finally:
+                for b in busy:
+                    os.killpg(b.pid, signal.SIGKILL)
+                    b.wait(5)
+            yield TwoRuns(first, second, tmp)
+        finally:
+            procs.close()
+            spin.close()
+            rclpy.try_shutdown(context=ctx)
+
+
+def _assert_equals_twin(obs: RawObserver, overlay: Path, duration: float) -> None:
+    twin = simulate(twin_config([CONFIG, overlay], duration))
     t, y = _cross_track(obs.decoded(c.ODOM), twin.config.path)
     assert t[0] == 0.0 and np.all(np.diff(t) > 0.0), 'one odometry message per step, in order'
     assert len(t) == len(twin.t), (len(t), len(twin.t))
@@ -166,8 +207,8 @@ def test_lockstep_run_equals_its_headless_twin(procs: Processes, spin: Spin,
           f'{int(np.count_nonzero(err))} not bit-identical')
     assert err.max() == 0.0, 'lockstep is bit-identical to its twin'
     mu = np.array([list(m.data[:2]) for m in obs.decoded(c.MU_STAMPED)])
-    # the stack also ticks on the last odometry (t = SIM_S), which the twin does not step past
-    assert len(mu) == len(twin.sample_t) + 1 and mu[-1, 0] == SIM_S
+    # the stack also ticks on the last odometry (t = duration), which the twin does not step past
+    assert len(mu) == len(twin.sample_t) + 1 and mu[-1, 0] == duration
     mu = mu[:-1]
     assert np.array_equal(mu[:, 0], twin.sample_t), (mu[:5, 0], twin.sample_t[:5])
     dmu = np.abs(mu[:, 1] - twin.sample_mu)
@@ -176,20 +217,18 @@ def test_lockstep_run_equals_its_headless_twin(procs: Processes, spin: Spin,
     assert np.any(mu[:, 1] < -0.1)  # the run did something: Delta shortened first
 
 
-def test_two_lockstep_runs_are_byte_identical_also_beside_busy_loops(
-        procs: Processes, spin: Spin, tmp_path: Path) -> None:
-    (tmp_path / 'a').mkdir()
-    first = _run(procs, spin, tmp_path / 'a', BYTE_S)
-    busy = [subprocess.Popen(['sh', '-c', 'while :; do :; done'], start_new_session=True)
-            for _ in range(2)]
-    try:
-        procs.procs.clear()
-        (tmp_path / 'b').mkdir()
-        second = _run(procs, spin, tmp_path / 'b', BYTE_S)
-    finally:
-        for b in busy:
-            os.killpg(b.pid, signal.SIGKILL)
-            b.wait(5)
+def test_lockstep_run_equals_its_headless_twin(two_runs: TwoRuns) -> None:
+    """Both runs (the second beside two busy loops) equal their twin to the bit, every odometry
+    and every tick. ``BYTE_S`` suffices: in lockstep each step's inputs are the previous step's
+    answers, so a run that parts from its twin does so at the first step whose inputs differ,
+    whatever comes after; the 100-s main job's twin check (through its bag, 5001 odometry and
+    100 ticks: test_run_end.py) covers the paper's whole span."""
+    for obs, sub in ((two_runs.first, 'a'), (two_runs.second, 'b')):
+        _assert_equals_twin(obs, two_runs.tmp / sub / 'lockstep.yaml', BYTE_S)
+
+
+def test_two_lockstep_runs_are_byte_identical_also_beside_busy_loops(two_runs: TwoRuns) -> None:
+    first, second = two_runs.first, two_runs.second
     for topic in RAW_TOPICS:
         a, b = first.raw[topic], second.raw[topic]
         if topic == c.ODOM and len(a) != len(b):
