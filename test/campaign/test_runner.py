@@ -122,37 +122,40 @@ def _png_size(path: Path) -> tuple[int, int]:
     return int.from_bytes(head[16:20], 'big'), int.from_bytes(head[20:24], 'big')
 
 
-# drawing 40 panels three times took 90-170 s beside the rest of a shared 2-core machine at a
-# load of 20 (matplotlib's Agg drawing; the 40 runs are short): room beyond the default 300 s
+# drawing the panels takes most of this test (matplotlib's Agg; the 12 runs are short): 40 panels
+# drawn three times took 90-170 s beside the rest of a shared 2-core machine at a load of 20,
+# room beyond the default 300 s
 @pytest.mark.timeout(900)
-def test_a_40_point_grid_writes_every_figure_as_small_multiples(
+def test_a_12_point_grid_writes_every_figure_as_small_multiples(
         client: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """More grid points than the 8 colours there were: every figure is written, one panel per
-    group on an about square grid (7 columns x 6 rows for 40), and a grid beyond MAX_PANELS
-    shows its first MAX_PANELS groups."""
+    """More grid points than the 10 colours of tab10 and than MAX_LEGEND: every figure is
+    written, one panel per group on an about square grid (4 columns x 3 rows for 12), and a
+    grid beyond MAX_PANELS shows its first MAX_PANELS groups. (12 groups take every branch that
+    40 do; panel_grid's answer for 40 and more: test_the_panel_grid_and_the_group_colours.)"""
     from los_mpc_guidance.campaign import summary
     doc = small(1)
     doc['base'] = {'sim': {'duration': 2.0, 'dt': 0.01}}
-    doc['grid'] = {'delta_mode': ['constant'], 'y0': [-4.0, -3.0, -2.0, -1.0, 1.0, 2.0, 3.0, 4.0],
-                   'delta0': [3.5, 4.0, 6.0, 8.0, 10.0]}
+    doc['grid'] = {'delta_mode': ['constant'], 'y0': [-4.0, -2.0, -1.0, 1.0, 2.0, 4.0],
+                   'delta0': [3.5, 8.0]}
     doc['random'] = {'n': 1, 'factors': {'psi0': {'uniform': [-1.0, 1.0]}}}
     spec = parse_spec(doc)
     out = tmp_path / 'g'
     report = run_campaign(spec, out, client=client, progress=False)
-    assert (report.total, report.ran, report.errors) == (40, 40, 0)
-    assert len(report.summary['groups']) == 40
+    assert (report.total, report.ran, report.errors) == (12, 12, 0)
+    assert len(report.summary['groups']) == 12
+    assert 12 > summary.MAX_LEGEND  # settle_times.png: a colour bar, not a legend
     dpi = 110  # write_figures' savefig dpi; 4.2 x 3.6 in per panel beyond 4 panels
-    assert summary.panel_grid(40) == (6, 7)
+    assert summary.panel_grid(12) == (3, 4)
     for name in ('yp_plane.png', 'convergence.png'):  # convergence: y0 and psi0 are factors
-        assert _png_size(out / name) == (round(4.2 * 7 * dpi), round(3.6 * 6 * dpi)), name
+        assert _png_size(out / name) == (round(4.2 * 4 * dpi), round(3.6 * 3 * dpi)), name
     assert _png_size(out / 'settle_times.png') == (11 * dpi, round(4.2 * dpi))
-    # a cap of 12 panels: the first 12 groups on 3 x 4
-    monkeypatch.setattr(summary, 'MAX_PANELS', 12)
+    # a cap of 6 panels: the first 6 groups on 2 x 3
+    monkeypatch.setattr(summary, 'MAX_PANELS', 6)
     for name in ('yp_plane.png', 'convergence.png', 'settle_times.png'):
         (out / name).unlink()
     summary.write_summary(Store(out, spec, row_columns(spec)), spec, spec.scenarios())
     for name in ('yp_plane.png', 'convergence.png'):
-        assert _png_size(out / name) == (round(4.2 * 4 * dpi), round(3.6 * 3 * dpi)), name
+        assert _png_size(out / name) == (round(4.2 * 3 * dpi), round(3.6 * 2 * dpi)), name
     assert (out / 'settle_times.png').stat().st_size > 0
 
 
