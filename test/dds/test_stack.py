@@ -3,15 +3,23 @@ paper's start (y0 = 4 m) it converges, and its y(t) matches the core's headless 
 
 from __future__ import annotations
 
+import re
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from dds_helpers import Observer, Processes, Spin, cross_track, start_stack, wait_for
+from dds_helpers import (CONFIG, Observer, Processes, Spin, cross_track, start_stack,
+                         wait_for)
 
 from los_mpc_guidance import contract as c
 from los_mpc_guidance.core.simulation import SimConfig, simulate
+from los_mpc_guidance.tools.twin import twin_config
+
+#: the stack's configuration (config/guidance.yaml) as the headless twin reads it
+_CFG = twin_config([CONFIG], 100.0)
+DELTA1, DELTA2 = _CFG.stability.delta1, _CFG.stability.delta2  # m, Theorem 1's bounds
+MU_TIMEOUT = _CFG.mu_timeout  # s, the autopilot's
 
 # realtime: the stack free-running at x5 and x1 against the simulation (conftest: run last,
 # not beside the CPU-bound half)
@@ -54,15 +62,36 @@ def test_stack_100s_at_rtf_5_converges_and_matches_simulation(
     # more than T_s, i.e. when its executor stalls for T_s / RTF of wall time; beside two busy
     # loops 100-ms stalls were seen (95 of 101 ticks at x10), 200 ms (x5) were not
     t, y, err, obs = run_and_compare(procs, spin, tmp_path, rtf=5.0, duration=100.0)
-    assert abs(y[-1]) < 0.05 and np.all(np.abs(y[t > 60.0]) < 0.1)  # converged
+    # converged, by Theorem 1's rule rather than by how fast this machine let the MPC decide:
+    # every mu admissible at its own tick (the planner's stamped records) and every step's
+    # Delta in [Delta1, Delta2] (the autopilot's counters, below) make y converge, whichever
+    # admissible mu a tick's deadline left (the incumbent or 0: Delta held); the bound is the
+    # slowest of the constant-Delta runs in [Delta1, Delta2], Delta2's (headless: |y(100)| =
+    # 0.48 m from 4 m; the MPC's 0.016 m, Delta held at 6 m 0.038 m)
+    slowest = simulate(SimConfig(duration=100.0, delta_mode='constant', delta0=DELTA2))
+    assert np.all(np.isfinite(y)) and abs(y[-1]) <= abs(slowest.cross_track[-1]) + 0.05, y[-1]
+    assert np.abs(y[t > 80.0]).max() < np.abs(y[(t > 20.0) & (t < 40.0)]).min(), \
+        'still closing in'
+    for stamp, mu, low, high, *_ in obs.rec.mu_stamped:
+        assert low - 1e-9 <= mu <= high + 1e-9, ('mu outside its own tick\'s interval', stamp)
+    assert len(obs.rec.mu_stamped) > 0
     statuses = obs.diagnostics('/mpc_planner')  # the observer may miss some
     diag = statuses[-1]
     ticks_seen = [d for d in statuses if 'idle' not in d]
     # every tick published one mu (the planner's own counters, whatever the load) ...
     assert int(diag[c.published_key('/guidance/mu')]) == int(diag['ticks']), diag
-    # ... and it ticked about once per simulated second (+ the one at t = 0); a few skipped
-    # periods are the machine (see above), not the rule
-    assert int(diag['ticks']) >= 95, diag
+    # ... in counter order at non-decreasing stamps of node time. How many ticks a run gets is
+    # the machine's (the timer skips a period when the planner's clock jumps past it, an
+    # executor stall of more than T_s / RTF, and catches up one after a late /clock: two
+    # ticks at t = 1.54 s seen), so no count is asserted; what a period without a tick does
+    # is the rule's: mu ages, and the autopilot replaces a mu older than mu_timeout by 0 and
+    # counts it (below)
+    by_tick = {int(d['ticks']): float(d['tick_time']) for d in ticks_seen}
+    ks = sorted(by_tick)
+    assert len(ks) >= 2 and ks[-1] <= int(diag['ticks']), (ks[:5], ks[-5:])
+    assert all(by_tick[b] >= by_tick[a] for a, b in zip(ks, ks[1:])), by_tick
+    gaps = [(by_tick[b] - by_tick[a], b - a) for a, b in zip(ks, ks[1:])]
+    longest = max(g for g, n in gaps if n == 1) if any(n == 1 for _, n in gaps) else 0.0
     # misses are the machine's (0 on an idle machine; beside busy loops a third of the ticks
     # was seen): not bounded, but each one handled by the deadline rule (test_deadline.py),
     # from what the planner stamps and counts: counted, the best feasible iterate or 0,
@@ -129,7 +158,18 @@ def test_stack_100s_at_rtf_5_converges_and_matches_simulation(
     pl = obs.diagnostics('/vessel_plant')[-1]
     assert int(pl[c.published_key('/odom')]) >= 100 * 50, pl
     ap = obs.diagnostics('/autopilot')[-1]
-    assert ap['violations_at_steps'] == '0' and ap['odom_dropped'] == '0'
+    # Theorem 1 at every step (the autopilot's own count), and Delta within [Delta1, Delta2]
+    assert ap['violations_at_steps'] == '0', ap
+    deltas = [d for _, d in obs.rec.delta]
+    assert deltas and min(deltas) >= DELTA1 - 1e-9 and max(deltas) <= DELTA2 + 1e-9
+    if longest > MU_TIMEOUT + 0.021:
+        assert int(ap['mu_timeouts']) > 0, ('a tick gap beyond mu_timeout not handled', ap)
+    # the plant's odometry is never refused for what it says (the gate, the content): a
+    # message the autopilot drops is one its clock saw too old or in the future (the pace:
+    # /clock and odom travel apart), counted and named
+    assert ap['odom_implausible'] == '0' and ap['unusable_states'] == '0', ap
+    if ap['odom_dropped'] != '0':
+        assert re.search(r' s (old|in the future) \(limit ', ap['last_odom_drop']), ap
 
 
 def test_stack_10s_in_real_time_matches_simulation(procs: Processes, spin: Spin,
