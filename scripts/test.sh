@@ -7,7 +7,9 @@
 # others (ROS-free core, in-process nodes, bag files, campaigns: mostly CPU) alongside, in a
 # session of their own, their output shown when both have ended. The `dds` tests also marked
 # `lockstep` (their stacks' results do not depend on the machine's pace) run in that second
-# half, which balances the two halves' wall times. Each test leases its own ROS domain, so the
+# half, which balances the two halves' wall times; but for those also marked `dds_half` (they
+# mostly wait: a node stopped for lockstep.timeout wall s), which run in the first half, for
+# the same reason. Each test leases its own ROS domain, so the
 # two never meet. The exit code is the first failure's; no test in either half is fine, no test
 # at all fails.
 #
@@ -128,17 +130,18 @@ tmp_files+=("$other_log" "$LMG_CPU_HALF_LOCK")
 # its own session (setsid in the background job does not fork: $! is the session, its process
 # group and flock, whose child is the pytest process), without pytest's cache (two pytest
 # processes, one cache)
-setsid flock -x "$LMG_CPU_HALF_LOCK" python -m pytest -m 'not dds or lockstep' -p no:cacheprovider "$@" \
+setsid flock -x "$LMG_CPU_HALF_LOCK" python -m pytest -m '(not dds or lockstep) and not dds_half' \
+  -p no:cacheprovider "$@" \
   > "$other_log" 2>&1 < /dev/null &
 other_pg=$!
 for _ in $(seq 100); do  # the lock taken before any dds test can look at it (bounded: 10 s)
   flock -n -s "$LMG_CPU_HALF_LOCK" true 2>/dev/null || break
   sleep 0.1
 done
-echo "scripts/test.sh: the tests not marked dds, and the lockstep ones, run alongside" \
+echo "scripts/test.sh: the tests not marked dds, and the lockstep ones but dds_half, run alongside" \
      "(pid $other_pg, output at the end; meanwhile in $other_log)" >&2
 set +e
-python -m pytest -m 'dds and not lockstep' "$@"
+python -m pytest -m 'dds and (not lockstep or dds_half)' "$@"
 rc_dds=$?
 wait "$other_pg"
 rc_other=$?

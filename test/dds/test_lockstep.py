@@ -242,6 +242,7 @@ def test_two_lockstep_runs_are_byte_identical_also_beside_busy_loops(two_runs: T
     assert len(first.raw[c.ODOM]) == BYTE_S * 50 + 1
 
 
+@pytest.mark.dds_half  # lockstep.timeout (3 s) of a killed autopilot: waiting, in the dds half
 @pytest.mark.parametrize('outcome', ['stop', 'free_run'])
 def test_killed_autopilot_is_named_and_the_outcome_follows(
         procs: Processes, spin: Spin, tmp_path: Path, outcome: str) -> None:

@@ -67,6 +67,7 @@ def _node_pid(text_so_far: Path, node: str) -> int:
 
 
 @pytest.mark.lockstep
+@pytest.mark.dds_half  # 20 s of a stopped autopilot: waiting, in the dds half
 def test_a_stopped_autopilot_cuts_the_run_naming_it_and_the_span(ros_env: dict[str, str],
                                                                   tmp_path: Path) -> None:
     """SIGSTOP on the autopilot for twice lockstep.timeout: the plant's watchdog cuts the run;
@@ -104,6 +105,7 @@ def test_a_stopped_autopilot_cuts_the_run_naming_it_and_the_span(ros_env: dict[s
 
 
 @pytest.mark.lockstep
+@pytest.mark.dds_half  # 20 s of a stopped autopilot: waiting, in the dds half
 def test_on_timeout_free_run_through_the_script(ros_env: dict[str, str], tmp_path: Path) -> None:
     """--on-timeout free_run: the autopilot stopped for longer than lockstep.timeout, then
     resumed; the plant leaves lockstep and runs on to --duration. The run reaches its span but
