@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import fcntl
 import os
+import signal
+import subprocess
 import time
 from pathlib import Path
 from typing import Iterator
@@ -15,6 +17,7 @@ from typing import Iterator
 import pytest
 
 from lmg_install import LIB
+from shared_runs import MAIN_JOB_BOUND_S, MainJob, child_env, shared_domain
 from los_mpc_guidance.testing.domains import leased_domain
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -85,14 +88,26 @@ def ros_domain_id() -> Iterator[int]:
 @pytest.fixture
 def ros_env(tmp_path: Path, ros_domain_id: int) -> Iterator[dict[str, str]]:
     """Environment for child processes: own domain, own ROS_HOME/log dir, loopback discovery."""
-    env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(ros_domain_id)
-    # this test holds the domain's lease for its children: a run_stack.sh among them takes
-    # <id>.start.lock instead of the lease itself (see scripts/run_stack.sh)
-    env['LMG_DOMAIN_LEASED'] = str(ros_domain_id)
-    env['ROS_HOME'] = str(tmp_path / 'ros_home')
-    env['ROS_LOG_DIR'] = str(tmp_path / 'ros_log')
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    env['OPENBLAS_NUM_THREADS'] = '1'
-    env['PYTHONUNBUFFERED'] = '1'
-    yield env
+    yield child_env(tmp_path, ros_domain_id)
+
+
+@pytest.fixture(scope='session')
+def main_job(tmp_path_factory: pytest.TempPathFactory) -> MainJob:
+    """The README's main job, run once for the tests that check different properties of it
+    (test/dds/test_run_end.py: its end to end outcome; test/bag/test_bag_reproduces_mu.py: its
+    bag reproduces every planner decision). A test that uses it needs a timeout of
+    ``MAIN_JOB_BOUND_S`` and more: whichever runs first makes the run."""
+    tmp = tmp_path_factory.mktemp('main_job')
+    with shared_domain(tmp) as (_, env):
+        env.pop('ROS_LOG_DIR', None)  # the script's own, in the run's folder
+        env['LMG_RUNS_DIR'] = str(tmp / 'runs')
+        p = subprocess.Popen([str(REPO / 'scripts' / 'run_stack.sh')], env=env,
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                             start_new_session=True)
+        try:
+            text, _ = p.communicate(timeout=MAIN_JOB_BOUND_S)
+        finally:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait(5)
+    return MainJob(p.returncode, text, tmp / 'runs')
