@@ -301,7 +301,8 @@ class AutopilotNode(Node):
         def check() -> None:
             if watch.check(time.monotonic()) is not None:
                 raise RunFailed(watch.cut())
-        self.create_subscription(DiagnosticArray, c.DIAGNOSTICS, on_status, RELIABLE_QOS)
+        # the plant's own statuses only (a status of its name from another writer is not life)
+        self.trust.subscribe_shared(DiagnosticArray, c.DIAGNOSTICS, on_status, RELIABLE_QOS, plant)
         self.create_timer(min(0.5, max(0.02, cfg.lockstep.timeout / 10.0)), check,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
 

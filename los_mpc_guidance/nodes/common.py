@@ -606,6 +606,28 @@ class Trust:
             self._ready_retry = on_message
         return sub
 
+    def subscribe_shared(self, msg_type: type, topic: str, callback: Callable[[Any], None],
+                         qos: QoSProfile, trusted: str) -> Any:
+        """A topic every node writes (``/diagnostics``): ``callback(msg)`` gets only the
+        messages of ``trusted``'s writers (by writer GID and the graph's name for it; the other
+        writers are expected there, so they are neither counted nor reported). Without GIDs:
+        every message (the caller matches the content)."""
+        want = self.trusted_name(trusted)
+        names: dict[bytes, str] = {}
+
+        def from_trusted(gid: bytes) -> bool:
+            key = bytes(gid)
+            if key not in names:  # a writer the graph has not named yet: asked again next time
+                name = self._writer_of(topic, key)
+                if name is None:
+                    return False
+                names[key] = name
+            return names[key] == want
+        sub = self._node.create_subscription(msg_type, topic, callback, qos)
+        if self._gid:
+            gid_take.register(sub, from_trusted, lambda msg, gid: callback(msg))
+        return sub
+
     def _writer_of(self, topic: str, gid: bytes) -> str | None:
         """The fully qualified name of the node of writer ``gid`` on ``topic`` (None: unknown)."""
         try:

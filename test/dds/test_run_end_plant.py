@@ -21,6 +21,7 @@ from pathlib import Path
 
 import pytest
 from dds_helpers import LIB, REPO, Observer, Processes, Spin, stack_argv, wait_for, write_overlay
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 
@@ -55,6 +56,22 @@ class OdomCounter(Node):
             return len(self.stamps)
 
 
+class FakePlantStatus(Node):
+    """Another node publishing, at 5 Hz of wall time, a status named like the plant's: not
+    the plant's writer, so it must not keep the autopilot's watch on the plant waiting."""
+
+    def __init__(self, context: object) -> None:
+        super().__init__('test_fake_plant_status', context=context)
+        self.sent = 0
+        self._pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_timer(0.2, self._tick)
+
+    def _tick(self) -> None:
+        self._pub.publish(DiagnosticArray(status=[DiagnosticStatus(
+            name='/vessel_plant', hardware_id='cybership2', message='lockstep: waiting')]))
+        self.sent += 1
+
+
 def _env(ros_env: dict[str, str]) -> dict[str, str]:
     env = dict(ros_env)
     env.pop('ROS_LOG_DIR', None)
@@ -80,9 +97,11 @@ def test_a_stopped_plant_cuts_the_run_naming_it_and_the_span(
     autopilot hears neither a step nor a status for lockstep.timeout = 3 s and cuts the run;
     run_stack.sh's last line names vessel_plant and the span (at least the steps seen), exit
     1; every node's process group is gone (the stopped plant is continued with its SIGINT, or
-    killed); the bag is readable and holds the steps up to the span."""
+    killed); the bag is readable and holds the steps up to the span. A status named like the
+    plant's from another node, all along, changes nothing: only the plant's writer counts."""
     from los_mpc_guidance.testing import read_run
     counter = spin.add(OdomCounter(spin.ctx))
+    fake = spin.add(FakePlantStatus(spin.ctx))
     out, transcript = tmp_path / 'run', tmp_path / 'transcript.txt'
     with open(transcript, 'w') as f:
         p = subprocess.Popen([SCRIPT, '--duration', '100', '--lockstep-timeout', str(TIMEOUT_S),
@@ -103,6 +122,7 @@ def test_a_stopped_plant_cuts_the_run_naming_it_and_the_span(
     text = transcript.read_text()
     lines = text.strip().splitlines()
     assert p.returncode == 1, text
+    assert fake.sent >= 5 * TIMEOUT_S, fake.sent  # the fake statuses went on past the timeout
     m = re.fullmatch(CUT_RE, lines[-1])
     assert m, text
     assert m['d'] == '100.0' and seen <= float(m['t']) < 100.0, (seen, lines[-1])
