@@ -15,12 +15,17 @@ disk and readable
 from __future__ import annotations
 
 import os
+import struct
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
-from typing import Sequence
+from typing import Any, Iterable, Sequence
 
+from mcap._chunk_builder import ChunkBuilder
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import Channel, Message, MessageIndex, Schema
 from mcap.writer import CompressionType, Writer as McapWriter
 
 from los_mpc_guidance import __version__
@@ -63,6 +68,110 @@ class _DirectFile:
         if self._fd >= 0:
             os.close(self._fd)
             self._fd = -1
+
+
+#: a Message record's head: opcode, record length, channel id, sequence, log time, publish time
+_MESSAGE_HEAD = struct.Struct('<BQHIQQ')
+#: a MessageIndex record's head: opcode, record length, channel id, length of the entries
+_INDEX_HEAD = struct.Struct('<BQHI')
+
+
+class _FastMessageIndex(MessageIndex):
+    """A MessageIndex written in one ``pack`` (the same bytes as mcap's entry-by-entry write)."""
+
+    def write(self, stream: RecordBuilder) -> None:
+        n = len(self.records)
+        flat = [v for entry in self.records for v in entry]
+        stream.write(_INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 6 + 16 * n, self.channel_id, 16 * n)
+                     + struct.pack(f'<{2 * n}Q', *flat))
+
+
+class _FastChunkBuilder(ChunkBuilder):
+    """mcap's ChunkBuilder with a message appended by one ``pack`` into a bytearray (mcap's
+    writes each field through a BytesIO and seeks back for the length). Same chunk bytes."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.buf = bytearray()
+
+    @property
+    def count(self) -> int:
+        return len(self.buf)
+
+    def end(self) -> bytes:
+        data = bytes(self.buf)
+        self.buf = bytearray()
+        return data
+
+    def add_channel(self, channel: Channel) -> None:
+        rb = RecordBuilder()
+        channel.write(rb)
+        self.buf += rb.end()
+
+    def add_schema(self, schema: Schema) -> None:
+        rb = RecordBuilder()
+        schema.write(rb)
+        self.buf += rb.end()
+
+    def add_message(self, message: Message) -> None:
+        self.add_raw(message.channel_id, message.sequence, message.log_time,
+                     message.publish_time, message.data)
+
+    def add_raw(self, channel_id: int, sequence: int, log_time: int, publish_time: int,
+                data: bytes) -> None:
+        """Append one Message record (what ``add_message`` does, without the dataclass)."""
+        if self.num_messages == 0:
+            self.message_start_time = log_time
+        elif log_time < self.message_start_time:
+            self.message_start_time = log_time
+        if log_time > self.message_end_time:
+            self.message_end_time = log_time
+        index = self.message_indices.get(channel_id)
+        if index is None:
+            index = self.message_indices[channel_id] = _FastMessageIndex(channel_id, [])
+        buf = self.buf
+        index.records.append((log_time, len(buf)))
+        self.num_messages += 1
+        buf += _MESSAGE_HEAD.pack(Opcode.MESSAGE, 22 + len(data), channel_id, sequence,
+                                  log_time, publish_time)
+        buf += data
+
+    def reset(self) -> None:
+        self.message_end_time = 0
+        self.message_indices.clear()
+        self.message_start_time = 0
+        self.buf = bytearray()
+        self.num_messages = 0
+
+
+class _FastMcapWriter(McapWriter):
+    """mcap's Writer with :class:`_FastChunkBuilder` and an ``add_message`` without the Message
+    dataclass; the same bytes as mcap's Writer (``test/bag/test_fast_writer.py`` compares
+    them). It uses the Writer's private chunk builder, statistics and chunk size by name:
+    mcap is pinned (requirements.txt) and that test fails if a version changes them."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._fast = _FastChunkBuilder()
+        self._Writer__chunk_builder = self._fast
+        self._stats = self._Writer__statistics
+        self._limit = self._Writer__chunk_size
+
+    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
+                    sequence: int = 0) -> None:
+        st = self._stats
+        if st.message_count == 0:
+            st.message_start_time = log_time
+        elif log_time < st.message_start_time:
+            st.message_start_time = log_time
+        if log_time > st.message_end_time:
+            st.message_end_time = log_time
+        st.channel_message_counts[channel_id] += 1
+        st.message_count += 1
+        b = self._fast
+        b.add_raw(channel_id, sequence, log_time, publish_time, data)
+        if len(b.buf) > self._limit:
+            self._Writer__finalize_chunk()
 
 
 @dataclass
@@ -211,27 +320,43 @@ class BagWriter:
         Raises:
             BagError: the bag is not open or the topic was not added.
         """
+        self.write_many(((topic, log_time_ns, data,
+                          log_time_ns if publish_time_ns is None else publish_time_ns),))
+
+    def write_many(self, messages: Iterable[tuple[str, int, bytes | memoryview, int]]) -> None:
+        """Append serialized (CDR) messages, each ``(topic, log time ns, data, publish time
+        ns)``, in order: :meth:`write` for each, with the per-call work done once. May close
+        chunks or start new files; on an error, the messages before the failing one are in.
+
+        Raises:
+            BagError: the bag is not open or a topic was not added.
+            OSError: a chunk cannot be written (disk full, the file removed).
+        """
         f = self._file
         if f is None or self._closed:
             raise BagError(f'{self.path}: bag is not open for writing')
-        t = self._topics.get(topic)
-        if t is None:
-            raise BagError(f'{self.path}: topic {topic} was not added')
-        if f.count and self._should_split(f, log_time_ns):
-            self._finish_file()
-            f = self._open_file()
-        if self._chunk_opened_at is None:
-            self._chunk_opened_at = time.monotonic()
-        f.mcap.add_message(channel_id=f.channel_ids[topic], log_time=int(log_time_ns),
-                           data=bytes(data),
-                           publish_time=int(log_time_ns if publish_time_ns is None
-                                            else publish_time_ns),
-                           sequence=t.record.message_count)
-        t.record.message_count += 1
-        f.count += 1
-        f.counts[topic] = f.counts.get(topic, 0) + 1
-        f.start_ns = log_time_ns if f.start_ns is None else min(f.start_ns, log_time_ns)
-        f.end_ns = max(f.end_ns, log_time_ns)
+        topics = self._topics
+        split = bool(self.split_size or self.split_duration_ns)
+        for topic, log_time_ns, data, publish_time_ns in messages:
+            t = topics.get(topic)
+            if t is None:
+                raise BagError(f'{self.path}: topic {topic} was not added')
+            if split and f.count and self._should_split(f, log_time_ns):
+                self._finish_file()
+                f = self._open_file()
+            if self._chunk_opened_at is None:
+                self._chunk_opened_at = time.monotonic()
+            log_time_ns = int(log_time_ns)
+            rec = t.record
+            f.mcap.add_message(f.channel_ids[topic], log_time_ns, bytes(data),
+                               int(publish_time_ns), rec.message_count)
+            rec.message_count += 1
+            f.count += 1
+            f.counts[topic] = f.counts.get(topic, 0) + 1
+            if f.start_ns is None or log_time_ns < f.start_ns:
+                f.start_ns = log_time_ns
+            if log_time_ns > f.end_ns:
+                f.end_ns = log_time_ns
 
     def flush(self) -> None:
         """Close the open chunk and hand everything written so far to the operating system."""
@@ -264,7 +389,7 @@ class BagWriter:
             stream = _DirectFile(path)   # closed in _finish_file
         except OSError as err:
             raise BagError(f'{path}: cannot create: {err}') from err
-        writer = McapWriter(stream, chunk_size=self.chunk_size, compression=self.compression)
+        writer = _FastMcapWriter(stream, chunk_size=self.chunk_size, compression=self.compression)
         writer.start(profile='ros2', library=LIBRARY)
         f = _OpenFile(path, stream, writer)
         self._file = f
