@@ -90,8 +90,23 @@ def time_at_start(data: bytes | memoryview) -> int | None:
     return sec * 1_000_000_000 + nsec
 
 
+_LE_3U32 = struct.Struct('<III')
+_LE_F64 = struct.Struct('<d')
+
+
 def multiarray_first(data: bytes | memoryview) -> float | None:
     """Element 0 of a CDR ``std_msgs/Float64MultiArray`` (None if empty or malformed)."""
+    if len(data) >= 28 and data[1] == 1:
+        # the stack's records (little endian, no layout.dim): dim count 0, data_offset, count
+        # at bytes 4-15, element 0 at 20 (8-aligned in the payload after the 4-byte header)
+        dims, _offset, count = _LE_3U32.unpack_from(data, 4)
+        if dims == 0:
+            return float(_LE_F64.unpack_from(data, 20)[0]) if count else None
+    return _multiarray_first_walk(data)
+
+
+def _multiarray_first_walk(data: bytes | memoryview) -> float | None:
+    """:func:`multiarray_first` for any layout and either byte order (field by field)."""
     e = _endian(data)
     buf = memoryview(bytes(data))[4:]
     pos = 0
