@@ -4,7 +4,9 @@
 - Topics: :data:`los_mpc_guidance.contract.RECORDED` by default (relative names resolved in
   the node's namespace), or the ``topics`` parameter, or ``all: true`` (every topic it
   discovers, also those appearing later, except ``exclude``). The ROS graph is polled every
-  ``discovery_period_s``; a topic is subscribed once a publisher is seen, with its type -
+  ``discovery_period_s`` (once every publisher is matched, by its publisher counts only; the
+  full query of every topic's publishers then runs when they change, or every
+  :data:`FULL_DISCOVERY_S`); a topic is subscribed once a publisher is seen, with its type -
   except the contract's topics (:data:`CONTRACT_TYPES`), which are subscribed at start-up so
   a stack started right after the recorder loses nothing to discovery latency. A topic enters
   the bag with its first publisher or message (no publisher, no channel: e.g. /clock in real
@@ -36,12 +38,15 @@
   the clock of /clock, ``stamp_s`` of the stamped records, the latest /clock received for the
   others (the node clock when not under sim time); publish time = the DDS source timestamp
   (as rosbag2 records it).
-- Writing: :class:`~los_mpc_guidance.bag.writer.BagWriter` - zstd chunks of at most
+- Writing: :class:`~los_mpc_guidance.bag.writer.BagWriter` - the received messages are handed
+  to it in batches (:data:`WRITE_BATCH` messages, or what arrived before the flush timer, at
+  most every 0.1 s: the CDR bytes as received, nothing decoded), zstd chunks of at most
   ``chunk_size_kb`` that are closed at least every ``chunk_interval_s`` (steady clock), so
-  ``kill -9`` loses at most that much; SIGINT/SIGTERM finish the bag (summary +
-  metadata.yaml). Optional split by size or duration. A write error (disk full, the bag
-  removed) ends the run: the recorder logs ``disk full at t = T s: ...`` (``bag unwritable at
-  ...`` for other errors; T the simulated log time of the message it could not write), finishes
+  ``kill -9`` loses at most that much and the timer's period; SIGINT/SIGTERM finish the bag
+  (summary + metadata.yaml). Optional split by size or duration. A write error (disk full, the
+  bag removed) ends the run: the recorder logs ``disk full at t = T s: ...`` (``bag unwritable
+  at ...`` for other errors; T the simulated log time of the last message of the batch it could
+  not write), finishes
   what it can and exits :data:`EXIT_BAG_UNWRITABLE` (5), as it does when the bag cannot be
   created; ``scripts/run_stack.sh`` then stops the stack (docs/running.md).
 """
@@ -102,6 +107,13 @@ DEFAULT_EXCLUDE: tuple[str, ...] = ('/rosout', '/parameter_events')
 EXIT_BAD_PARAMETERS = 2
 #: the bag cannot be written (disk full, removed, read-only): the recorder ends the run
 EXIT_BAG_UNWRITABLE = 5
+#: messages handed to the bag writer at once (about 8 lockstep steps of the stack); the rest
+#: go at the flush timer (at most every 0.1 s), so a batch adds at most that to what
+#: ``kill -9`` loses, and ``stack/recorded`` lags the reception by at most one batch
+WRITE_BATCH = 64
+#: once every publisher is matched, the full discovery (the publishers' endpoint information of
+#: every topic) runs when the graph's counts change, and at least this often (wall s)
+FULL_DISCOVERY_S = 5.0
 
 
 class BagUnwritable(Exception):
@@ -275,6 +287,10 @@ class McapRecorder(Node):
         self._progress = {self.resolve_topic_name(t): -1 for t in contract.PROGRESS_TOPICS
                           if self.resolve_topic_name(t) in self._wanted}
         self._progress_sent = -1
+        #: messages received and not yet handed to the writer: (topic, log ns, CDR, publish ns)
+        self._batch: list[tuple[str, int, bytes, int]] = []
+        #: the latest log time per progress topic among them
+        self._pending_progress: dict[str, int] = {}
         self._progress_pub = self.create_publisher(Float64, contract.RECORDED_UP_TO, 10)
         self._excluded = {self.resolve_topic_name(t) for t in self.config.exclude}
         # what the audit should expect in the bag
@@ -308,7 +324,15 @@ class McapRecorder(Node):
             durability=DurabilityPolicy.TRANSIENT_LOCAL))
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._steady = steady
-        self.create_timer(self.config.discovery_period_s, self._discover, clock=steady)
+        #: the graph's publisher counts and the subscriptions' matches at the last discovery
+        self._fingerprint_seen: tuple[Any, ...] | None = None
+        #: the last discovery found every publisher matched and nothing pending
+        self._settled = False
+        self._since_full = 0
+        #: discovery ticks and the full graph queries among them
+        self.discovery_ticks = 0
+        self.full_discoveries = 0
+        self.create_timer(self.config.discovery_period_s, self._discovery_tick, clock=steady)
         self.create_timer(min(0.1, self.config.chunk_interval_s / 2), self._flush_timer,
                           clock=steady)
         self._presubscribe()
@@ -354,9 +378,46 @@ class McapRecorder(Node):
             return topic not in self._excluded
         return topic in self._wanted
 
+    def _fingerprint(self) -> tuple[Any, ...]:
+        """What a change of the graph would change, from cheap queries (about 1 ms for the
+        stack's topics, against 10-40 ms for the publishers' endpoint information): the topic
+        names and types (``all: true``), each wanted topic's publisher count in the graph and
+        its subscriptions' matched publishers."""
+        if self.config.all:
+            names = tuple((t, tuple(ty)) for t, ty in self.get_topic_names_and_types())
+            topics = sorted({t for t, _ in names if self._want(t)} | set(self._recorded))
+        else:
+            names, topics = (), sorted(self._wanted)
+        counts = []
+        for t in topics:
+            rec = self._recorded.get(t)
+            counts.append((self.count_publishers(t),
+                           -1 if rec is None else rec.sub.get_publisher_count(),
+                           -1 if rec is None or rec.old_sub is None
+                           else rec.old_sub.get_publisher_count()))
+        return names, tuple(counts)
+
+    def _discovery_tick(self) -> None:
+        """Every ``discovery_period_s``: the full discovery (graph queries per topic) until every
+        publisher is matched; after that only when the cheap :meth:`_fingerprint` changes, or
+        every :data:`FULL_DISCOVERY_S` (a publisher replaced by another between two ticks)."""
+        if self._closed:
+            return
+        self.discovery_ticks += 1
+        self._since_full += 1
+        if self._settled and self._since_full * self.config.discovery_period_s \
+                < FULL_DISCOVERY_S and self._fingerprint() == self._fingerprint_seen:
+            self._run_late_checks()
+            return
+        self._discover()
+
     def _discover(self) -> None:
         if self._closed:
             return
+        self.full_discoveries += 1
+        self._since_full = 0
+        # taken before the queries: a change while they run shows at the next tick
+        self._fingerprint_seen = self._fingerprint()
         graph: dict[str, list[Any]] = {}
         for topic, types in self.get_topic_names_and_types():
             if not self._want(topic) or topic in self._skipped or not types:
@@ -387,6 +448,7 @@ class McapRecorder(Node):
         self._finish_resubscriptions(graph)
         self._update_ready(graph)
         self._run_late_checks()
+        self._settled = self.ready and all(r.old_sub is None for r in self._recorded.values())
 
     def _graph_publishers(self, topic: str) -> list[Any]:
         """The topic's publishers in the graph (this node excluded)."""
@@ -658,20 +720,40 @@ class McapRecorder(Node):
                 self._check_diagnostics(data, pub, log_ns)
             if len(rec.pub_times) < _PUB_TIMES_KEPT:
                 rec.pub_times.append(pub)
-            try:
-                self._writer.write(topic, log_ns, data, pub if pub else log_ns)
-            except OSError as err:   # disk full, file removed: the bag cannot hold the run
-                self._unwritable(err, f'cannot write {topic} to {self.bag_dir}', log_ns)
-            self._last_log_ns = log_ns
+            batch = self._batch
+            batch.append((topic, log_ns, data, pub if pub else log_ns))
             rec.count += 1
             if topic in self._progress:
-                self._report_progress(topic, log_ns)
+                pending = self._pending_progress
+                if log_ns > pending.get(topic, -1):
+                    pending[topic] = log_ns
+            if len(batch) >= WRITE_BATCH:
+                self._write_batch()
         return on_message
 
-    def _report_progress(self, topic: str, log_ns: int) -> None:
+    def _write_batch(self) -> None:
+        """Hand the messages received since the last batch to the bag writer, then report
+        progress for them (``stack/recorded`` says what the writer holds)."""
+        batch = self._batch
+        if not batch:
+            return
+        self._batch = []
+        try:
+            self._writer.write_many(batch)
+        except OSError as err:   # disk full, file removed: the bag cannot hold the run
+            topic = batch[-1][0]
+            self._unwritable(err, f'cannot write {topic} to {self.bag_dir}', batch[-1][1])
+        self._last_log_ns = batch[-1][1]
+        if self._pending_progress:
+            pending, self._pending_progress = self._pending_progress, {}
+            self._report_progress(pending)
+
+    def _report_progress(self, latest: dict[str, int]) -> None:
         """Publish ``stack/recorded`` = the least of the latest log times of the progress topics,
         when it crosses a whole simulated second (the lockstep plant's back-pressure)."""
-        self._progress[topic] = max(self._progress[topic], log_ns)
+        for topic, log_ns in latest.items():
+            if log_ns > self._progress[topic]:
+                self._progress[topic] = log_ns
         up_to = min(self._progress.values())
         if up_to // 1_000_000_000 > self._progress_sent // 1_000_000_000:
             self._progress_sent = up_to
@@ -680,6 +762,7 @@ class McapRecorder(Node):
     # -- writing --------------------------------------------------------------------------
     def _flush_timer(self) -> None:
         if not self._closed:
+            self._write_batch()
             try:
                 self._writer.flush_if_older()
             except OSError as err:
@@ -713,6 +796,10 @@ class McapRecorder(Node):
         self._run_late_checks(force=True)
         self._closed = True
         try:
+            try:
+                self._write_batch()
+            except BagUnwritable:
+                pass              # logged; the bag keeps what was written before
             self._writer.close()
         except OSError as err:
             print(f'[mcap_recorder] cannot finish {self.bag_dir}: {err} (los_mpc_bag recover '
