@@ -478,8 +478,15 @@ echo "[run_stack] logs: $out/logs"
 if [ "$recording" = 1 ]; then
   echo "[run_stack] bag: $bag_dir"
   if [ -n "$bag_tool" ]; then
+    # the report, the audit and (a lockstep run that ended as asked) the twin check: one process,
+    # one read of the bag; a lockstep run equals its headless twin (every odometry's y, every
+    # tick's mu); an incomplete bag (exit 3) is not compared
+    twin_args=()
+    if [ "$lockstep" = 1 ] && [ -z "$cut" ] && [ -z "$left" ] && [ "$status" = 0 ]; then
+      twin_args=(--twin --params-file "$config" ${route_args[@]+"${route_args[@]}"} --params-file "$overlay")
+    fi
     set +e
-    "$bag_tool" report "$bag_dir" --out "$out/report" 2>&1 | tee "$out/report.txt"
+    "$bag_tool" report "$bag_dir" --out "$out/report" ${twin_args[@]+"${twin_args[@]}"} 2>&1 | tee "$out/report.txt"
     report_rc=${PIPESTATUS[0]}
     set -e
     echo "[run_stack] report: $out/report"
@@ -487,16 +494,18 @@ if [ "$recording" = 1 ]; then
       # the audit: the nodes' publish counters name messages the bag lacks
       audit_line=$(grep -m1 -o 'bag INCOMPLETE: .*' "$out/report.txt" || echo 'bag INCOMPLETE')
       [ "$status" = 0 ] && status=3
-    elif [ "$report_rc" != 0 ]; then
+    elif [ "$report_rc" != 0 ] && [ "$report_rc" != 4 ]; then
       echo "[run_stack] bag report failed (exit $report_rc)" >&2
     fi
-    if [ "$lockstep" = 1 ] && [ -z "$cut" ] && [ -z "$left" ] && [ "$status" = 0 ]; then
-      # a lockstep run equals its headless twin: every odometry's y and every tick's mu
-      set +e
-      "$bag_tool" twin "$bag_dir" --params-file "$config" ${route_args[@]+"${route_args[@]}"} \
-        --params-file "$overlay"
-      twin_rc=$?
-      set -e
+    if [ ${#twin_args[@]} -gt 0 ] && [ "$report_rc" != 0 ] && [ "$report_rc" != 3 ]; then
+      twin_rc=$report_rc
+      if [ "$report_rc" != 4 ]; then
+        # the report failed before its twin check (a damaged bag, an unwritable plot): on its own
+        set +e
+        "$bag_tool" twin "$bag_dir" "${twin_args[@]:1}"
+        twin_rc=$?
+        set -e
+      fi
       if [ "$twin_rc" != 0 ]; then
         echo "[run_stack] the run differs from its headless twin (los_mpc_bag twin, exit $twin_rc)" >&2
         status=4

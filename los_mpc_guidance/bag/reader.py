@@ -104,6 +104,8 @@ class Bag:
         self.end_ns: int | None = None
         self.message_count = 0
         self._channels: dict[tuple[int, int], TopicInfo] = {}
+        #: (file index, message record) of every message read by the scan, when kept
+        self._kept: list[tuple[int, Message]] | None = None
 
     # -- summary --------------------------------------------------------------------------
     @property
@@ -134,6 +136,16 @@ class Bag:
         """
         wanted = None if topics is None else set(topics)
         total = sum(s.size for s in self.scans)
+        if self._kept is not None:     # kept by the scan: no second read of the files
+            channels = self._channels
+            for fi, rec in self._kept:
+                info = channels[(fi, rec.channel_id)]
+                if wanted is None or info.name in wanted:
+                    yield RawMessage(info.name, info.typename, rec.log_time, rec.publish_time,
+                                     rec.data)
+            if progress is not None:
+                progress(total, total)
+            return
         done = 0
         for fi, scan in enumerate(self.scans):
             for rec in _scan_records(scan.path, None):
@@ -161,8 +173,9 @@ class Bag:
         return bagtypes.deserialize(msg.data, msg.typename)
 
     # -- scanning -------------------------------------------------------------------------
-    def _scan(self, progress: ProgressFn | None = None) -> None:
+    def _scan(self, progress: ProgressFn | None = None, keep: bool = False) -> None:
         total = sum(p.stat().st_size for p in self.files)
+        kept: list[tuple[int, Message]] | None = [] if keep else None
         done = 0
         for fi, path in enumerate(self.files):
             scan = FileScan(path, size=path.stat().st_size)
@@ -182,7 +195,8 @@ class Bag:
                     elif isinstance(rec, Channel):
                         self._add_channel(fi, rec, schemas)
                     elif isinstance(rec, Message):
-                        self._count(fi, rec)
+                        if self._count(fi, rec) and kept is not None:
+                            kept.append((fi, rec))
                     elif isinstance(rec, Statistics):
                         scan.has_summary = True
                         stats_count = rec.message_count
@@ -203,6 +217,7 @@ class Bag:
                     f'{path}: no summary/Statistics record'))
         if progress is not None:
             progress(total, total)
+        self._kept = kept
         if self.message_count == 0 and not any(isinstance(p, (BagCorruptError, BagEmptyError))
                                                for p in self.problems):
             why = f' ({self.problems[0]})' if self.problems else ''
@@ -227,12 +242,13 @@ class Bag:
             self.topics[ch.topic] = info
         self._channels[(fi, ch.id)] = info
 
-    def _count(self, fi: int, msg: Message) -> None:
+    def _count(self, fi: int, msg: Message) -> bool:
+        """Count a message; False (and a problem noted) if its channel is unknown."""
         info = self._channels.get((fi, msg.channel_id))
         if info is None:
             self.problems.append(BagCorruptError(
                 f'{self.files[fi]}: message on unknown channel {msg.channel_id}'))
-            return
+            return False
         info.count += 1
         t = msg.log_time
         info.first_ns = t if info.first_ns is None else min(info.first_ns, t)
@@ -241,6 +257,7 @@ class Bag:
         self.end_ns = t if self.end_ns is None else max(self.end_ns, t)
         self.message_count += 1
         self.scans[fi].messages += 1
+        return True
 
 
 @dataclass(frozen=True)
@@ -356,14 +373,23 @@ def _split_index(p: Path) -> tuple[int, str]:
     return (int(tail) if tail.isdigit() else sys.maxsize, stem)
 
 
+#: ``open_bag(keep_messages=True)`` keeps the messages of bags up to this size on disk (bytes;
+#: about 800 simulated s of the stack, some 10 times that in memory); larger ones are read again
+KEEP_LIMIT_BYTES = 16 * 1024 * 1024
+
+
 def open_bag(path: Path | str, strict: bool = False,
-             progress: ProgressFn | None = None) -> Bag:
+             progress: ProgressFn | None = None, keep_messages: bool = False) -> Bag:
     """Open and scan a bag (see module docstring).
 
     Args:
         path: a bag directory or an ``.mcap`` file.
         strict: raise the first problem instead of keeping it in :attr:`Bag.problems`.
         progress: called as ``progress(bytes_done, bytes_total)`` during the scan.
+        keep_messages: keep the messages the scan reads (a bag up to
+            :data:`KEEP_LIMIT_BYTES`), so that :meth:`Bag.messages` serves them without reading
+            and decompressing the files again: the report, the audit and the twin check of a
+            run in one pass over the files.
 
     Raises:
         BagNotFoundError, BagCorruptError, BagEmptyError, BagTruncatedError: see above; the
@@ -373,7 +399,8 @@ def open_bag(path: Path | str, strict: bool = False,
     missing: list[Path] = []
     files, metadata = bag_files(p, missing)
     bag = Bag(p, files, metadata)
-    bag._scan(progress)
+    keep = keep_messages and sum(f.stat().st_size for f in files) <= KEEP_LIMIT_BYTES
+    bag._scan(progress, keep=keep)
     bag.problems.extend(BagNotFoundError(f'{m}: listed in metadata.yaml but missing')
                         for m in missing)
     if bag.problems and (strict or bag.message_count == 0 and not bag.topics):

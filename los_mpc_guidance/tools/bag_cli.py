@@ -4,19 +4,21 @@ Subcommands::
 
     los_mpc_bag info BAG [--json]
     los_mpc_bag report BAG --out DIR [--name NAME] [--ns NS]       (alias: plot)
+                       [--twin --params-file F... [--duration S] [--twin-engine E]]
     los_mpc_bag compare BAG BAG... --out DIR [--names N...] [--ns NS] [--tolerance [S=V...]]
     los_mpc_bag replay BAG [--rate R] [--topics T...] [--loop] [--clock [HZ]] [--delay S]
                            [--wait-for-subscribers S]
-    los_mpc_bag twin BAG --params-file F [--params-file F...] [--duration S]
+    los_mpc_bag twin BAG --params-file F [--params-file F...] [--duration S] [--twin-engine E]
     los_mpc_bag recover BAG_OR_MCAP [--no-backup]
 
 BAG is a bag directory (metadata.yaml + .mcap) or a single .mcap file. Exit codes: 0 done;
 2 the bag is missing, empty, corrupt or truncated (one ``los_mpc_bag: error: FILE: what``
 line on stderr, after printing whatever could be read); 1 bad usage; 3 (``report`` only) the
 audit found the bag incomplete: the nodes' publish counters name messages the bag lacks (the
-summary's ``bag INCOMPLETE: ...`` line says which and where); 4 (``twin`` only) the run differs
-from its headless twin; 5 (``compare --tolerance``) a run leaves the golden run's band, the line
-naming the first time and topic where it diverges; 6 an output (plots, metrics, tables) cannot
+summary's ``bag INCOMPLETE: ...`` line says which and where; ``report --twin`` then skips the
+twin check); 4 (``twin``, ``report --twin``) the run differs from its headless twin; 5
+(``compare --tolerance``) a run leaves the golden run's band, the line naming the first time
+and topic where it diverges; 6 an output (plots, metrics, tables) cannot
 be written or a file cannot be read (disk full, permissions: one ``los_mpc_bag: error: ...``
 line, no traceback).
 """
@@ -62,9 +64,10 @@ def _finish(bag: Bag) -> int:
     return _error(f'{first}{hint}')
 
 
-def _open(path: Path) -> Bag:
-    """Open (scan) a bag, printing progress on stderr when the scan takes over a second."""
-    return open_bag(path, progress=Progress(f'scanning {path}'))
+def _open(path: Path, keep_messages: bool = False) -> Bag:
+    """Open (scan) a bag, printing progress on stderr when the scan takes over a second
+    (``keep_messages``: later reads served from the scan, see :func:`open_bag`)."""
+    return open_bag(path, progress=Progress(f'scanning {path}'), keep_messages=keep_messages)
 
 
 def cmd_info(args: argparse.Namespace) -> int:
@@ -80,16 +83,37 @@ def cmd_info(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     """``report``/``plot``: PNG plots, metrics.json and a summary of one run."""
     from los_mpc_guidance.tools.bag_report import load_run, plot_run, summary_text, write_metrics
-    bag = _open(args.bag)
+    twin = bool(getattr(args, 'twin', False))
+    if twin and not args.params_file:
+        print('los_mpc_bag report: --twin needs the run\'s --params-file(s)', file=sys.stderr)
+        return EXIT_USAGE
+    bag = _open(args.bag, keep_messages=True)   # one read of the files: report, audit, twin
     run = load_run(bag, name=args.name, ns=args.ns, progress=Progress(f'reading {args.bag}'))
     plots = plot_run(run, args.out)
     metrics = write_metrics([run], args.out / 'metrics.json')
-    print(summary_text(run, plots, metrics))
+    print(summary_text(run, plots, metrics), flush=True)
     code = _finish(bag)
     if code == EXIT_OK and run.audit.incomplete:
         print(f'los_mpc_bag: {run.audit.line()}', file=sys.stderr, flush=True)
         return EXIT_INCOMPLETE
+    if twin:
+        twin_code = _twin(bag, args)
+        return twin_code if twin_code != EXIT_OK else code
     return code
+
+
+def _twin(bag: Bag, args: argparse.Namespace) -> int:
+    """The twin check of ``bag`` (``twin``, ``report --twin``): its line, EXIT_DIFFERS if the
+    run differs, the bag's damage code if it is damaged."""
+    from los_mpc_guidance.tools.twin_check import check_twin, duration_of
+    files = args.params_file or []
+    duration = args.duration if args.duration is not None else duration_of(files)
+    print(f'twin: checking against the headless twin ({args.twin_engine} engine) ...',
+          flush=True)
+    result, engine = check_twin(bag, files, duration, engine=args.twin_engine)
+    print(f'{result.line()} [twin on the {engine} engine]', flush=True)
+    code = _finish(bag)
+    return code if code != EXIT_OK else (EXIT_OK if result.equal else EXIT_DIFFERS)
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -162,14 +186,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 def cmd_twin(args: argparse.Namespace) -> int:
     """``twin``: the run against its headless twin (every odometry's y, every tick's mu)."""
-    from los_mpc_guidance.tools.twin_check import compare_with_files, duration_of
-    bag = _open(args.bag)
-    files = args.params_file or []
-    duration = args.duration if args.duration is not None else duration_of(files)
-    result = compare_with_files(bag, files, duration)
-    print(result.line())
-    code = _finish(bag)
-    return code if code != EXIT_OK else (EXIT_OK if result.equal else EXIT_DIFFERS)
+    return _twin(_open(args.bag, keep_messages=True), args)
 
 
 def cmd_recover(args: argparse.Namespace) -> int:
@@ -197,6 +214,16 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f'{self.prog}: error: {message}\n')
 
 
+def _twin_arguments(s: argparse.ArgumentParser, required: bool) -> None:
+    s.add_argument('--params-file', type=Path, action='append', required=required,
+                   help="the run's parameter files, in order (config, then overlays)")
+    s.add_argument('--duration', type=float, help="simulated s (default: the plant's duration)")
+    s.add_argument('--twin-engine', choices=('auto', 'compiled', 'reference'), default='auto',
+                   help='the twin\'s engine: auto (default: the compiled engine where it runs '
+                        'the options and finds the run bit-identical, else the reference '
+                        'decides), compiled, reference')
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (documented in the README)."""
     p = _Parser(
@@ -218,6 +245,10 @@ def build_parser() -> argparse.ArgumentParser:
         s.add_argument('--out', type=Path, required=True, help='directory for PNGs + metrics')
         s.add_argument('--name', help='run name in metrics.json (default: bag name)')
         s.add_argument('--ns', help='namespace of the guidance topics (default: any)')
+        s.add_argument('--twin', action='store_true',
+                       help='then, if the audit finds the bag complete, the twin check (as '
+                            '`twin`, the same bag read once; exit 4 if the run differs)')
+        _twin_arguments(s, required=False)
         s.set_defaults(func=cmd_report)
     s = sub.add_parser('compare', help='several runs overlaid in one figure and a table')
     s.add_argument('bags', type=Path, nargs='+')
@@ -243,9 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser('twin', help='compare a run with its headless twin (lockstep runs equal '
                        'it to the bit)')
     s.add_argument('bag', type=Path)
-    s.add_argument('--params-file', type=Path, action='append', required=True,
-                   help="the run's parameter files, in order (config, then overlays)")
-    s.add_argument('--duration', type=float, help="simulated s (default: the plant's duration)")
+    _twin_arguments(s, required=True)
     s.set_defaults(func=cmd_twin)
     s = sub.add_parser('recover', help='rebuild summary + metadata.yaml of a damaged bag')
     s.add_argument('bag', type=Path)

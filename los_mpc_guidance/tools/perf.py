@@ -15,7 +15,8 @@ Prints, measured there and then, one after the other:
    its output lines (timestamped as they arrive) and its plant's log: start-up (launch to
    "simulated time starts": set-up, domain check, imports, solver builds, the start barrier),
    run (the lockstep phase), stop (stepping ended to the nodes stopped), report
-   (``los_mpc_bag report``), twin (``los_mpc_bag twin``), total;
+   (``los_mpc_bag report --twin`` up to its ``twin: checking`` line), twin (from there to the
+   script's ``output:`` line), total;
 4. the load average (``os.getloadavg``) before and after: on a shared machine the figures are
    only comparable with it.
 
@@ -255,7 +256,9 @@ def run_main_job(sim_s: float, workdir: Path, domain_id: int | None,
         try:
             for t, line in _lines(proc):
                 text.append(line)
+                # the report ends where its twin check starts (``report --twin``, one process)
                 for key, prefix in (('stopped', '[run_stack] logs:'),
+                                    ('reported', 'twin: checking against'),
                                     ('reported', '[run_stack] report:'),
                                     ('output', '[run_stack] output:')):
                     if line.startswith(prefix) and key not in marks:

@@ -5,6 +5,14 @@ The twin is :func:`~los_mpc_guidance.tools.twin.twin_config` of the run's parame
 simulated for the run's duration; the bag's ``odom`` goes through the same frame conversion
 and path errors as the autopilot's, and ``guidance/mu_stamped`` carries each tick's stamp. A
 lockstep run equals its twin to the bit; a free-running one does not (the planner's deadline).
+
+Engines (:func:`check_twin`): ``auto`` (the default) simulates the twin on the compiled engine
+(``simulate(engine='compiled')``, a fraction of the reference loop's time) where it runs the
+configuration; a run bit-identical to that twin is reported so; otherwise (the compiled engine
+does not run the options, or the run is not bit-identical to it: the compiled engine equals the
+reference to the bit on this platform, elsewhere up to rounding) the reference twin decides, as
+``engine='reference'`` always does. The verdict is the reference's bit-identity check either
+way: the compiled engine only answers it when it finds the run identical.
 """
 
 from __future__ import annotations
@@ -17,8 +25,13 @@ from typing import Iterable
 from .. import contract as c
 from ..bag.reader import Bag
 from ..core import frames
+from ..core.sim_types import SimConfig
 from ..core.simulation import SimResult, simulate
+from ..errors import InputError
 from .twin import twin_config
+
+#: :func:`check_twin`'s engines
+TWIN_ENGINES = ('auto', 'compiled', 'reference')
 
 #: the issue's tolerances: y within 1e-6 m at every odometry, mu within 1e-6 m/s at every tick
 Y_TOL_M = 1e-6
@@ -60,9 +73,22 @@ def _topic(bag: Bag, name: str) -> str | None:
     return cands[0] if len(cands) == 1 else None
 
 
+@dataclass(frozen=True)
+class Recorded:
+    """What the twin check reads from a bag: odometry positions (NED, m) and each tick's mu
+    (m/s), by stamp (ns)."""
+
+    pos: dict[int, tuple[float, float]]
+    mu: dict[int, float]
+
+
 def compare(bag: Bag, twin: SimResult) -> TwinComparison:
     """Compare ``bag`` with the simulated ``twin`` by stamp."""
-    route = twin.config.route
+    return compare_recorded(read_recorded(bag), twin)
+
+
+def read_recorded(bag: Bag) -> Recorded:
+    """The bag's odometry positions and stamped mu (one read of the two topics)."""
     odom_topic, mu_topic = _topic(bag, c.ODOM), _topic(bag, c.MU_STAMPED)
     pos: dict[int, tuple[float, float]] = {}
     mu_rec: dict[int, float] = {}
@@ -77,6 +103,13 @@ def compare(bag: Bag, twin: SimResult) -> TwinComparison:
             pos.setdefault(ns, (st.x, st.y))
         elif len(m.data) >= 2:
             mu_rec.setdefault(int(round(float(m.data[0]) * 1e9)), float(m.data[1]))
+    return Recorded(pos, mu_rec)
+
+
+def compare_recorded(recorded: Recorded, twin: SimResult) -> TwinComparison:
+    """Compare what a bag recorded with the simulated ``twin`` by stamp."""
+    route = twin.config.route
+    pos, mu_rec = recorded.pos, recorded.mu
     # y on the twin's active leg at each instant (a route), else on the path
     legs = twin.leg if route is not None and len(twin.leg) == len(twin.t) else None
     y_rec: dict[int, float] = {}
@@ -109,8 +142,35 @@ def _against(recorded: dict[int, float], t: Iterable[float], values: Iterable[fl
 
 
 def compare_with_files(bag: Bag, params_files: Iterable[Path], duration: float) -> TwinComparison:
-    """:func:`compare` with the twin of the stack started with ``params_files``."""
+    """:func:`compare` with the twin of the stack started with ``params_files`` (the reference
+    engine)."""
     return compare(bag, simulate(twin_config(list(params_files), duration)))
+
+
+def check_twin(bag: Bag, params_files: Iterable[Path], duration: float,
+               engine: str = 'auto') -> tuple[TwinComparison, str]:
+    """The run in ``bag`` against the twin of the stack started with ``params_files``: the
+    comparison and the engine whose twin gave it (see the module docstring for ``engine``).
+
+    Raises:
+        ValueError: ``engine`` is not one of :data:`TWIN_ENGINES`, or ``'compiled'`` and the
+            compiled engine does not run this configuration (the error names the option).
+    """
+    if engine not in TWIN_ENGINES:
+        raise ValueError(f'twin engine = {engine!r} must be one of {list(TWIN_ENGINES)}')
+    cfg: SimConfig = twin_config(list(params_files), duration)
+    recorded = read_recorded(bag)
+    if engine != 'reference':
+        try:
+            fast = simulate(cfg, engine='compiled')
+        except (ValueError, InputError):
+            if engine == 'compiled':
+                raise
+        else:
+            result = compare_recorded(recorded, fast)
+            if result.identical or engine == 'compiled':
+                return result, 'compiled'
+    return compare_recorded(recorded, simulate(cfg)), 'reference'
 
 
 def duration_of(params_files: Iterable[Path]) -> float:
