@@ -144,3 +144,15 @@ def test_report_twin_in_one_process_and_its_exit_codes(twin: SimResult, tmp_path
     assert bag_cli.main(['report', str(off), '--out', str(tmp_path / 'r4'), '--twin']) == \
         bag_cli.EXIT_USAGE
     assert '--twin needs' in capsys.readouterr().err
+
+
+def test_report_twin_on_an_incomplete_bag_exits_3_without_the_twin(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The audit finds messages missing: exit 3, and the twin is not simulated."""
+    from stack_bags import stack_bag
+    stack_bag(tmp_path / 'late', duration_s=10.0, record_from_s=3.0)
+    rc = bag_cli.main(['report', str(tmp_path / 'late'), '--out', str(tmp_path / 'r'),
+                       '--twin', '--params-file', str(CONFIG), '--duration', '10'])
+    out = capsys.readouterr().out
+    assert rc == bag_cli.EXIT_INCOMPLETE
+    assert 'bag INCOMPLETE: ' in out and 'twin:' not in out

@@ -236,11 +236,13 @@ def test_an_incomplete_bag_is_printed_last_with_exit_3(ros_env: dict[str, str],
     the real bag; a wrapper adds the audit's verdict (the audit itself: test/bag/test_audit.py)."""
     env = _ros2_on_path(tmp_path, _env(ros_env), LIB.parents[1])
     fake = tmp_path / 'bin' / 'los_mpc_bag'
+    # (report BAG --out DIR, without --twin: an incomplete bag ends the report before its twin)
     fake.write_text(f"""#!/usr/bin/env bash
-"{LIB / 'los_mpc_bag'}" "$@" || exit $?
 if [ "$1" = report ]; then
+  "{LIB / 'los_mpc_bag'}" "${{@:1:4}}" || exit $?
   echo "bag INCOMPLETE: /cmd/surge 3 of 500 missing (gaps: t = 1.00-1.04 s)"; exit 3
 fi
+"{LIB / 'los_mpc_bag'}" "$@"
 """)
     fake.chmod(0o755)
     p = _start(env, '--duration', '3', '--out', str(tmp_path / 'run'))
