@@ -17,7 +17,7 @@ from typing import Iterator
 import pytest
 
 from lmg_install import LIB
-from shared_runs import MAIN_JOB_BOUND_S, MainJob, child_env, shared_domain
+from shared_runs import MAIN_JOB_BOUND_S, MainJob, child_env, reap, shared_domain
 from los_mpc_guidance.testing.domains import leased_domain
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -87,8 +87,13 @@ def ros_domain_id() -> Iterator[int]:
 
 @pytest.fixture
 def ros_env(tmp_path: Path, ros_domain_id: int) -> Iterator[dict[str, str]]:
-    """Environment for child processes: own domain, own ROS_HOME/log dir, loopback discovery."""
+    """Environment for child processes: own domain, own ROS_HOME/log dir, loopback discovery.
+    Whatever the test started with it is killed at the end, before the domain's lease goes
+    (:func:`shared_runs.reap`: a process left behind would meet the next test on the domain)."""
     yield child_env(tmp_path, ros_domain_id)
+    left = reap(tmp_path)
+    if left:
+        print(f'[ros_env] killed {len(left)} process(es) the test left running: {left}')
 
 
 @pytest.fixture(scope='session')

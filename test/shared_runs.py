@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import signal
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -33,12 +34,38 @@ def child_env(tmp: Path, domain: int) -> dict[str, str]:
     return env
 
 
+def reap(tmp: Path) -> list[int]:
+    """Kill (SIGCONT, SIGKILL) every process still running with :func:`child_env`'s
+    ``ROS_HOME`` of ``tmp``: whatever a test started on its leased domain (a node in a process
+    group of its own that a killed ``run_stack.sh`` left behind, a stopped plant) must not
+    outlive the lease, or the next test on that domain meets its nodes. Returns their pids."""
+    mark = f'ROS_HOME={tmp / "ros_home"}'.encode() + b'\0'
+    found = []
+    for proc in Path('/proc').iterdir():
+        if not proc.name.isdigit() or int(proc.name) == os.getpid():
+            continue
+        try:
+            env = (proc / 'environ').read_bytes()
+        except OSError:  # gone, or not ours
+            continue
+        if b'\0' + mark in b'\0' + env:
+            pid = int(proc.name)
+            for sig in (signal.SIGCONT, signal.SIGKILL):
+                with contextlib.suppress(ProcessLookupError, PermissionError):
+                    os.kill(pid, sig)
+            found.append(pid)
+    return found
+
+
 @contextlib.contextmanager
 def shared_domain(tmp: Path) -> Iterator[tuple[int, dict[str, str]]]:
     """``(domain, env)``: a ROS domain leased for the block (the whole fixture scope) and the
-    children's environment on it."""
+    children's environment on it; nothing started with it outlives the block (:func:`reap`)."""
     with leased_domain() as d:
-        yield d, child_env(tmp, d)
+        try:
+            yield d, child_env(tmp, d)
+        finally:
+            reap(tmp)
 
 
 #: a bound against a hung main job only (lockstep: 100 simulated s, about 40 s of wall time on
