@@ -230,26 +230,24 @@ def test_a_1_khz_odom_flood_from_a_plant_impostor_elsewhere_changes_nothing(
         assert '/other/vessel_plant@/odom:' in diag.last[node]['foreign_dropped_by'], diag.last
 
 
-def test_impostors_with_stack_nodes_names_before_the_run_stop_it_from_starting(
-        procs: Processes, spin: Spin, tmp_path: Path) -> None:
-    """A second /mpc_planner and a second /vessel_plant (the plant's own name) in the graph
-    before the run: the plant refuses to start it, naming both (one check of the graph covers
-    every stack name, the plant's own included)."""
-    # the impostors first: the graph information of this process (one participant) that names
-    # the observer, whose 'ready' the plant's barrier waits for, then names the impostors too,
-    # so they are in the plant's graph before its first step on any machine's pace
-    for name in ('mpc_planner', 'vessel_plant'):
-        spin.add(Attacker(spin.ctx, name, mu=name == 'mpc_planner', odom=name == 'vessel_plant'))
+@pytest.mark.parametrize('name', ['mpc_planner', 'vessel_plant'])
+def test_an_impostor_with_a_stack_nodes_name_before_the_run_stops_it_from_starting(
+        procs: Processes, spin: Spin, tmp_path: Path, name: str) -> None:
+    """A second /mpc_planner, or a second /vessel_plant (the plant's own name), in the graph
+    before the run: the plant refuses to start it, naming it. One impostor a run: the plant
+    checks the graph from its start, so with two it may refuse on the first it sees (its own
+    name's) before the real planner, whose name the other takes, is in its graph."""
+    # the impostor first: the graph information of this process (one participant) that names
+    # the observer, whose 'ready' the plant's barrier waits for, then names the impostor too,
+    # so the impostor is in the plant's graph before its first step on any machine's pace
+    spin.add(Attacker(spin.ctx, name, mu=name == 'mpc_planner', odom=name == 'vessel_plant'))
     obs = spin.add(Observer(spin.ctx))
     plant = _start(procs, tmp_path, SIM_S)
     wait_for(lambda: plant.poll() is not None, 120.0,
              lambda: 'the plant to refuse the run:\n' + procs.log('vessel_plant'))
     log = procs.log('vessel_plant')
     assert plant.returncode == 1, log
-    refusal = [ln for ln in log.splitlines() if 'refusing to start the run: ' in ln]
-    assert refusal, log
-    for name in ('mpc_planner', 'vessel_plant'):
-        assert f'two nodes are named /{name} in the graph' in refusal[0], log
+    assert f'refusing to start the run: two nodes are named /{name} in the graph' in log, log
     assert _real(obs.decoded(c.ODOM)) == [], 'no step was simulated'
 
 
