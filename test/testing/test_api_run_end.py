@@ -25,8 +25,12 @@ def test_a_run_no_node_answers_is_cut_by_the_watchdog_naming_it(lmg_stack, tmp_p
             'autopilot': {'lockstep.enabled': False},
             'vessel_plant': {'lockstep.timeout': 2.0, 'wait_timeout': 3.0}})
     cut = err.value.cut
+    # t = 0 is a planner instant, and the planner (which steps on the autopilot's state) has
+    # not answered it either: the line names it too
     assert re.fullmatch(r'run cut at t = 0\.0 of 30\.0 s: .*answered no step for 2\.0 s '
-                        r'\(lockstep\.timeout; no cmd/stamped for t = 0\.00 s\)', cut), cut
+                        r'\(lockstep\.timeout; no cmd/stamped for t = 0\.00 s; at this planner '
+                        r"instant it waits for mpc_planner's guidance/mu_stamped, which has not "
+                        r'come either\)', cut), cut
     assert err.value.span == 0.0
     assert str(err.value).startswith(cut)
 
