@@ -51,6 +51,7 @@ from .. import contract as c
 from ..core.controller import GuidanceSnapshot
 from ..core.frames import EnuPath, NedState
 from ..core.guidance import GuidanceParams, StraightPath
+from ..core.lockstep import on_grid
 from ..core.model import VesselModel, VesselParams
 from ..core.mpc import LosMpc, MpcParams, MpcResult, MpcStatus
 from ..core.plausibility import OdometryGate, PlausibilityParams
@@ -336,11 +337,9 @@ class MpcPlanner(Node):
         if odom is None or snap is None or not c.same_stamp(odom[1], snap.stamp):
             return
         t = odom[1]
-        n = t / self._cfg.mpc.sample_time
-        if (abs(n - round(n)) > 1e-6 and not snap.switched) or \
-                c.same_stamp(t, self._last_lockstep_stamp):
+        if not self._answers(t, snap):
             return
-        if abs(n - round(n)) > 1e-6:
+        if not on_grid(t, self._cfg.mpc.sample_time):
             self.switch_ticks += 1
         self._last_lockstep_stamp = t
         self._maybe_reconfigure()
@@ -354,15 +353,19 @@ class MpcPlanner(Node):
         assert res is not None
         self._publish(req, res, t, time.monotonic(), req.state.delta)
 
+    def _answers(self, t: float, snap: GuidanceSnapshot) -> bool:
+        """Lockstep: whether the step ``t`` is one this planner answers, once: a planner
+        instant (a whole multiple of T_s) or a leg switch."""
+        return ((on_grid(t, self._cfg.mpc.sample_time) or snap.switched)
+                and not c.same_stamp(t, self._last_lockstep_stamp))
+
     def _answer_refused_step(self, t: float, why: str, snap: GuidanceSnapshot) -> None:
         """Lockstep: the odometry of the step ``t`` was dropped (``why``). A planner instant
         (or a leg switch) is still answered, with mu = 0 (the fallback for a missing input):
         unanswered, the autopilot would wait for its mu and the plant's watchdog would cut the
         run naming the autopilot. The run then differs from its headless twin, which the twin
         check reports; the planner's log and diagnostics (``refused_steps``) say why."""
-        n = t / self._cfg.mpc.sample_time
-        if (abs(n - round(n)) > 1e-6 and not snap.switched) or \
-                c.same_stamp(t, self._last_lockstep_stamp):
+        if not self._answers(t, snap):
             return
         self._last_lockstep_stamp = t
         self.refused_steps += 1

@@ -259,6 +259,9 @@ def _build(get: Any) -> PlantConfig:
 
 #: the recorder's node name (its ``stack/recorded`` back-pressures a lockstep run)
 RECORDER = 'mcap_recorder'
+#: s of wall time the plant waits at the end for its readers' acknowledgements (free-running;
+#: in lockstep, at least ``lockstep.timeout``)
+ACK_WAIT_S = 2.0
 #: wall s between the start barrier and the first step (see ``_lockstep_watch``)
 SETTLE_S = 0.3
 
@@ -657,12 +660,16 @@ class VesselPlant(Node):
             self._diagnostics(self.sim_time(), done=True)  # the last status: the watch on
             # the plant (runend.PlantWatch) ends here
             # reliable delivery needs the writer alive until its readers have the last samples
-            # (bounded: a killed reader never acknowledges)
+            # (bounded: a killed reader never acknowledges); in lockstep as long as a step may
+            # wait for its answer, since a reader kept busy (by a flood of foreign samples on
+            # its topic, say) may hold the run's last samples for that long
+            wait = max(ACK_WAIT_S, self._ls.timeout if self._ls.enabled else 0.0)
             if not wait_for_acks([self.out.publisher(t) for t in (c.ODOM, c.CLOCK, c.DIAGNOSTICS,
                                                                   c.HULL)
-                                  if t in self.out.topics], 2.0):
-                self.get_logger().warning('a reader did not acknowledge the last samples within '
-                                          '2 s (a reader that was killed?): stopping anyway')
+                                  if t in self.out.topics], wait):
+                self.get_logger().warning(f'a reader did not acknowledge the last samples within '
+                                          f'{fmt_s(wait)} s (a reader that was killed?): '
+                                          f'stopping anyway')
             raise NodeFinished(f'simulated {elapsed:.3f} s (duration = {d} s): stopping')
 
     # --- physics ---------------------------------------------------------------------------

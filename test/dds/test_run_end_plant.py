@@ -11,7 +11,6 @@ bounds are only against a hung test.
 
 from __future__ import annotations
 
-import contextlib
 import os
 import re
 import signal
@@ -117,10 +116,8 @@ def test_a_stopped_plant_cuts_the_run_naming_it_and_the_span(
         seen = max(counter.stamps)
         p.wait(RUN_BOUND_S)
     finally:
-        if p.poll() is None:  # a hung run: the script and each node (a group of its own)
-            for pgid in [p.pid, *_pids(transcript.read_text()).values()]:
-                with contextlib.suppress(ProcessLookupError):
-                    os.killpg(pgid, signal.SIGKILL)
+        if p.poll() is None:  # a hung run (its nodes: ros_env's reap at the teardown)
+            os.killpg(p.pid, signal.SIGKILL)
             p.wait(5)
     text = transcript.read_text()
     lines = text.strip().splitlines()

@@ -172,7 +172,8 @@ def _finish(procs: Processes, spin: Spin, obs: Observer, duration: float,
     wait_for(lambda: len(_real(obs.decoded(c.ODOM))) >= n_odom
              and len(obs.raw[c.CMD_STAMPED]) >= n_odom, 30.0,
              lambda: f'every odometry message and its commands at the observer; steps missing: '
-             f'{obs.missing_steps(n_odom)}')
+             f'{obs.missing_steps(n_odom)}; the plant at its end: '
+             f'{procs.log("vessel_plant").splitlines()[-3:]}')
     for n in ('autopilot', 'mpc_planner'):
         assert procs.procs[n].poll() is None, procs.log(n)
     obs.frozen = True
