@@ -16,9 +16,9 @@ loop taken out:
   autopilot, the actuator limits, the vessel model, the wire's heading round trip), evaluated
   over CasADi instead of floats, so it agrees with the reference to rounding (CasADi's
   ``hypot``, ``fmod`` and ``atan2`` against ``math``'s).
-- **The MPC** is :class:`BufferedLosMpc`: the same :class:`~.mpc.LosMpc` (same SX residuals,
-  constraints and Jacobians, same Gauss-Newton SQP, same qpOASES QPs), called through CasADi
-  function buffers instead of keyword calls returning ``DM`` (most of a solve's time was the
+- **The MPC** is :class:`~.mpc.LosMpc` on its ``'buffered'`` backend (:mod:`.mpc_backend`; same SX
+  residuals, constraints and Jacobians, same Gauss-Newton SQP, same qpOASES QPs), called through
+  CasADi function buffers instead of keyword calls returning ``DM`` (most of a solve's time was the
   conversions, not the arithmetic). Every mu still leaves through :class:`~.planner.AnytimeMpc`
   and :meth:`~.stability.StabilitySet.check_mu`, as in the reference. Each run starts from a
   new qpOASES solver, so runs do not depend on the runs before them.
@@ -36,7 +36,7 @@ the planner's solve at the switch instant, as in the reference; the rest of that
 one step at a time; after the end with ``end_of_route: stop`` a step with zero thrust runs.
 Not supported (a ``ValueError`` names the option): a ``mu_timeout`` shorter than the MPC's
 sample time (mu would go stale inside a sample), ``mpc.qp_solver = 'osqp'`` and an ``mpc``
-that is not a :class:`BufferedLosMpc`, and odometry noise (``sim.noise``; the reference
+not on the buffered backend, and odometry noise (``sim.noise``; the reference
 engine runs them all). A state the control law cannot represent (non-finite commands: the
 reference then zeroes the commands and counts it) raises
 :class:`~los_mpc_guidance.errors.InputError` here. The plausibility gate on odometry is a flag
@@ -47,16 +47,10 @@ of each compiled step (its rules with a 0.1 % margin); where one is down, the re
 
 from __future__ import annotations
 
-import hashlib
 import math
-import os
-import shutil
-import subprocess
-import tempfile
 import time
 from dataclasses import dataclass, replace
 from functools import lru_cache
-from pathlib import Path
 from typing import Any
 
 import casadi as ca
@@ -69,7 +63,9 @@ from .frames import NedState, odometry_fields
 from .guidance import GuidanceParams
 from .integrators import STEPPERS
 from .model import VesselModel, VesselParams
-from .mpc import LosMpc, MpcParams, _Eval, _QpoasesBackend, _quiet_stdout
+from .mpc import LosMpc, MpcParams
+from .native import NATIVE_FLAGS, Buffered as _Buffered, dense as _dense, native
+from .native import native_cache_dir, native_status
 from .plant import Plant
 from .planner import AnytimeMpc, Planner
 from .plausibility import OdometryGate, PlausibilityParams
@@ -78,190 +74,26 @@ from .sim_types import SampleLog, SimConfig, SimResult, initial_state, vessel_mo
 from .stability import StabilityParams, StabilitySet
 
 
-# --- the MPC through function buffers ----------------------------------------------------------
-class _Buffered:
-    """A CasADi ``Function`` evaluated through its ``buffer()``: inputs and outputs are numpy
-    arrays bound once (dense, column-major), so a call is the evaluation alone."""
-
-    def __init__(self, f: ca.Function) -> None:
-        self.f = f
-        self.buf, self._trigger = f.buffer()
-        self.args = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
-        self.res = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
-        for i, a in enumerate(self.args):
-            self.buf.set_arg(i, memoryview(a))
-        for i, r in enumerate(self.res):
-            self.buf.set_res(i, memoryview(r))
-
-    def __call__(self) -> None:
-        self._trigger()
-
-
-#: compile the engine's functions to native code (C through ``cc``, cached on disk); set
-#: ``LOS_MPC_NATIVE=0`` to evaluate them in CasADi's virtual machine instead (the same numbers)
-NATIVE_FLAGS = ('-O1', '-shared', '-fPIC')
-
-
-def native_cache_dir() -> Path:
-    """Where compiled functions are kept: ``$LOS_MPC_CACHE`` or ``~/.cache/los_mpc_guidance``."""
-    base = os.environ.get('LOS_MPC_CACHE') or os.path.join(
-        os.environ.get('XDG_CACHE_HOME') or os.path.expanduser('~/.cache'), 'los_mpc_guidance')
-    return Path(base) / 'native'
-
-
-#: how each function of this process is evaluated: name -> 'native' or why it is not
-native_status: dict[str, str] = {}
-
-
-def native(f: ca.Function) -> ca.Function:
-    """``f`` as native code: CasADi generates C for it, ``cc`` compiles it once into the cache
-    (keyed by a hash of the code, the flags and CasADi's version), and later builds load it.
-    C of the same operations gives the same numbers as CasADi's virtual machine (a test checks
-    it), 3 to 4 times faster here. Without a compiler, with ``LOS_MPC_NATIVE=0`` or if the
-    compilation fails, ``f`` itself (the virtual machine) is returned."""
-    name = f.name()
-    if os.environ.get('LOS_MPC_NATIVE', '1') == '0':
-        native_status[name] = 'virtual machine (LOS_MPC_NATIVE=0)'
-        return f
-    cc = shutil.which(os.environ.get('CC', 'cc'))
-    if cc is None:
-        native_status[name] = 'virtual machine (no C compiler)'
-        return f
-    gen = ca.CodeGenerator(name, {'with_header': False})
-    gen.add(f)
-    src = gen.dump()
-    key = hashlib.sha256('\0'.join([src, ' '.join(NATIVE_FLAGS), ca.__version__]).encode())
-    path = native_cache_dir() / f'{name}_{key.hexdigest()[:24]}.so'
-    if not path.exists():
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
-                c_file = Path(tmp) / f'{name}.c'
-                c_file.write_text(src)
-                so = Path(tmp) / f'{name}.so'
-                subprocess.run([cc, *NATIVE_FLAGS, str(c_file), '-o', str(so), '-lm'],
-                               check=True, capture_output=True, timeout=600)
-                os.replace(so, path)  # atomic: a concurrent build finds a whole file or none
-        except (OSError, subprocess.SubprocessError) as err:
-            native_status[name] = f'virtual machine (compiling failed: {err})'
-            return f
-    try:
-        g = ca.external(name, str(path))
-    except RuntimeError as err:
-        native_status[name] = f'virtual machine (loading failed: {err})'
-        return f
-    native_status[name] = 'native'
-    return g
-
-
-def _dense(f: ca.Function) -> ca.Function:
-    """``f`` rebuilt from its SX expressions with every output dense (the same arithmetic)."""
-    sx_in = f.sx_in()
-    outs = [ca.densify(o) for o in f.call(sx_in)]
-    return ca.Function(f.name() + '_dense', sx_in, outs, {'cse': False})
-
-
-class BufferedLosMpc(LosMpc):
-    """:class:`~.mpc.LosMpc` with its evaluations and QPs called through numpy buffers.
-
-    Same problem (23) with (11)-(12) and (22), same SQP, same qpOASES QP per iteration (the
-    same numbers in, so the same iterates): only the Python-side calls are cheaper. Built once;
-    :meth:`solve` as in the base class.
-    """
-
-    def __init__(self, model: VesselModel, guidance: GuidanceParams,
-                 stability: StabilityParams, params: MpcParams | None = None) -> None:
-        super().__init__(model, guidance, stability, params)
-        if self.params.qp_solver != 'qpoases':
-            raise ValueError(f"engine='compiled': mpc.qp_solver = {self.params.qp_solver!r} is "
-                             "not supported (only 'qpoases')")
-        n = self.params.horizon
-        self._val = _Buffered(native(_dense(self._f_val)))
-        self._jac = _Buffered(native(_dense(self._f_jac)))
-        self._reg = 1e-12 * np.eye(n)
-        self._n_r = self._f_val.nnz_out(0)
-        self._n_g = self._f_val.nnz_out(1)
-        self._new_qp()
-
-    def _new_qp(self) -> None:
-        """A new qpOASES solver: CasADi's qpOASES hot-starts each call from the previous one
-        (in the same memory, and a memory handed out again keeps its state), so a run that
-        reused a solver would depend, to rounding, on the runs before it. A new solver per run
-        (about a millisecond) makes every run equal a freshly built solver's."""
-        n = self.params.horizon
-        self._qp = _QpoasesBackend(n, 4 * n)  # quiet: it prints its banner when created
-        solver = self._qp._solver
-        with _quiet_stdout():  # and the banner again for the buffer's memory
-            self._qpb = _Buffered(solver)
-        self._qp_in = dict(zip(solver.name_in(), self._qpb.args))
-        self._qp_out = dict(zip(solver.name_out(), self._qpb.res))
-        self._qp_in['lbx'][:] = -np.inf
-        self._qp_in['ubx'][:] = np.inf
-        # A = [J_g; a_lin] column-major: view (n, m) whose row j is column j of A
-        self._a_cols = self._qp_in['a'].reshape(n, 4 * n)
-        self._a_cols[:, 2 * n:] = self._a_lin.T
-        self._h_mat = self._qp_in['h'].reshape(n, n)
-        self._qp_fresh = True
-
-    def reset(self) -> None:
-        """Forget the warm start and the QP's hot start (see :meth:`_new_qp`)."""
-        super().reset()
-        self._new_qp()
-
-    def _evaluate(self, w: np.ndarray, par: np.ndarray, jacobians: bool) -> _Eval:
-        b = self._jac if jacobians else self._val
-        b.args[0][:] = w
-        b.args[1][:] = par
-        b()
-        out = b.res
-        r, g, delta, y = out[0].copy(), out[1].copy(), out[2].copy(), out[3].copy()
-        n = self.params.horizon
-        jr = jg = None
-        if jacobians:
-            jr = out[4].reshape(n, self._n_r).T.copy()
-            jg = out[5].reshape(n, self._n_g).T.copy()
-        # the base class's violation, with array methods (fewer Python-level calls)
-        d1 = delta[1:]
-        viol = max(0.0, -float(g.min()), float(d1.max()) - self._delta_hi,
-                   self._delta_lo - float(d1.min()), float(abs(w).max()) - self._mu_max)
-        return _Eval(w=w, r=r, g=g, delta=delta, y=y, jr=jr, jg=jg, cost=float(r @ r),
-                     violation=viol)
-
-    def _qp_step(self, e: _Eval, delta0: float) -> tuple[np.ndarray, np.ndarray] | None:
-        """The base class's Gauss-Newton QP (same matrices and bounds), written into the
-        qpOASES buffers."""
-        n = self.params.horizon
-        assert e.jr is not None and e.jg is not None
-        q = self._qp_in
-        self._h_mat[:] = (e.jr.T @ e.jr + self._reg).T  # column-major, as DM(h) stores it
-        q['g'][:] = e.jr.T @ e.r
-        cum = self._lower_sum @ e.w
-        ts = self.params.sample_time
-        self._a_cols[:, :2 * n] = e.jg.T
-        lba, uba = q['lba'], q['uba']
-        lba[:2 * n] = -e.g
-        lba[2 * n:3 * n] = (self._delta_lo - delta0 - cum) / ts
-        lba[3 * n:] = -self._mu_max - e.w
-        uba[:2 * n] = 1e20  # np.minimum(inf, 1e20), as the base backend passes it
-        uba[2 * n:3 * n] = np.minimum((self._delta_hi - delta0 - cum) / ts, 1e20)
-        uba[3 * n:] = np.minimum(self._mu_max - e.w, 1e20)
-        if self._qp_fresh:  # and may print when a memory is first used
-            with _quiet_stdout():
-                self._qpb()
-            self._qp_fresh = False
-        else:
-            self._qpb()
-        if not self._qpb.buf.stats().get('success', False):
-            return None
-        return self._qp_out['x'].copy(), self._qp_out['lam_a'][:2 * n].copy()
+# --- the MPC on its buffered backend ------------------------------------------------------------
+def BufferedLosMpc(model: VesselModel, guidance: GuidanceParams,  # noqa: N802 - a former class
+                   stability: StabilityParams, params: MpcParams | None = None) -> LosMpc:
+    """:class:`~.mpc.LosMpc` on its ``'buffered'`` backend (:mod:`.mpc_backend`), as the compiled
+    engine runs it: same problem (23) with (11)-(12) and (22), same SQP, same qpOASES QPs, only
+    the calls cheaper. ``mpc.qp_solver`` must be ``'qpoases'`` (``ValueError`` otherwise)."""
+    p = params if params is not None else MpcParams()
+    if p.qp_solver != 'qpoases':
+        raise ValueError(f"engine='compiled': mpc.qp_solver = {p.qp_solver!r} is "
+                         "not supported (only 'qpoases')")
+    return LosMpc(model, guidance, stability, p, backend='buffered')
 
 
 @lru_cache(maxsize=16)
 def cached_mpc(vessel: VesselParams, guidance: GuidanceParams, stability: StabilityParams,
-               params: MpcParams) -> BufferedLosMpc:
-    """A :class:`BufferedLosMpc` per (nominal vessel, guidance, stability set, MPC settings),
-    built once per process (a campaign's runs share it; :func:`simulate_compiled` resets its
-    warm start before each run, so runs stay independent and reproducible)."""
+               params: MpcParams) -> LosMpc:
+    """A :class:`~.mpc.LosMpc` on the buffered backend per (nominal vessel, guidance, stability
+    set, MPC settings), built once per process (a campaign's runs share it;
+    :func:`simulate_compiled` resets its warm start and its QP solver before each run, so runs
+    stay independent and reproducible)."""
     return BufferedLosMpc(VesselModel(vessel), guidance, stability, params)
 
 
@@ -486,9 +318,10 @@ def check_supported(cfg: SimConfig, mpc: LosMpc | None) -> None:
         raise ValueError("engine='compiled' does not take an mpc with sim.delta_mode = "
                          "'constant' (the reference then applies the mpc's stability set to "
                          "the constant Delta); pass mpc=None")
-    if mpc is not None and not isinstance(mpc, BufferedLosMpc):
-        raise ValueError("engine='compiled' needs mpc = a BufferedLosMpc (or None: built and "
-                         'cached by the engine), not a plain LosMpc')
+    if mpc is not None and mpc.backend.name != 'buffered':
+        raise ValueError("engine='compiled' needs mpc = a LosMpc on the 'buffered' backend "
+                         '(BufferedLosMpc; or None: built and cached by the engine), not one on '
+                         f'the {mpc.backend.name!r} backend')
 
 
 def _replay_gate(gate_params: PlausibilityParams, xs: np.ndarray, t: np.ndarray,

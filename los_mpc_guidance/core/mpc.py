@@ -25,13 +25,8 @@ replaced by 0, so an infeasible mu is never returned.
 
 from __future__ import annotations
 
-import contextlib
-import ctypes
 import enum
-import io
 import math
-import os
-import sys
 import threading
 import time
 import dataclasses
@@ -40,14 +35,14 @@ from typing import Callable, Iterator
 
 import casadi as ca
 import numpy as np
-import osqp
-import scipy.sparse as sp
 
 from ..errors import ParameterError, SolverError
 from .closed_loop import (ClosedLoopConstants, cascade_rhs, cascade_state, cross_track_rate,
                           exp_rk4_step, xi_r_jump)
 from .guidance import GuidanceParams
 from .integrators import STEPPERS
+from .mpc_backend import (BACKENDS, Evaluation, MpcBackend, MpcProblem, OsqpQp, QpoasesQp,
+                          quiet_stdout)
 from .model import VesselModel
 from .stability import StabilityParams, StabilitySet, lambda_roots
 
@@ -167,17 +162,11 @@ class MpcResult:
     error: str = ''  # the solver raised this (the tick fell back to 0)
 
 
-@dataclass
-class _Eval:
-    w: FloatArray
-    r: FloatArray
-    g: FloatArray
-    delta: FloatArray
-    y: FloatArray
-    jr: FloatArray | None
-    jg: FloatArray | None
-    cost: float
-    violation: float
+#: the names these had here before the backends had a module of their own
+_Eval = Evaluation
+_QpoasesBackend = QpoasesQp
+_OsqpBackend = OsqpQp
+_quiet_stdout = quiet_stdout
 
 
 class LosMpc:
@@ -185,10 +174,17 @@ class LosMpc:
 
     Call :meth:`solve` once per sample; it warm-starts from the shifted previous solution.
     Not re-entrant: one solve at a time (the planner node runs it on one worker thread).
+
+    ``backend``: how the problem is evaluated and its QPs solved (:mod:`.mpc_backend`):
+    ``'reference'`` (keyword calls returning ``DM``; the oracle) or ``'buffered'`` (native code
+    through numpy buffers; the same iterates, a fraction of the time per solve).
     """
 
     def __init__(self, model: VesselModel, guidance: GuidanceParams,
-                 stability: StabilityParams, params: MpcParams | None = None) -> None:
+                 stability: StabilityParams, params: MpcParams | None = None,
+                 backend: str = 'reference') -> None:
+        if backend not in BACKENDS:
+            raise ParameterError(f'MPC backend = {backend!r} must be one of {list(BACKENDS)}')
         self.params = params if params is not None else MpcParams()
         self.guidance = guidance
         self.stability = StabilitySet(model, guidance.u_d, stability)
@@ -199,6 +195,7 @@ class LosMpc:
         try:
             self._build_functions()
             self._build_qp()
+            self.backend: MpcBackend = BACKENDS[backend](self.problem)
         except (RuntimeError, ValueError) as err:  # casadi and osqp raise these
             raise SolverError(f'could not build the MPC: {err}') from err
 
@@ -252,43 +249,25 @@ class LosMpc:
         n = p.horizon
         self._lower_sum = np.tril(np.ones((n, n))) * p.sample_time  # Delta[j+1] - Delta[0]
         self._a_lin = np.vstack([np.tril(np.ones((n, n))), np.eye(n)])
-        backend = {'qpoases': _QpoasesBackend, 'osqp': _OsqpBackend}[p.qp_solver]
-        self._qp = backend(n, 4 * n)
         self._delta_lo = st.delta1 + p.constraint_margin
         self._delta_hi = st.delta2 - p.constraint_margin
         self._mu_max = st.delta_bar - p.constraint_margin
+        self.problem = MpcProblem(self._f_val, self._f_jac, n, p.sample_time, self._lower_sum,
+                                  self._a_lin, self._delta_lo, self._delta_hi, self._mu_max,
+                                  p.qp_solver)
 
-    # --- evaluation --------------------------------------------------------------------------
-    def _evaluate(self, w: FloatArray, par: FloatArray, jacobians: bool) -> _Eval:
-        out = (self._f_jac if jacobians else self._f_val)(w, par)
-        r = np.asarray(out[0]).ravel()
-        g = np.asarray(out[1]).ravel()
-        delta = np.asarray(out[2]).ravel()
-        viol = max(0.0, float(-g.min()),
-                   float(np.max(delta[1:] - self._delta_hi)), float(np.max(self._delta_lo - delta[1:])),
-                   float(np.max(np.abs(w)) - self._mu_max))
-        return _Eval(w=w, r=r, g=g, delta=delta, y=np.asarray(out[3]).ravel(),
-                     jr=np.asarray(out[4]) if jacobians else None,
-                     jg=np.asarray(out[5]) if jacobians else None,
-                     cost=float(r @ r), violation=viol)
+    # --- evaluation (the backend's) ----------------------------------------------------------
+    def _evaluate(self, w: FloatArray, par: FloatArray, jacobians: bool) -> Evaluation:
+        return self.backend.evaluate(w, par, jacobians)
 
-    def _with_jacobians(self, e: _Eval, par: FloatArray) -> _Eval:
-        return e if e.jr is not None else self._evaluate(e.w, par, True)
+    def _with_jacobians(self, e: Evaluation, par: FloatArray) -> Evaluation:
+        return e if e.jr is not None else self.backend.evaluate(e.w, par, True)
 
-    def _qp_step(self, e: _Eval, delta0: float) -> tuple[FloatArray, FloatArray] | None:
+    def _qp_step(self, e: Evaluation, delta0: float) -> tuple[FloatArray, FloatArray] | None:
         """The Gauss-Newton QP of one SQP iteration, in the step d:
         ``min 1/2 d'J'J d + (J'r)'d`` s.t. ``g + J_g d >= 0`` and (11), |mu| <= Delta_bar on
         ``w + d``. Returns ``(d, multipliers of the nonlinear rows)`` or None if it failed."""
-        n = self.params.horizon
-        assert e.jr is not None and e.jg is not None
-        hess = e.jr.T @ e.jr + 1e-12 * np.eye(n)
-        grad = e.jr.T @ e.r
-        cum = self._lower_sum @ e.w
-        ts = self.params.sample_time
-        lo = np.concatenate([-e.g, (self._delta_lo - delta0 - cum) / ts, -self._mu_max - e.w])
-        hi = np.concatenate([np.full(2 * n, np.inf), (self._delta_hi - delta0 - cum) / ts,
-                             self._mu_max - e.w])
-        return self._qp.solve(hess, grad, np.vstack([e.jg, self._a_lin]), lo, hi, 2 * n)
+        return self.backend.qp_step(e, delta0)
 
     # --- the anytime solve -------------------------------------------------------------------
     @property
@@ -298,8 +277,10 @@ class LosMpc:
         return self._incumbent
 
     def reset(self) -> None:
-        """Forget the warm start (e.g. after a jump in the state)."""
+        """Forget the warm start (e.g. after a jump in the state), and whatever the backend
+        carries from solve to solve (the buffered backend: the QP's hot start)."""
         self._w_prev = None
+        self.backend.reset()
 
     def cascade_of(self, state: MpcState) -> list[float]:
         return cascade_state(state.cross_track, state.psi_rel, state.u, state.v, state.r,
@@ -331,9 +312,9 @@ class LosMpc:
         if self._w_prev is not None:
             w0 = np.clip(np.concatenate([self._w_prev[1:], self._w_prev[-1:]]),
                          -self._mu_max, self._mu_max)
-        best: _Eval | None = None
+        best: Evaluation | None = None
 
-        def consider(e: _Eval) -> None:
+        def consider(e: Evaluation) -> None:
             nonlocal best
             if e.violation <= 0.5 * p.constraint_margin and (best is None or e.cost < best.cost):
                 if st.check_mu(state.cross_track, state.delta, float(e.w[0]), p.sample_time):
@@ -434,76 +415,7 @@ class LosMpc:
                          message=message)
 
 
-def grad_dot(e: _Eval, d: FloatArray) -> float:
+def grad_dot(e: Evaluation, d: FloatArray) -> float:
     """Gauss-Newton model of the cost change along d: ``2 r'J d + d'J'J d`` (negative = descent)."""
     jd = e.jr @ d
     return float(2.0 * e.r @ jd + jd @ jd)
-
-
-class _QpoasesBackend:
-    """Dense QPs through CasADi's qpOASES interface (active set: exact, fast for 13 variables)."""
-
-    def __init__(self, n: int, m: int) -> None:
-        with _quiet_stdout():  # qpOASES prints its licence banner when it is created
-            self._solver = ca.conic('mpc_qp', 'qpoases',
-                                    {'h': ca.Sparsity.dense(n, n), 'a': ca.Sparsity.dense(m, n)},
-                                    {'printLevel': 'none', 'error_on_fail': False})
-
-    def solve(self, h: FloatArray, g: FloatArray, a: FloatArray, lo: FloatArray, hi: FloatArray,
-              n_dual: int) -> tuple[FloatArray, FloatArray] | None:
-        out = self._solver(h=h, g=g, a=a, lba=lo, uba=np.minimum(hi, 1e20))
-        if not self._solver.stats().get('success', False):
-            return None
-        return np.asarray(out['x']).ravel(), np.asarray(out['lam_a']).ravel()[:n_dual]
-
-
-class _OsqpBackend:
-    """The same QPs through OSQP (set up once with a dense pattern, updated in place, warm
-    started). Kept as the alternative backend; on these ill-conditioned Gauss-Newton QPs it is
-    slower and less accurate than qpOASES (see the README's benchmark)."""
-
-    def __init__(self, n: int, m: int) -> None:
-        self._p_rows, self._p_cols = _csc_pattern(np.triu(np.ones((n, n))))
-        self._a_rows, self._a_cols = _csc_pattern(np.ones((m, n)))
-        p_mat = sp.csc_matrix((np.ones(len(self._p_rows)), (self._p_rows, self._p_cols)),
-                              shape=(n, n))
-        a_mat = sp.csc_matrix((np.ones(len(self._a_rows)), (self._a_rows, self._a_cols)),
-                              shape=(m, n))
-        self._qp = osqp.OSQP()
-        self._qp.setup(p_mat, np.zeros(n), a_mat, -np.ones(m), np.ones(m), verbose=False,
-                       polishing=True, eps_abs=1e-9, eps_rel=1e-9, max_iter=4000,
-                       warm_starting=True)
-
-    def solve(self, h: FloatArray, g: FloatArray, a: FloatArray, lo: FloatArray, hi: FloatArray,
-              n_dual: int) -> tuple[FloatArray, FloatArray] | None:
-        self._qp.update(Px=h[self._p_rows, self._p_cols], Ax=a[self._a_rows, self._a_cols],
-                        q=g, l=lo, u=hi)
-        res = self._qp.solve()
-        if res.info.status_val not in (osqp.SolverStatus.OSQP_SOLVED,
-                                       osqp.SolverStatus.OSQP_SOLVED_INACCURATE):
-            return None
-        return np.asarray(res.x), np.asarray(res.y)[:n_dual]
-
-
-@contextlib.contextmanager
-def _quiet_stdout() -> Iterator[None]:
-    """Silence file descriptor 1 (C libraries print there) for the duration of the block."""
-    sys.stdout.flush()
-    libc = ctypes.CDLL(None)
-    libc.fflush(None)
-    saved = os.dup(1)
-    try:
-        with open(os.devnull, 'w') as devnull:
-            os.dup2(devnull.fileno(), 1)
-        with contextlib.redirect_stdout(io.StringIO()):  # CasADi prints through sys.stdout
-            yield
-    finally:
-        libc.fflush(None)  # C stdio buffers what it printed: drop it into /dev/null first
-        os.dup2(saved, 1)
-        os.close(saved)
-
-
-def _csc_pattern(mask: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Row and column indices of the nonzeros of ``mask`` in CSC (column-major) order."""
-    cols, rows = np.nonzero(mask.T)
-    return rows, cols

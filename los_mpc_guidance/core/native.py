@@ -1,0 +1,105 @@
+"""CasADi functions as native code, evaluated through numpy buffers (ROS-free).
+
+:class:`Buffered` binds numpy arrays to a CasADi ``Function``'s ``buffer()``, so a call is the
+evaluation alone (no keyword call, no ``DM`` conversions); :func:`native` compiles a function to
+C once per machine (cached on disk under :func:`native_cache_dir`), the same operations and so
+the same numbers as CasADi's virtual machine. Used by the MPC's ``buffered`` backend
+(:mod:`.mpc_backend`) and the compiled engine (:mod:`.fast_engine`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+
+class Buffered:
+    """A CasADi ``Function`` evaluated through its ``buffer()``: inputs and outputs are numpy
+    arrays bound once (dense, column-major), so a call is the evaluation alone."""
+
+    def __init__(self, f: ca.Function) -> None:
+        self.f = f
+        self.buf, self._trigger = f.buffer()
+        self.args = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
+        self.res = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+        for i, a in enumerate(self.args):
+            self.buf.set_arg(i, memoryview(a))
+        for i, r in enumerate(self.res):
+            self.buf.set_res(i, memoryview(r))
+
+    def __call__(self) -> None:
+        self._trigger()
+
+
+#: compile the engine's functions to native code (C through ``cc``, cached on disk); set
+#: ``LOS_MPC_NATIVE=0`` to evaluate them in CasADi's virtual machine instead (the same numbers)
+NATIVE_FLAGS = ('-O1', '-shared', '-fPIC')
+
+
+def native_cache_dir() -> Path:
+    """Where compiled functions are kept: ``$LOS_MPC_CACHE`` or ``~/.cache/los_mpc_guidance``."""
+    base = os.environ.get('LOS_MPC_CACHE') or os.path.join(
+        os.environ.get('XDG_CACHE_HOME') or os.path.expanduser('~/.cache'), 'los_mpc_guidance')
+    return Path(base) / 'native'
+
+
+#: how each function of this process is evaluated: name -> 'native' or why it is not
+native_status: dict[str, str] = {}
+
+
+def native(f: ca.Function) -> ca.Function:
+    """``f`` as native code: CasADi generates C for it, ``cc`` compiles it once into the cache
+    (keyed by a hash of the code, the flags and CasADi's version), and later builds load it.
+    C of the same operations gives the same numbers as CasADi's virtual machine (a test checks
+    it), 3 to 4 times faster here. Without a compiler, with ``LOS_MPC_NATIVE=0`` or if the
+    compilation fails, ``f`` itself (the virtual machine) is returned."""
+    name = f.name()
+    if os.environ.get('LOS_MPC_NATIVE', '1') == '0':
+        native_status[name] = 'virtual machine (LOS_MPC_NATIVE=0)'
+        return f
+    cc = shutil.which(os.environ.get('CC', 'cc'))
+    if cc is None:
+        native_status[name] = 'virtual machine (no C compiler)'
+        return f
+    gen = ca.CodeGenerator(name, {'with_header': False})
+    gen.add(f)
+    src = gen.dump()
+    key = hashlib.sha256('\0'.join([src, ' '.join(NATIVE_FLAGS), ca.__version__]).encode())
+    path = native_cache_dir() / f'{name}_{key.hexdigest()[:24]}.so'
+    if not path.exists():
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
+                c_file = Path(tmp) / f'{name}.c'
+                c_file.write_text(src)
+                so = Path(tmp) / f'{name}.so'
+                subprocess.run([cc, *NATIVE_FLAGS, str(c_file), '-o', str(so), '-lm'],
+                               check=True, capture_output=True, timeout=600)
+                os.replace(so, path)  # atomic: a concurrent build finds a whole file or none
+        except (OSError, subprocess.SubprocessError) as err:
+            native_status[name] = f'virtual machine (compiling failed: {err})'
+            return f
+    try:
+        g = ca.external(name, str(path))
+    except RuntimeError as err:
+        native_status[name] = f'virtual machine (loading failed: {err})'
+        return f
+    native_status[name] = 'native'
+    return g
+
+
+def dense(f: ca.Function) -> ca.Function:
+    """``f`` rebuilt from its SX expressions with every output dense (the same arithmetic)."""
+    sx_in = f.sx_in()
+    outs = [ca.densify(o) for o in f.call(sx_in)]
+    return ca.Function(f.name() + '_dense', sx_in, outs, {'cse': False})
+
+
+__all__ = ['Buffered', 'NATIVE_FLAGS', 'dense', 'native', 'native_cache_dir', 'native_status']
