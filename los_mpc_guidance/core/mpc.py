@@ -177,14 +177,19 @@ class LosMpc:
 
     ``backend``: how the problem is evaluated and its QPs solved (:mod:`.mpc_backend`):
     ``'reference'`` (keyword calls returning ``DM``; the oracle) or ``'buffered'`` (native code
-    through numpy buffers; the same iterates, a fraction of the time per solve).
+    through numpy buffers; the same iterates, a fraction of the time per solve), or a callable
+    that builds a backend from the :class:`~.mpc_backend.MpcProblem` (e.g.
+    ``functools.partial(BufferedBackend, compile_in_background=True)``).
     """
 
     def __init__(self, model: VesselModel, guidance: GuidanceParams,
                  stability: StabilityParams, params: MpcParams | None = None,
-                 backend: str = 'reference') -> None:
-        if backend not in BACKENDS:
-            raise ParameterError(f'MPC backend = {backend!r} must be one of {list(BACKENDS)}')
+                 backend: str | Callable[[MpcProblem], MpcBackend] = 'reference') -> None:
+        if isinstance(backend, str):
+            if backend not in BACKENDS:
+                raise ParameterError(f'MPC backend = {backend!r} must be one of '
+                                     f'{list(BACKENDS)}')
+            backend = BACKENDS[backend]
         self.params = params if params is not None else MpcParams()
         self.guidance = guidance
         self.stability = StabilitySet(model, guidance.u_d, stability)
@@ -195,7 +200,7 @@ class LosMpc:
         try:
             self._build_functions()
             self._build_qp()
-            self.backend: MpcBackend = BACKENDS[backend](self.problem)
+            self.backend: MpcBackend = backend(self.problem)
         except (RuntimeError, ValueError) as err:  # casadi and osqp raise these
             raise SolverError(f'could not build the MPC: {err}') from err
 

@@ -20,7 +20,10 @@ Backends (:data:`BACKENDS`):
   is the conversions, not the arithmetic. Each :meth:`reset` makes a new qpOASES solver
   (qpOASES hot-starts each call from the previous one in the same memory; a fresh solver makes
   a run independent of the runs before it). With ``qp_solver = 'osqp'`` the evaluations are
-  buffered and the QPs go through OSQP as in the reference.
+  buffered and the QPs go through OSQP as in the reference. ``compile_in_background``: a
+  function not yet in the native-code cache is evaluated in CasADi's virtual machine (the same
+  numbers) while it compiles on a thread, then through the native code (the planner node, so
+  that a first start or a live change of an MPC setting does not wait for the compiler).
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ import ctypes
 import io
 import os
 import sys
+import threading
 from dataclasses import dataclass
 from typing import Callable, Iterator, Protocol
 
@@ -154,11 +158,22 @@ class BufferedBackend:
 
     name = 'buffered'
 
-    def __init__(self, problem: MpcProblem) -> None:
-        from .native import Buffered, dense, native
+    def __init__(self, problem: MpcProblem, compile_in_background: bool = False) -> None:
+        from .native import Buffered, dense, native, native_in_background
         self.problem = problem
-        self._val = Buffered(native(dense(problem.f_val)))
-        self._jac = Buffered(native(dense(problem.f_jac)))
+        f_val, f_jac = dense(problem.f_val), dense(problem.f_jac)
+        self._val_vm, self._jac_vm = f_val, f_jac
+        self._val = Buffered(native(f_val, cached_only=compile_in_background))
+        self._jac = Buffered(native(f_jac, cached_only=compile_in_background))
+        #: compilations still running (:meth:`wait_native`)
+        self.compiling: list[threading.Thread] = []
+        if compile_in_background:
+            # the virtual machine until the native code is loaded: the same numbers (a test
+            # checks it), so a solve's iterates do not depend on when the swap happens
+            for f, attr in ((f_val, '_val'), (f_jac, '_jac')):
+                if getattr(self, attr).f is f:
+                    self.compiling.append(native_in_background(
+                        f, lambda g, attr=attr: setattr(self, attr, Buffered(g))))
         n = problem.horizon
         self._reg = 1e-12 * np.eye(n)
         self._n_r = problem.f_val.nnz_out(0)
@@ -167,6 +182,17 @@ class BufferedBackend:
         self._osqp = OsqpQp(n, 4 * n) if problem.qp_solver == 'osqp' else None
         if self._osqp is None:
             self._new_qp()
+
+    @property
+    def native(self) -> bool:
+        """Both functions run as native code (not the virtual machine)."""
+        return self._val.f is not self._val_vm and self._jac.f is not self._jac_vm
+
+    def wait_native(self, timeout_s: float | None = None) -> bool:
+        """Wait for the background compilations; True if both functions are native now."""
+        for t in self.compiling:
+            t.join(timeout_s)
+        return self.native
 
     def _new_qp(self) -> None:
         """A new qpOASES solver (module docstring): about a millisecond."""

@@ -14,7 +14,9 @@ import os
 import shutil
 import subprocess
 import tempfile
+import threading
 from pathlib import Path
+from typing import Callable
 
 import casadi as ca
 import numpy as np
@@ -54,12 +56,13 @@ def native_cache_dir() -> Path:
 native_status: dict[str, str] = {}
 
 
-def native(f: ca.Function) -> ca.Function:
+def native(f: ca.Function, cached_only: bool = False) -> ca.Function:
     """``f`` as native code: CasADi generates C for it, ``cc`` compiles it once into the cache
     (keyed by a hash of the code, the flags and CasADi's version), and later builds load it.
     C of the same operations gives the same numbers as CasADi's virtual machine (a test checks
     it), 3 to 4 times faster here. Without a compiler, with ``LOS_MPC_NATIVE=0`` or if the
-    compilation fails, ``f`` itself (the virtual machine) is returned."""
+    compilation fails, ``f`` itself (the virtual machine) is returned; with ``cached_only``
+    also when it is not compiled yet (nothing is compiled: see :func:`native_in_background`)."""
     name = f.name()
     if os.environ.get('LOS_MPC_NATIVE', '1') == '0':
         native_status[name] = 'virtual machine (LOS_MPC_NATIVE=0)'
@@ -73,6 +76,9 @@ def native(f: ca.Function) -> ca.Function:
     src = gen.dump()
     key = hashlib.sha256('\0'.join([src, ' '.join(NATIVE_FLAGS), ca.__version__]).encode())
     path = native_cache_dir() / f'{name}_{key.hexdigest()[:24]}.so'
+    if not path.exists() and cached_only:
+        native_status[name] = 'virtual machine (not compiled yet)'
+        return f
     if not path.exists():
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -95,6 +101,21 @@ def native(f: ca.Function) -> ca.Function:
     return g
 
 
+def native_in_background(f: ca.Function, done: Callable[[ca.Function], None]
+                         ) -> threading.Thread:
+    """Compile ``f`` (:func:`native`) on a daemon thread and call ``done(g)`` there with the
+    native function once it is loaded (not called if ``f`` stays on the virtual machine: the
+    reason is in :data:`native_status`). ``cc`` runs in a subprocess, so the compilation
+    holds the interpreter only while CasADi generates the C code."""
+    def run() -> None:
+        g = native(f)
+        if native_status.get(f.name()) == 'native':
+            done(g)
+    t = threading.Thread(target=run, name=f'native:{f.name()}', daemon=True)
+    t.start()
+    return t
+
+
 def dense(f: ca.Function) -> ca.Function:
     """``f`` rebuilt from its SX expressions with every output dense (the same arithmetic)."""
     sx_in = f.sx_in()
@@ -102,4 +123,5 @@ def dense(f: ca.Function) -> ca.Function:
     return ca.Function(f.name() + '_dense', sx_in, outs, {'cse': False})
 
 
-__all__ = ['Buffered', 'NATIVE_FLAGS', 'dense', 'native', 'native_cache_dir', 'native_status']
+__all__ = ['Buffered', 'NATIVE_FLAGS', 'dense', 'native', 'native_cache_dir', 'native_in_background',
+           'native_status']
