@@ -5,7 +5,7 @@ Every topic name here is relative (a namespace moves a whole vessel) except ``/d
 
 Stamped records
 ---------------
-Three ``std_msgs/Float64MultiArray`` topics carry values together with the simulated (node
+Four ``std_msgs/Float64MultiArray`` topics carry values together with the simulated (node
 clock) time they belong to, so that two messages can be paired exactly and the lockstep
 handshake needs no ordering between topics. Element 0 is always ``stamp_s`` (s, the node clock:
 simulated under ``use_sim_time``); ``layout.dim[0].label`` names every element, space-separated.
@@ -29,6 +29,13 @@ The plain ``Float64`` topics stay as they are for other stacks.
                        the tick's mu, the admissible interval it was checked against and the
                        route leg it was computed for (the autopilot drops a mu for another
                        leg; a 4-element record is for the active leg).
+``guidance/tick``      planner, every tick, after its mu: ``[stamp_s, status, solve_time_s,
+                       iterations, mu_mps, low_mps, high_mps, deadline_hit]`` - the tick's
+                       outcome as data: the status code (the index in :data:`TICK_STATUS`),
+                       the solve's wall time, its SQP iterations (-1: cut by the deadline),
+                       mu and its interval (0, 0 when no request was built: an input
+                       missing), 1.0 if the deadline was hit. Diagnostics say the same for
+                       humans.
 =====================  ===================================================================
 
 Readiness
@@ -48,6 +55,7 @@ Every node's ``DiagnosticStatus`` carries ``published.<topic>`` (resolved topic 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 ODOM = 'odom'
@@ -62,6 +70,7 @@ GUIDANCE_STATE = 'guidance/state'
 MU = 'guidance/mu'
 MU_STAMPED = 'guidance/mu_stamped'
 MU_BOUNDS = 'guidance/mu_bounds'
+TICK = 'guidance/tick'
 PREDICTED_DELTA = 'guidance/predicted_delta'
 #: a route for the autopilot (``nav_msgs/Path`` in ``odom``; reliable, transient local)
 ROUTE = 'guidance/route'
@@ -100,6 +109,7 @@ TYPES: dict[str, str] = {
     MU: 'std_msgs/msg/Float64',
     MU_STAMPED: 'std_msgs/msg/Float64MultiArray',
     MU_BOUNDS: 'std_msgs/msg/Float64MultiArray',
+    TICK: 'std_msgs/msg/Float64MultiArray',
     PREDICTED_DELTA: 'std_msgs/msg/Float64MultiArray',
     ROUTE: 'nav_msgs/msg/Path',
     ROUTE_ACTIVE: 'nav_msgs/msg/Path',
@@ -117,7 +127,7 @@ TYPES: dict[str, str] = {
 RECORDED: tuple[str, ...] = (
     ODOM, CMD_SURGE, CMD_RUDDER, CMD_STAMPED, MU, MU_STAMPED, DELTA, CROSS_TRACK,
     GUIDANCE_STATE, PREDICTED_DELTA, MU_BOUNDS, DIAGNOSTICS, CLOCK, ROUTE_ACTIVE,
-    PREDICTED_PATH, LOS_POINT, HULL)
+    PREDICTED_PATH, LOS_POINT, HULL, TICK)
 
 #: element labels of the stamped records (``layout.dim[0].label``, space-separated)
 LAYOUTS: dict[str, tuple[str, ...]] = {
@@ -125,7 +135,27 @@ LAYOUTS: dict[str, tuple[str, ...]] = {
                      'y_int_s', 'leg_north_m', 'leg_east_m', 'leg_course_rad'),
     CMD_STAMPED: ('stamp_s', 'thrust_surge_n', 'thrust_rudder_nm', 'mu_applied_mps', 'delta_m'),
     MU_STAMPED: ('stamp_s', 'mu_mps', 'low_mps', 'high_mps', 'leg'),
+    TICK: ('stamp_s', 'status', 'solve_time_s', 'iterations', 'mu_mps', 'low_mps', 'high_mps',
+           'deadline_hit'),
 }
+
+#: the planner's tick status codes of ``guidance/tick``: the code is the index (the MPC's
+#: statuses, core/mpc.py MpcStatus)
+TICK_STATUS: tuple[str, ...] = ('optimal', 'best_feasible', 'fallback_zero')
+
+
+def tick_status_code(status: str) -> int:
+    """The ``guidance/tick`` code of a status name (:data:`TICK_STATUS`)."""
+    try:
+        return TICK_STATUS.index(status)
+    except ValueError:
+        raise ValueError(f'tick status {status!r} must be one of {list(TICK_STATUS)}') from None
+
+
+def tick_status_name(code: float) -> str:
+    """The status name of a ``guidance/tick`` code ('' for a code that is none)."""
+    k = int(code) if math.isfinite(code) and code == int(code) else -1
+    return TICK_STATUS[k] if 0 <= k < len(TICK_STATUS) else ''
 
 #: prefix of the per-topic publish counters in every node's diagnostics
 PUBLISHED_PREFIX = 'published.'

@@ -83,7 +83,7 @@ def test_step_odometry_ahead_of_a_lagging_node_clock(spinner: Spinner, cls: type
     node._on_odom(_odom(69.0))
     if lockstep:
         assert node.odom_dropped == 0
-        odom = node._odom if cls is MpcPlanner else node._ctl.odometry
+        odom = node.policy.odom if cls is MpcPlanner else node._ctl.odometry
         assert odom is not None and odom[1] == 69.0
     else:
         assert node.odom_dropped == 1
