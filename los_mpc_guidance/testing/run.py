@@ -32,7 +32,8 @@ class Series:
 @dataclass(frozen=True)
 class Ticks:
     """The planner's ticks: time, mu and the admissible interval ``[low, high]`` it was checked
-    against (``guidance/mu_stamped``), its status and solve time (its diagnostics)."""
+    against (``guidance/mu_stamped``), its status and solve time (ms; ``guidance/tick``; '' and
+    NaN for a tick without a record)."""
 
     t: np.ndarray
     mu: np.ndarray
@@ -79,6 +80,12 @@ def _series(s: tuple[np.ndarray, np.ndarray]) -> Series:
     return Series(np.asarray(s[0], dtype=float), np.asarray(s[1], dtype=float))
 
 
+def _topic(b: Bag, name: str, ns: str | None) -> str | None:
+    """The bag's topic ``name`` (of vessel ``ns``), if it has one."""
+    return next((t for t in b.topics if t.endswith('/' + name)
+                 and (ns is None or t.startswith('/' + ns.strip('/') + '/'))), None)
+
+
 def read_run(bag: Bag | Path | str, ns: str | None = None) -> RunData:
     """Read a run of the stack from its bag (a directory or an ``.mcap`` file).
 
@@ -87,23 +94,21 @@ def read_run(bag: Bag | Path | str, ns: str | None = None) -> RunData:
     """
     b = bag if isinstance(bag, Bag) else open_bag(Path(bag))
     run = load_run(b, ns=ns)
-    mu_topic = next((t for t in b.topics if t.endswith('/' + c.MU_STAMPED)
-                     and (ns is None or t.startswith('/' + ns.strip('/') + '/'))), None)
+    mu_topic = _topic(b, c.MU_STAMPED, ns)
     rows: list[list[float]] = []
     if mu_topic is not None:
         rows = [list(b.decode(m).data[:4]) for m in b.messages([mu_topic])]
+    # each tick's status and solve time: its guidance/tick record, paired by stamp
     status: dict[float, tuple[str, float]] = {}
-    diag = '/' + c.DIAGNOSTICS.strip('/')
-    if diag in b.topics:
-        for m in b.messages([diag]):
-            for st in b.decode(m).status:
-                kv = {v.key: v.value for v in st.values}
-                if 'tick_time' in kv and 'status' in kv:
-                    try:
-                        status[round(float(kv['tick_time']), 6)] = (
-                            kv['status'], float(kv.get('solve_time_ms', 'nan')))
-                    except ValueError:
-                        continue
+    tick_topic = _topic(b, c.TICK, ns)
+    if tick_topic is not None:
+        lay = c.LAYOUTS[c.TICK]
+        i_st, i_t = lay.index('status'), lay.index('solve_time_s')
+        for m in b.messages([tick_topic]):
+            d = b.decode(m).data
+            if len(d) >= len(lay):
+                status[round(float(d[0]), 6)] = (c.tick_status_name(float(d[i_st])),
+                                                 float(d[i_t]) * 1e3)
     a = np.array(rows, dtype=float).reshape(-1, 4)
     if not rows and len(run.mu[0]) and run.bounds_t.size:
         # a bag without guidance/mu_stamped: mu paired with its tick's mu_bounds by publish order

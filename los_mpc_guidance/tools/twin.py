@@ -22,12 +22,14 @@ import yaml
 from ..core import frames
 from ..core.guidance import GuidanceParams
 from ..core.model import VesselParams
-from ..core.mpc import MpcParams
+from ..core.model import VesselModel
+from ..core.mpc import LosMpc, MpcParams
 from ..core.noise import NoiseParams
 from ..core.plausibility import PlausibilityParams
 from ..core.route import Route
 from ..core.simulation import SimConfig
 from ..core.stability import StabilityParams
+from ..core.tick_policy import PlannerSettings, planner_mpc
 from ..errors import ParameterError
 
 
@@ -123,3 +125,15 @@ def twin_config(files: Iterable[Path], duration: float, vessel: str | None = Non
         mpc=_group(MpcParams, planner.get('mpc')),
         plausibility=_group(PlausibilityParams, ap.get('plausibility')),
         noise=_group(NoiseParams, plant.get('noise')))
+
+
+def twin_backend(files: Iterable[Path], vessel: str | None = None) -> str:
+    """The ``mpc_backend`` the planner of the stack started with these files runs."""
+    planner = node_parameters(list(files), 'mpc_planner', vessel)
+    return str(planner.get('mpc_backend', PlannerSettings().mpc_backend))
+
+
+def twin_mpc(cfg: SimConfig, backend: str) -> LosMpc:
+    """The twin's MPC (for ``simulate(cfg, mpc=...)``): the planner's, on ``backend``
+    (:func:`twin_backend`), its native code compiled before the run."""
+    return planner_mpc(VesselModel(cfg.vessel), cfg.guidance, cfg.stability, cfg.mpc, backend)

@@ -11,7 +11,9 @@ Engines (:func:`check_twin`): ``auto`` (the default) simulates the twin on the c
 configuration; a run bit-identical to that twin is reported so; otherwise (the compiled engine
 does not run the options, or the run is not bit-identical to it: the compiled engine equals the
 reference to the bit on this platform, elsewhere up to rounding) the reference twin decides, as
-``engine='reference'`` always does. The verdict is the reference's bit-identity check either
+``engine='reference'`` always does. Either engine runs the MPC on the planner's own
+``mpc_backend`` (the compiled engine's is the buffered one; the reference loop takes the
+planner's, :func:`~.twin.twin_mpc`). The verdict is the reference's bit-identity check either
 way: the compiled engine only answers it when it finds the run identical.
 """
 
@@ -28,7 +30,7 @@ from ..core import frames
 from ..core.sim_types import SimConfig
 from ..core.simulation import SimResult, simulate
 from ..errors import InputError
-from .twin import twin_config
+from .twin import twin_backend, twin_config, twin_mpc
 
 #: :func:`check_twin`'s engines
 TWIN_ENGINES = ('auto', 'compiled', 'reference')
@@ -145,7 +147,9 @@ def compare_with_files(bag: Bag, params_files: Iterable[Path], duration: float,
                        vessel: str | None = None) -> TwinComparison:
     """:func:`compare` with the twin of the stack started with ``params_files`` (and
     ``vessel``, :func:`~.twin.twin_config`)."""
-    return compare(bag, simulate(twin_config(list(params_files), duration, vessel)))
+    files = list(params_files)
+    cfg = twin_config(files, duration, vessel)
+    return compare(bag, simulate(cfg, mpc=twin_mpc(cfg, twin_backend(files, vessel))))
 
 
 def check_twin(bag: Bag, params_files: Iterable[Path], duration: float,
@@ -159,7 +163,8 @@ def check_twin(bag: Bag, params_files: Iterable[Path], duration: float,
     """
     if engine not in TWIN_ENGINES:
         raise ValueError(f'twin engine = {engine!r} must be one of {list(TWIN_ENGINES)}')
-    cfg: SimConfig = twin_config(list(params_files), duration, vessel)
+    files = list(params_files)
+    cfg: SimConfig = twin_config(files, duration, vessel)
     recorded = read_recorded(bag)
     if engine != 'reference':
         try:
@@ -171,7 +176,9 @@ def check_twin(bag: Bag, params_files: Iterable[Path], duration: float,
             result = compare_recorded(recorded, fast)
             if result.identical or engine == 'compiled':
                 return result, 'compiled'
-    return compare_recorded(recorded, simulate(cfg)), 'reference'
+    # the reference loop with the planner's own MPC backend (the node's code, to the bit)
+    return compare_recorded(recorded, simulate(cfg, mpc=twin_mpc(
+        cfg, twin_backend(files, vessel)))), 'reference'
 
 
 def duration_of(params_files: Iterable[Path]) -> float:
