@@ -120,9 +120,9 @@ def native_in_background(f: ca.Function, done: Callable[[ca.Function], None]
                 so = tmp / f'{name}.so'
                 script = ('"$0" "$@" && mv -f "$SO" "$DEST"; rm -rf "$TMP"')
                 # niced: a planner node runs meanwhile, on the virtual machine
-                subprocess.run(['nice', '-n', '19', 'sh', '-c', script, cc, *NATIVE_FLAGS, str(tmp / f'{name}.c'),
-                                '-o', str(so), '-lm'], check=True, capture_output=True,
-                               timeout=600, start_new_session=True,
+                subprocess.run(['nice', '-n', '19', 'sh', '-c', script, cc, *NATIVE_FLAGS,
+                                str(tmp / f'{name}.c'), '-o', str(so), '-lm'], check=True,
+                               capture_output=True, timeout=600, start_new_session=True,
                                env={**os.environ, 'SO': str(so), 'DEST': str(path),
                                     'TMP': str(tmp)})
             except (OSError, subprocess.SubprocessError) as err:
@@ -157,5 +157,5 @@ def dense(f: ca.Function) -> ca.Function:
     return ca.Function(f.name() + '_dense', sx_in, outs, {'cse': False})
 
 
-__all__ = ['Buffered', 'NATIVE_FLAGS', 'dense', 'native', 'native_cache_dir', 'native_in_background',
-           'native_status']
+__all__ = ['Buffered', 'NATIVE_FLAGS', 'dense', 'native', 'native_cache_dir',
+           'native_in_background', 'native_status']

@@ -26,6 +26,7 @@ Every decision is a :class:`TickDecision`: publish its result at once, or solve 
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -39,7 +40,7 @@ from .guidance import GuidanceParams, StraightPath
 from .lockstep import on_grid
 from .model import VesselModel
 from .mpc import LosMpc, MpcParams, MpcResult, MpcStatus
-from .planner import Planner, PlanRequest, zero_result
+from .planner import AnytimeMpc, Planner, PlanRequest, zero_result
 from .plausibility import OdometryGate
 from .rules import require_bool
 from .stability import StabilityParams
@@ -129,6 +130,19 @@ def decode_state(d: object) -> tuple[GuidanceSnapshot, StraightPath | None] | No
                              switched != 0.0, y_int), StraightPath(x0, y0, course))
 
 
+@dataclass
+class SolveJob:
+    """One free-running tick's solve, handed to a worker thread: the request, the solver it
+    runs on, when the tick began (``time.monotonic()``, s), the test-only delay per SQP
+    iteration (s) and an event set when the solve has returned."""
+
+    req: PlanRequest
+    anytime: AnytimeMpc
+    t_wall: float
+    delay_s: float
+    done: threading.Event = field(default_factory=threading.Event)
+
+
 @dataclass(frozen=True)
 class FreeTick:
     """An input asks the free-running node for a tick now (``switch``: for a new leg, outside
@@ -198,6 +212,11 @@ class TickPolicy:
     @property
     def ticks(self) -> int:
         return self.planner.ticks
+
+    def replan(self, planner: Planner) -> None:
+        """A new planner (a live parameter change); the tick count goes on."""
+        planner.ticks = self.planner.ticks
+        self.planner = planner
 
     # --- inputs ------------------------------------------------------------------------------
     def on_odom(self, odom: tuple[NedState, float]) -> FreeTick | TickDecision | None:
@@ -373,6 +392,14 @@ class TickPolicy:
             return 'no tick: waiting for ' + ', '.join(missing)
         return 'no tick: waiting for the next sample' + (' (lockstep)' if self.lockstep else '')
 
+    def idle_values(self) -> tuple[str, list[tuple[str, object]]]:
+        """The idle status's text and values (not a tick's: ``idle`` says why)."""
+        text = self.idle_text()
+        return text, [('idle', text), ('ticks', self.ticks), ('fallbacks', self.fallbacks),
+                      ('deadline_misses', self.deadline_misses),
+                      ('odom_dropped', self.odom_dropped),
+                      ('odom_implausible', self.gate.dropped if self.gate is not None else 0)]
+
 
 def tick_level(res: MpcResult, foreign: bool) -> str:
     """The tick's diagnostic level: ``'error'`` (a rejected mu, a solver error, a foreign
@@ -396,15 +423,25 @@ def tick_record(stamp: float, res: MpcResult, low: float, high: float) -> tuple[
             1.0 if res.deadline_hit else 0.0)
 
 
-def predicted_path_points(res: MpcResult, geom: tuple[StraightPath, float, float],
+def predicted_delta(res: MpcResult, horizon: int, delta: float) -> list[float]:
+    """``guidance/predicted_delta``: Delta[0..H] of the result (m), or ``delta`` held when the
+    result has none that is finite."""
+    pred = np.asarray(res.predicted_delta, dtype=float)
+    if not np.all(np.isfinite(pred)):
+        pred = np.full(horizon + 1, delta)
+    return [float(x) for x in pred]
+
+
+def predicted_path_points(res: MpcResult, geom: tuple[StraightPath, float, float] | None,
                           guidance: GuidanceParams, sample_time: float
                           ) -> list[tuple[float, float]] | None:
     """The predicted trajectory in NED (m): y_k of the MPC's prediction (13)-(18) at
     along-track ``along_0 + k u_d T_s`` on the tick's leg (ILOS: y_k = e_k - sigma y_int, the
     integral held over the horizon as in the prediction); None when the tick has no
-    prediction (a fallback, a deadline cut)."""
+    prediction (a fallback, a deadline cut) or no geometry (``geom``: the tick's leg line,
+    along-track at the tick (m) and y_int, :meth:`TickPolicy.take_geometry`)."""
     y = np.asarray(res.predicted_y, dtype=float)
-    if y.size == 0 or not np.all(np.isfinite(y)):
+    if geom is None or y.size == 0 or not np.all(np.isfinite(y)):
         return None
     path, along0, y_int = geom
     step = guidance.u_d * sample_time

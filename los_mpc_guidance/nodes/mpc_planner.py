@@ -1,35 +1,23 @@
 """``mpc_planner``: the anytime MPC of mu = Delta_dot (paper eqs. 18-23), a thin node.
 
-What happens at each input and tick is the core's
-:class:`~los_mpc_guidance.core.tick_policy.TickPolicy` (the on-grid test, once per stamp, the
-clock-jump rule, a refused lockstep step answered with mu = 0, the busy and fallback rules);
-the request is the core's :class:`~los_mpc_guidance.core.planner.Planner`'s, the solve the
-core's :class:`~los_mpc_guidance.core.planner.AnytimeMpc` (the MPC on its ``mpc_backend``,
-``buffered`` by default). Per tick this node publishes ``guidance/mu_bounds`` ``[low, high,
-alpha lambda1, alpha lambda2]`` (when the tick starts), then ``guidance/mu`` (m/s),
-``guidance/mu_stamped`` ``[stamp, mu, low, high, leg]``, ``guidance/tick`` (the tick's status,
-solve time, iterations, mu and bounds as data, :mod:`los_mpc_guidance.contract`),
-``guidance/predicted_delta`` (H_p + 1 values, m), ``guidance/predicted_path`` (``nav_msgs/Path``
-in ``odom``, not on a tick without a prediction) and a ``/diagnostics`` status.
-
-Free-running (default): a timer on the node clock ticks every ``mpc.sample_time``; the solve
-runs on a worker thread, and a one-shot timer ``deadline`` s of node time after the tick is the
-deadline: if the solve has not returned, the mu published is :meth:`AnytimeMpc.cut`'s (the best
-feasible iterate so far, else 0) and the solve stops at its next iteration. Lockstep
-(``lockstep.enabled``): a tick on each odometry stamped at a multiple of ``mpc.sample_time``
-(or at a leg switch) once ``guidance/state`` of the same stamp is there, solved to the end, so a
-run is deterministic and equals its headless twin. Every mu passes ``check_mu`` at the tick's
-state before it leaves. ``test.solve_delay_s`` (test only) sleeps before every SQP iteration.
+The decisions are the core's :class:`~los_mpc_guidance.core.tick_policy.TickPolicy` (which
+input or timer tick is answered, and how), the request the core's ``Planner``'s, the solve the
+core's ``AnytimeMpc``'s (the MPC on its ``mpc_backend``, ``buffered`` by default). Per tick it
+publishes ``guidance/mu_bounds`` (when the tick starts), then ``guidance/mu``,
+``guidance/mu_stamped``, ``guidance/tick``, ``guidance/predicted_delta``,
+``guidance/predicted_path`` (not without a prediction) and ``/diagnostics`` (docs/topics.md).
+Free-running: a timer every ``mpc.sample_time`` of the node clock; the solve on a worker
+thread, a one-shot timer ``deadline`` s later publishes :meth:`AnytimeMpc.cut`'s mu if the solve
+has not returned. Lockstep: each answered step is solved to the end (the plant waits), so a run
+equals its headless twin. ``test.solve_delay_s`` (test only) slows every SQP iteration.
 """
 
 from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as NavPath
@@ -38,10 +26,11 @@ from std_msgs.msg import Float64, Float64MultiArray
 
 from .. import contract as c
 from ..core.mpc import MpcResult
-from ..core.planner import AnytimeMpc, PlanRequest
+from ..core.planner import PlanRequest
 from ..core.plausibility import OdometryGate
-from ..core.tick_policy import (FreeTick, TickDecision, TickPolicy, predicted_path_points,
-                                tick_level, tick_record)
+from ..core.tick_policy import (FreeTick, SolveJob, TickDecision, TickPolicy,
+                                predicted_delta, predicted_path_points, tick_level,
+                                tick_record)
 from ..errors import InputError
 from .common import (ERROR, LATEST_QOS, LOCKSTEP_PUB_QOS, LOCKSTEP_QOS, OK, PUB_QOS, WARN,
                      DiagnosticsWatch, Outputs, Readiness, Seconds, Trust, diagnostic_array,
@@ -49,25 +38,18 @@ from .common import (ERROR, LATEST_QOS, LOCKSTEP_PUB_QOS, LOCKSTEP_QOS, OK, PUB_
                      stamped_record)
 from .params import NodeParameters
 from .planner_config import (GROUPS, PlannerConfig, build_config, build_mpc, build_planner,
-                             odom_check)
+                             describe, odom_check)
 from .worker import OneShot, Worker
 
 NODE_NAME = 'mpc_planner'
 LEVELS = {'ok': OK, 'warn': WARN, 'error': ERROR}
+#: what the planner publishes (docs/topics.md)
+OUTPUTS = ((c.MU, Float64), (c.MU_STAMPED, Float64MultiArray), (c.TICK, Float64MultiArray),
+           (c.PREDICTED_DELTA, Float64MultiArray), (c.MU_BOUNDS, Float64MultiArray),
+           (c.DIAGNOSTICS, DiagnosticArray), (c.PREDICTED_PATH, NavPath))
 #: the policy's counters, read as the node's (diagnostics and tests)
 COUNTERS = ('ticks', 'fallbacks', 'deadline_misses', 'busy_ticks', 'odom_dropped',
             'refused_steps', 'switch_ticks', 'state_dropped', 'last_status')
-
-
-@dataclass
-class _Job:
-    """One tick's solve on the worker thread."""
-
-    req: PlanRequest
-    anytime: AnytimeMpc
-    t_wall: float  # time.monotonic() at the tick
-    delay_s: float
-    done: threading.Event = field(default_factory=threading.Event)
 
 
 class MpcPlanner(Node):
@@ -88,12 +70,9 @@ class MpcPlanner(Node):
                                  cfg.settings.tick_on_first_state, self.gate,
                                  before_tick=self._maybe_reconfigure)
         self._lock = threading.Lock()
-        self._job: _Job | None = None
+        self._job: SolveJob | None = None
         self.out = Outputs(self, LOCKSTEP_PUB_QOS if self._lockstep else PUB_QOS)
-        for topic, typ in ((c.MU, Float64), (c.MU_STAMPED, Float64MultiArray),
-                           (c.TICK, Float64MultiArray), (c.PREDICTED_DELTA, Float64MultiArray),
-                           (c.MU_BOUNDS, Float64MultiArray), (c.DIAGNOSTICS, DiagnosticArray),
-                           (c.PREDICTED_PATH, NavPath)):
+        for topic, typ in OUTPUTS:
             self.out.add(topic, typ)
         qos = LOCKSTEP_QOS if self._lockstep else LATEST_QOS
         self.trust = Trust(self)
@@ -103,19 +82,13 @@ class MpcPlanner(Node):
                                      cfg.trusted.autopilot)]
         self.ready = Readiness(self, subs, [self.out.publisher(c.MU_STAMPED if self._lockstep
                                                                else c.MU)], self.trust)
-        self._worker: Worker[_Job] = Worker('mpc_solver', self._solve_job)
+        self._worker: Worker[SolveJob] = Worker('mpc_solver', self._solve_job)
         self._timer = None if self._lockstep else self.create_timer(cfg.mpc.sample_time,
                                                                     self._tick)
         self._deadline = OneShot(self)
         #: a status also without ticks (no inputs, a lockstep wait, the clock held at 0)
         self.diag_watch = DiagnosticsWatch(self, cfg.mpc.sample_time, self._idle_diagnostics)
-        self.get_logger().info(
-            f'MPC: T_s = {cfg.mpc.sample_time} s, H_p = {cfg.mpc.horizon}, backend '
-            f'{cfg.settings.mpc_backend}, '
-            + ('lockstep (solved to the end at every sample)' if self._lockstep else
-               f'deadline {cfg.settings.deadline} s')
-            + (f', TEST solve delay {cfg.test.solve_delay_s} s per iteration'
-               if cfg.test.solve_delay_s else ''))
+        self.get_logger().info(describe(cfg))
 
     def __getattr__(self, name: str) -> Any:
         """The policy's :data:`COUNTERS` read as the node's."""
@@ -131,9 +104,7 @@ class MpcPlanner(Node):
         self._generation = self._params.generation
         old, cfg = self._cfg, self._params.config
         self._cfg = cfg
-        ticks = self.policy.ticks
-        self.policy.planner = build_planner(cfg)
-        self.policy.planner.ticks = ticks
+        self.policy.replan(build_planner(cfg))
         self._check = odom_check(cfg)
         self.gate.params = cfg.plausibility
         if old.solver_key() != cfg.solver_key():
@@ -185,20 +156,20 @@ class MpcPlanner(Node):
             self._publish(d.request, d.result, now, t_wall, d.delta, d.count)
             return
         assert d.request is not None
-        job = self._job = _Job(d.request, self._anytime, t_wall, self._cfg.test.solve_delay_s)
+        job = self._job = SolveJob(d.request, self._anytime, t_wall, self._cfg.test.solve_delay_s)
         # from here the deadline owns the tick if it comes first, even if the worker thread has
         # not started the solve yet (a loaded machine)
         job.anytime.begin(job.req)
         self._deadline.start(self._cfg.settings.deadline, lambda: self._on_deadline(job))
         self._worker.submit(job)
 
-    def _on_deadline(self, job: _Job) -> None:
+    def _on_deadline(self, job: SolveJob) -> None:
         res = job.anytime.cut(job.req, time.monotonic() - job.t_wall)
         self.policy.on_deadline(res)
         if res is not None:  # the solve had not returned: publish its incumbent (or 0)
             self._publish(job.req, res, job.req.stamp, job.t_wall, job.req.state.delta)
 
-    def _solve_job(self, job: _Job) -> bool:
+    def _solve_job(self, job: SolveJob) -> bool:
         def hook(_k: int) -> None:
             if job.delay_s > 0.0:
                 time.sleep(job.delay_s)
@@ -229,19 +200,15 @@ class MpcPlanner(Node):
             self.out.publish(c.MU_STAMPED, stamped_record(
                 c.MU_STAMPED, (t_node, mu, low, high, float(pol.leg_of(req)))))
             self.out.publish(c.TICK, stamped_record(c.TICK, tick_record(t_node, res, low, high)))
-            pred = np.asarray(res.predicted_delta, dtype=float)
-            if not np.all(np.isfinite(pred)):
-                pred = np.full(cfg.mpc.horizon + 1, delta)
-            self.out.publish(c.PREDICTED_DELTA, Float64MultiArray(data=[float(x) for x in pred]))
-            geom = pol.take_geometry(req)
-            pts = predicted_path_points(res, geom, cfg.guidance, cfg.mpc.sample_time) \
-                if geom is not None else None
+            self.out.publish(c.PREDICTED_DELTA, Float64MultiArray(
+                data=predicted_delta(res, cfg.mpc.horizon, delta)))
+            pts = predicted_path_points(res, pol.take_geometry(req), cfg.guidance,
+                                        cfg.mpc.sample_time)
             if pts is not None:
                 self.out.publish(c.PREDICTED_PATH, path_msg(pts, t_node, cfg.settings.frame_id))
             delays = ((time.monotonic() - t_wall) * 1e3, (now_seconds(self) - t_node) * 1e3)
             tick = pol.published(req, res, count)
             foreign = self.trust.problems()
-            level = tick_level(res, bool(foreign))
             if res.rejected or res.error:
                 self.get_logger().error(res.message)
             values = pol.tick_values(tick, req, res, delays, cfg.settings.deadline,
@@ -249,21 +216,16 @@ class MpcPlanner(Node):
                                      Seconds(t_node))
             values += self.trust.values() + self.out.counters()
             self.out.publish(c.DIAGNOSTICS, diagnostic_array(
-                self, t_node, LEVELS[level], '; '.join(foreign + [res.message]), values))
+                self, t_node, LEVELS[tick_level(res, bool(foreign))],
+                '; '.join(foreign + [res.message]), values))
             self.diag_watch.sent()
 
     def _idle_diagnostics(self) -> None:
-        """The steady fallback: no tick for 1.25 periods of wall time - say what is missing.
-        Not a tick's status: no ``status``, ``tick_time`` or ``message`` keys (readers of the
-        planner's ticks go by them), ``idle`` says why instead."""
-        text = self.policy.idle_text()
+        """No tick for 1.25 periods of wall time: say what is missing (no ``status``,
+        ``tick_time`` or ``message`` keys: readers of the planner's ticks go by them)."""
+        text, values = self.policy.idle_values()
         foreign = self.trust.problems()
         with self._lock:
-            pol = self.policy
-            values: list[tuple[str, object]] = [
-                ('idle', text), ('ticks', pol.ticks), ('fallbacks', pol.fallbacks),
-                ('deadline_misses', pol.deadline_misses), ('odom_dropped', pol.odom_dropped),
-                ('odom_implausible', self.gate.dropped)]
             values += self.trust.values() + self.out.counters()
             self.out.publish(c.DIAGNOSTICS, diagnostic_array(
                 self, now_seconds(self), ERROR if foreign else WARN,

@@ -122,3 +122,13 @@ def odom_check(cfg: PlannerConfig) -> OdomCheck:
     s = cfg.settings
     return OdomCheck(s.frame_id, s.child_frame_id, s.odom_max_age, s.odom_max_future,
                      paired_by_stamp=cfg.lockstep.enabled)
+
+
+def describe(cfg: PlannerConfig) -> str:
+    """The node's start-up log line."""
+    return (f'MPC: T_s = {cfg.mpc.sample_time} s, H_p = {cfg.mpc.horizon}, backend '
+            f'{cfg.settings.mpc_backend}, '
+            + ('lockstep (solved to the end at every sample)' if cfg.lockstep.enabled else
+               f'deadline {cfg.settings.deadline} s')
+            + (f', TEST solve delay {cfg.test.solve_delay_s} s per iteration'
+               if cfg.test.solve_delay_s else ''))

@@ -130,7 +130,8 @@ def test_guidance_state_decoding() -> None:
     assert decode_state([1.0, math.nan, 0.0, 4.0]) is None
     snap, line = decode_state([1.0, 6.0, 0.1, 4.0])  # type: ignore[misc]
     assert line is None and (snap.stamp, snap.delta, snap.mu_prev) == (1.0, 6.0, 0.1)
-    snap, line = decode_state([1.0, 6.0, 0.1, 4.0, 2.0, 1.0, 0.5, 3.0, 4.0, 0.7])  # type: ignore[misc]
+    full = [1.0, 6.0, 0.1, 4.0, 2.0, 1.0, 0.5, 3.0, 4.0, 0.7]
+    snap, line = decode_state(full)  # type: ignore[misc]
     assert (snap.leg, snap.switched, snap.y_int) == (2, True, 0.5)
     assert line == StraightPath(3.0, 4.0, 0.7)
     p = _policy(False)
