@@ -100,7 +100,7 @@ mcap_recorder:
              guidance/delta, guidance/cross_track_error, guidance/state,
              guidance/predicted_delta, guidance/mu_bounds, /diagnostics, /clock,
              guidance/route_active, guidance/predicted_path, guidance/los_point,
-             visualization/hull]
+             visualization/hull, guidance/tick]
     all: false               # true: every discovered topic (also later ones) except `exclude`
     exclude: [/rosout, /parameter_events]
     chunk_size_kb: 64        # KiB (uncompressed) per zstd chunk
