@@ -63,6 +63,11 @@ def test_lmg_stack_runs_a_complete_lockstep_run(lmg_stack, tmp_path: Path) -> No
     # the run inside the band of its headless twin (an independent run of the core, from the
     # same parameter file), and out of it once the twin is moved by twice the band
     twin = simulate(twin_config([default_config()], 30.0))
+    # each tick's status and solve time, from its guidance/tick record: the twin's statuses
+    # (the twin's samples end before t = 30 s, the run's last tick is at it)
+    n = len(twin.sample_status)
+    assert n == len(run.ticks) - 1 and run.ticks.status[:n] == tuple(twin.sample_status)
+    assert set(run.ticks.status) == {'optimal'} and np.all(run.ticks.solve_ms > 0.0)
     golden = dataclasses.replace(
         run, path=Path('twin'), cross_track=Series(twin.t, twin.cross_track),
         delta=Series(twin.t, twin.delta), surge=Series(np.zeros(0), np.zeros(0)),
