@@ -59,8 +59,8 @@ def simulate(config: SimConfig | None = None, progress: Progress | None = None,
     same loop with the steps between two MPC samples as one compiled CasADi function and the
     MPC through function buffers (:mod:`.fast_engine`): the same result type and fields, equal
     to the reference up to rounding; options it does not run raise ``ValueError``. Its
-    ``mpc`` must be a :class:`~.fast_engine.BufferedLosMpc` (None: built once per process and
-    cached).
+    ``mpc`` must be a :class:`~.mpc.LosMpc` on the ``'buffered'`` backend
+    (:func:`~.fast_engine.BufferedLosMpc`; None: built once per process and cached).
     """
     if engine == 'compiled':
         from .fast_engine import simulate_compiled
