@@ -293,8 +293,10 @@ def run(args: argparse.Namespace, dom: Any) -> int:
 def _twin(overlay: Path, duration: float) -> Any:
     from ..core.simulation import simulate
     from .stack_bench import default_config
-    from .twin import twin_config
-    return simulate(twin_config([default_config(), overlay], duration))
+    from .twin import twin_backend, twin_config, twin_mpc
+    files = [default_config(), overlay]
+    cfg = twin_config(files, duration)
+    return simulate(cfg, mpc=twin_mpc(cfg, twin_backend(files)))  # the planner's own backend
 
 
 def _spin(ex: Any, ctx: Any, st: dict[str, Any]) -> None:
