@@ -99,7 +99,8 @@ def make_sampler(spec: TuneSpec) -> Any:
     s = spec.study
     if s.sampler == 'nsga2':
         return optuna.samplers.NSGAIISampler(population_size=s.population, seed=s.seed)
-    return optuna.samplers.TPESampler(seed=s.seed, multivariate=True, constant_liar=True)
+    return optuna.samplers.TPESampler(seed=s.seed, multivariate=True, constant_liar=True,
+                                      n_startup_trials=s.startup_trials)
 
 
 def distributions(spec: TuneSpec) -> dict[str, Any]:

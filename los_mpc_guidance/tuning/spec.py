@@ -21,6 +21,7 @@ A spec is a YAML mapping (``config/tuning/default.yaml``)::
       trials: 80             # budget, the paper's trial included
       seed: 2009             # the sampler's seed: the same spec gives the same trials
       population: 16         # NSGA-II's population (sampler: nsga2)
+      startup_trials: 10     # TPE's random trials before it models (sampler: tpe; Optuna's default)
       in_flight: 2           # trials evaluated at once on the cluster
 
 Scenario keys (:data:`SCENARIO_KEYS`): ``name``; the initial state in the path frame ``y0`` (m,
@@ -54,7 +55,7 @@ SCENARIO_KEYS = ('name', 'y0', 'psi_rel0', 'u0', 'v0', 'r0', 'delta0')
 WEIGHTS = ('k_y', 'k_delta', 'k_mu')
 SEARCH_KEYS = (*WEIGHTS, 'horizon')
 OBJECTIVE_KEYS = ('overshoot_max_m',)
-STUDY_KEYS = ('sampler', 'trials', 'seed', 'population', 'in_flight')
+STUDY_KEYS = ('sampler', 'trials', 'seed', 'population', 'in_flight', 'startup_trials')
 SAMPLERS = ('nsga2', 'tpe')
 
 _NUMBER = re.compile(r'^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$')
@@ -114,6 +115,8 @@ class StudySettings:
     seed: int = 2009
     population: int = 16
     in_flight: int = 2
+    #: TPE's trials sampled at random before it models the results (Optuna's n_startup_trials)
+    startup_trials: int = 10
 
 
 @dataclass(frozen=True)
@@ -293,4 +296,5 @@ def _study(raw: Any, where: str) -> StudySettings:
     seed = _integer(m.get('seed', d.seed), f'{where}.seed', 0)
     population = _integer(m.get('population', d.population), f'{where}.population', 2)
     in_flight = _integer(m.get('in_flight', d.in_flight), f'{where}.in_flight', 1)
-    return StudySettings(sampler, trials, seed, population, in_flight)
+    startup = _integer(m.get('startup_trials', d.startup_trials), f'{where}.startup_trials', 1)
+    return StudySettings(sampler, trials, seed, population, in_flight, startup)

@@ -121,15 +121,16 @@ def test_a_foreign_path_changes_the_route_and_a_bad_one_is_rejected(
 @pytest.mark.lockstep
 def test_run_stack_follows_a_route_in_lockstep(ros_env: dict[str, str], tmp_path: Path) -> None:
     """run_stack.sh --route: a route file of the survey's form (odom waypoints, switch distance,
-    end policy), short enough for the suite: 10 m east, then a 90-degree turn to port (the
-    survey's first corner), in 70 simulated s. The whole survey over DDS is the README's
-    command (Routes), not a suite test: it is 35 minutes of simulated time."""
+    end policy), short enough for the suite: 6 m east, then a 90-degree turn to port (the
+    survey's first corner), in 40 simulated s (headless, the switch is at 16.4 s). The whole
+    survey over DDS is the README's command (Routes), not a suite test: it is 35 minutes of
+    simulated time."""
     route = tmp_path / 'corner.yaml'
     route.write_text('/**:\n  ros__parameters:\n    route:\n'
-                     '      waypoints: [0.0, 0.0, 10.0, 0.0, 10.0, 10.0]\n'
+                     '      waypoints: [0.0, 0.0, 6.0, 0.0, 6.0, 10.0]\n'
                      '      switch_distance: 3.0\n      end_of_route: hold_course\n')
     out = tmp_path / 'run'
-    p = subprocess.run([str(REPO / 'scripts' / 'run_stack.sh'), '--duration', '70',
+    p = subprocess.run([str(REPO / 'scripts' / 'run_stack.sh'), '--duration', '40',
                         '--route', str(route), '--out', str(out)], env=ros_env,
                        capture_output=True, text=True, timeout=400)
     text = p.stdout + p.stderr
@@ -142,7 +143,7 @@ def test_run_stack_follows_a_route_in_lockstep(ros_env: dict[str, str], tmp_path
     assert 'leg 1 active' in log, log[-2000:]
     # the summary's per-leg block, and metrics.json's legs, from the bag's guidance/state
     m = re.search(r'route: 2 legs, 1 switch \(at ([\d.]+) s\)', text)
-    assert m and 20.0 < float(m.group(1)) < 50.0, text[-3000:]
+    assert m and 10.0 < float(m.group(1)) < 30.0, text[-3000:]
     assert re.search(r'^    leg 0: 0\.0-[\d.]+ s, ', text, re.M), text[-3000:]
     legs = json.loads((out / 'report' / 'metrics.json').read_text())['runs']['bag']['legs']
     assert [g['leg'] for g in legs] == [0, 1]

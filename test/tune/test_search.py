@@ -68,13 +68,13 @@ def test_the_search_writes_its_tables_and_figure_with_the_paper_first(
             assert not (all(x <= y for x, y in zip(b, a)) and b != a), (r, o)
 
 
-# past the samplers' random start: TPE models from trial 10 on (n_startup_trials), NSGA-II
+# past the samplers' random start: TPE models from trial 2 on (startup_trials 2), NSGA-II
 # breeds its second generation (population 2) from trial 2 on
-@pytest.mark.parametrize('sampler, trials', [('tpe', 12), ('nsga2', 4)])
-def test_the_same_seed_gives_the_same_trials(client: Any, tmp_path: Path, sampler: str,
-                                             trials: int) -> None:
+@pytest.mark.parametrize('sampler', ['tpe', 'nsga2'])
+def test_the_same_seed_gives_the_same_trials(client: Any, tmp_path: Path, sampler: str) -> None:
     spec = parse_spec(SPEC | {'duration': 45.0, 'scenarios': SPEC['scenarios'][:1],
-                              'study': SPEC['study'] | {'trials': trials, 'sampler': sampler}})
+                              'study': SPEC['study'] | {'trials': 4, 'sampler': sampler,
+                                                        'startup_trials': 2}})
     tables = []
     for name in ('a', 'b'):
         write_report(run_search(spec, client), tmp_path / name)

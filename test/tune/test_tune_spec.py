@@ -78,6 +78,8 @@ def test_yaml_exponents_without_a_dot_are_numbers() -> None:
      r'^search\.k_y\.high: inf must be finite'),
     (with_('study.sampler', 'grid'), r"^study\.sampler: 'grid' must be one of"),
     (with_('study.trials', 0), r'^study\.trials: 0 must be >= 1'),
+    (with_('study.startup_trials', 0), r'^study\.startup_trials: 0 must be >= 1'),
+    (with_('study.startup_trials', 2.5), r'^study\.startup_trials: 2\.5 must be an integer'),
     (with_('objective.overshoot_max_m', float('nan')), r'^objective\.overshoot_max_m: nan'),
     (SMALL | {'engine': 'fast'}, r"^engine: 'fast' must be one of"),
     (SMALL | {'duration': -1.0}, r'^duration: -1\.0 must be > 0'),
@@ -133,3 +135,12 @@ def test_a_run_that_raises_is_an_error_and_fails_its_trial() -> None:
     assert out.error.startswith('ParameterError: mpc.k_y = -1.0 must be')
     ev = Evaluation.of(bad, [out], spec.duration)
     assert ev.failed and not ev.feasible and 'near: ParameterError' in ev.reason()
+
+
+def test_startup_trials_reach_the_tpe_sampler() -> None:
+    """The random start of TPE is the spec's (the search's determinism test relies on trials past
+    it being modelled within its 4-trial budget)."""
+    from los_mpc_guidance.tuning.search import make_sampler
+    assert parse_spec(SMALL).study.startup_trials == 10  # Optuna's default
+    spec = parse_spec(SMALL).with_study(startup_trials=2)
+    assert make_sampler(spec)._n_startup_trials == 2
