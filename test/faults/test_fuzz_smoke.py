@@ -28,11 +28,12 @@ def test_fuzz_short_run(tmp_path: Path, trusted: bool) -> None:
     # counters cannot stay 0 by chance (a 17.5 % share of NaN/inf); the trusted run drops every
     # fuzzed message whatever the count, and was the slow one on a loaded machine
     messages = '100' if trusted else '300'
-    # every parameter of every node in the untrusted run (about 380 sets per node); a sample of
-    # 60 per node (use_sim_time and the rule breaks among them) in the trusted, slower one
+    # a sample of 60 sets per node (use_sim_time and the rule breaks among them) through the
+    # parameter services; every set of the sweep (about 400 per node) is sent in process by
+    # test/nodes/test_parameter_sweep.py, and `los_mpc_fuzz` sends them all by default
     argv = [sys.executable, '-m', 'los_mpc_guidance.tools.fuzz', '--messages', messages,
             '--duration', '30', '--after', '15', '--quiet', '5', '--rtf', '3',
-            '--param-sets', '60' if trusted else '0', '--workdir', str(tmp_path),
+            '--param-sets', '60', '--workdir', str(tmp_path),
             # (one over route.max_waypoints: 100,000 poses add about 20 s of wall time;
             # test/dds/test_trust_route.py sends those)
             '--route-waypoints', '10001']
@@ -50,7 +51,7 @@ def test_fuzz_short_run(tmp_path: Path, trusted: bool) -> None:
         r'logged$', out, re.M)}
     assert set(params) == {'/autopilot', '/mpc_planner', '/vessel_plant'}, out
     for node, (sets, refused, logged) in params.items():
-        assert sets == refused == logged and sets >= (60 if trusted else 300), (node, out)
+        assert sets == refused == logged and sets >= 60, (node, out)
     assert 'parameter sets accepted, unanswered or changing a value: 0\n' in out, out
     assert 'routes: 5 sent, 5 refused\n' in out, out
     drops = {m.group(1): m.group(2) for m in re.finditer(r'^drops (\S+): (.*)$', out, re.M)}
