@@ -473,8 +473,9 @@ class EngineTimes:
 def check_supported(cfg: SimConfig, mpc: LosMpc | None) -> None:
     """Raise ``ValueError`` naming the first option the compiled engine does not run."""
     if cfg.noise.enabled:
-        raise ValueError("engine='compiled' does not support odometry noise (sim.noise: "
-                         "position_std, heading_std); use engine='reference'")
+        raise ValueError("engine='compiled' does not support odometry noise or a navigation "
+                         "timing (sim.noise: position_std, heading_std, u_std, v_std, r_std, "
+                         "rate, latency, dropout); use engine='reference'")
     if cfg.delta_mode == 'mpc' and not cfg.mu_timeout > cfg.mpc.sample_time + 1e-6:
         raise ValueError(f"engine='compiled' does not support sim.mu_timeout = "
                          f'{cfg.mu_timeout} <= mpc.sample_time = {cfg.mpc.sample_time} (mu '

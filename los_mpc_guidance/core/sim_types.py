@@ -70,8 +70,9 @@ class SimConfig:
     #: the autopilot's plausibility gate on odometry (None: off); an implausible plant state
     #: raises InputError out of :func:`simulate`
     plausibility: PlausibilityParams | None = field(default_factory=PlausibilityParams)
-    #: measurement noise on the odometry the controller and the planner get (the plant's
-    #: ``noise.*``, :mod:`.noise`; default none). Keyed by the odometry stamp in ns.
+    #: measurement noise on the odometry the controller and the planner get, and the
+    #: navigation's timing (rate, latency, dropouts) on the control grid (the plant's
+    #: ``noise.*``, :mod:`.noise`, :mod:`.navigation`; default none). Keyed by the stamp in ns.
     noise: NoiseParams = field(default_factory=NoiseParams)
 
     @property
@@ -117,6 +118,16 @@ class SimConfig:
         if not (math.isfinite(self.delta0) and self.delta0 > 0.0):
             raise ParameterError(f'sim.delta0 = {self.delta0} must be > 0 (LOS needs Delta > 0)')
         check_noise_gate(self.noise, self.plausibility)
+        if self.noise.timed:
+            from .navigation import sample_period_ns
+            from .timebase import period_ns
+            gap = sample_period_ns(self.noise, period_ns(1.0 / self.control_period)) * 1e-9
+            if not self.noise.latency + gap < self.odom_timeout:
+                raise ParameterError(
+                    f'noise.latency + 1 / noise.rate = {self.noise.latency:g} + {gap:g} s must '
+                    f'be < sim.odom_timeout = {self.odom_timeout:g} s: the newest fix is that '
+                    'old just before the next one arrives, and the autopilot would give zero '
+                    'commands between fixes')
 
 
 @dataclass

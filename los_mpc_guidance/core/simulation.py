@@ -22,6 +22,10 @@ mu is tagged with the leg. ``SimResult.leg`` is the active leg at every step,
 is its integral state, and the violations at samples and steps are counted at the error the LOS
 law acts on, ``e = y + sigma y_int`` (:func:`~.guidance.los_error`; y in LOS mode). Without a route and in LOS mode every existing field is what it was.
 
+**Navigation** (``SimConfig.noise``, :mod:`.navigation`): the odometry's noise, its own sample
+rate, latency and dropouts on the control grid; the controller holds the newest fix between
+deliveries. Without them every control instant gets the plant state itself, stamped t.
+
 Time is simulated; the MPC runs without a wall-clock budget unless one is given, so a run is
 reproducible to the bit on one machine.
 """
@@ -37,7 +41,7 @@ from . import timebase
 from .controller import ControllerSettings, GuidanceController
 from .frames import NedState, odometry_fields
 from .mpc import LosMpc, MpcStatus
-from .noise import OdometryNoise
+from .navigation import Navigation
 from .plant import Plant
 from .planner import AnytimeMpc, Planner
 from .sim_types import (ENGINES, Progress, SampleLog, SimConfig, SimResult, initial_state,
@@ -90,9 +94,9 @@ def simulate(config: SimConfig | None = None, progress: Progress | None = None,
         cfg.plausibility)
     plant = Plant(plant_model, initial_state(cfg), cfg.dt, cfg.plant_integrator,
                   cfg.current_ned)
-    noise = OdometryNoise(cfg.noise)
     steps_per_control = plant.steps_in(h)
     tick_ns = timebase.period_ns(1.0 / h)
+    nav = Navigation(cfg.noise, tick_ns)
     n_ticks = int(round(cfg.duration / h))
     per_sample = int(round(cfg.mpc.sample_time / h)) if use_mpc else 0
 
@@ -105,10 +109,11 @@ def simulate(config: SimConfig | None = None, progress: Progress | None = None,
     for k in range(n_ticks + 1):
         t = timebase.ns_seconds(k * tick_ns)
         xv = plant.state
-        meas = noise.measure(xv, k * tick_ns)  # the odometry: the state itself without noise
-        st = (odometry_fields(meas).to_ned() if cfg.wire_frames
-              else NedState(*(float(c) for c in meas)))
-        ctl.on_odometry(st, t)
+        # the fixes delivered now (the state itself, stamped t, without noise or timing)
+        for stamp_ns, meas in nav.step(k * tick_ns, xv):
+            st = (odometry_fields(meas).to_ned() if cfg.wire_frames
+                  else NedState(*(float(c) for c in meas)))
+            ctl.on_odometry(st, timebase.ns_seconds(stamp_ns))
         snap = ctl.advance(t)
         # a new leg: a leg switch (not the route's activation at the start)
         switched = snap is not None and snap.switched and (k > 0 or snap.leg > 0)
