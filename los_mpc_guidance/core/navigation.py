@@ -103,6 +103,7 @@ class Navigation:
         self.latency_ns = timebase.seconds_ns(self.params.latency)
         self._queue: deque[tuple[int, int, Sequence[float]]] = deque()
         self._last: int | None = None
+        self._next = 0  # ns: the next sample instant
         #: samples taken, samples lost (dropout), fixes delivered
         self.samples = 0
         self.lost = 0
@@ -110,11 +111,21 @@ class Navigation:
 
     def step(self, t_ns: int, state_ned: Sequence[float]) -> list[Measurement]:
         """The fixes delivered at the step ``t_ns`` (ns) with the true state ``state_ned``
-        ([x, y, psi, u, v, r], NED/FRD); a step seen before samples nothing new."""
+        ([x, y, psi, u, v, r], NED/FRD).
+
+        A step seen before samples nothing new. Without a ``rate`` every new step samples.
+        A step off the grid (a plant that follows its node clock) samples when a sample
+        instant has passed since the last sample, stamped with the step's own time. A time that went back (a restarted clock) starts afresh: fixes not yet
+        delivered are forgotten.
+        """
         t_ns = int(t_ns)
+        if self._last is not None and t_ns < self._last:
+            self._queue.clear()
+            self._last, self._next = None, 0
         if self._last is None or t_ns > self._last:
             self._last = t_ns
-            if t_ns % self.period_ns == 0:
+            if t_ns >= self._next or not self.params.rate > 0.0:
+                self._next = (t_ns // self.period_ns + 1) * self.period_ns
                 self.samples += 1
                 if self.noise.dropped(t_ns):
                     self.lost += 1

@@ -8,8 +8,9 @@ through the core's :class:`~los_mpc_guidance.core.plant.CommandHold` (older than
 -> 0, NaN/inf dropped, saturated to ``vessel.max_thrust_u`` / ``max_thrust_r`` and counted;
 :class:`~los_mpc_guidance.core.plant.Plant` saturates every thrust it integrates, the lockstep
 ``cmd/stamped`` path too). The twist is the velocity relative to the water (nu of the model).
-With ``noise.*`` (:mod:`~los_mpc_guidance.core.noise`) the published position and heading carry
-seeded measurement noise (the state stays exact); ``vessel.file`` selects the model from a
+With ``noise.*`` (:mod:`~los_mpc_guidance.core.noise`, :mod:`~los_mpc_guidance.core.navigation`)
+the published odometry carries seeded measurement noise on position, heading and velocities,
+at a rate of its own, late and with dropouts (the state stays exact; lockstep takes noise only); ``vessel.file`` selects the model from a
 vessel file (nodes/params.py).
 
 Time. ``publish_clock: false``: the plant follows its node clock (honours ``use_sim_time``),
@@ -59,7 +60,8 @@ from ..core import frames, timebase
 from ..core.integrators import STEPPERS
 from ..core.lockstep import StepGate, barrier_missing, on_grid
 from ..core.model import VesselModel, VesselParams
-from ..core.noise import NoiseParams, OdometryNoise, check_noise_gate
+from ..core.navigation import Navigation, check_lockstep
+from ..core.noise import NoiseParams, check_noise_gate
 from ..core.plant import CommandHold, Plant
 from ..core.plausibility import (PlausibilityParams, check_current, check_point, check_state,
                                  check_vessel)
@@ -233,6 +235,20 @@ NOISE = Group('noise', NoiseParams, {
     'seed': _M('seed of the odometry noise: the draw of each odometry is a function of the '
                'seed and its stamp, so a run repeats, and equals its headless twin', 0,
                2**31 - 1, read_only=True),
+    'u_std': _M('odometry surge speed noise, standard deviation, m/s (0: none)', 0.0, 100.0,
+                read_only=True),
+    'v_std': _M('odometry sway speed noise, standard deviation, m/s (0: none)', 0.0, 100.0,
+                read_only=True),
+    'r_std': _M('odometry yaw rate noise, standard deviation, rad/s (0: none; <= 30 deg/s)',
+                0.0, 0.5236, read_only=True),
+    'rate': _M('odometry sample rate of the navigation, Hz (0: every odometry step; its period '
+               'a whole number of steps of 1/odom_rate; lockstep: 0 or odom_rate; '
+               'core/navigation.py)', 0.0, 1000.0, read_only=True),
+    'latency': _M('odometry latency: a sample stamped at its time is published this much later '
+                  '(at the first step at or after), s (0: none; lockstep: 0)', 0.0, 10.0,
+                  read_only=True),
+    'dropout': _M('probability that an odometry sample is lost, seeded by noise.seed and its '
+                  'stamp (0: none; lockstep: 0)', 0.0, 0.999, read_only=True),
 })
 
 
@@ -254,6 +270,9 @@ def _build(get: Any) -> PlantConfig:
                       get(TRUSTED), get(PLAUSIBILITY), get(NOISE), get(HULL))
     check_initial(cfg.vessel, cfg.initial, cfg.current, cfg.plausibility)
     check_noise_gate(cfg.noise, cfg.plausibility)
+    Navigation(cfg.noise, timebase.period_ns(cfg.settings.odom_rate))  # the rate's grid rule
+    if cfg.lockstep.enabled:
+        check_lockstep(cfg.noise, timebase.period_ns(cfg.settings.odom_rate))
     return cfg
 
 
@@ -287,8 +306,9 @@ class VesselPlant(Node):
         self.plant = Plant(VesselModel(cfg.vessel), [x, y, frames.yaw_enu_to_psi_ned(ini.yaw),
                                                      u, v, r],
                            s.dt, s.integrator, self._current_of(cfg.current))
-        #: the measurement noise of the published odometry (none by default)
-        self.noise = OdometryNoise(cfg.noise)
+        #: the navigation: noise, rate, latency, dropouts of the published odometry (none by
+        #: default: each step publishes its own state)
+        self.noise = Navigation(cfg.noise, timebase.period_ns(s.odom_rate))
         self.hold = CommandHold(s.cmd_timeout, limits=(cfg.vessel.max_thrust_u,
                                                        cfg.vessel.max_thrust_r))
         #: lockstep: what the current step waits for
@@ -701,9 +721,16 @@ class VesselPlant(Node):
         return self.plant.state.copy()
 
     def _publish_odom(self, t: float) -> None:
-        f = frames.odometry_fields(self.noise.measure(self.plant.state, timebase.seconds_ns(t)))
+        stamp = time_msg(t)
+        for stamp_ns, meas in self.noise.step(timebase.seconds_ns(t), self.plant.state):
+            self._publish_fix(stamp_ns, meas, t)
+        self.hull.on_odometry(self.plant.state, stamp)
+
+    def _publish_fix(self, stamp_ns: int, meas: Any, t: float) -> None:
+        f = frames.odometry_fields(meas)
         msg = Odometry()
-        msg.header.stamp = time_msg(t)
+        msg.header.stamp = time_msg(t if stamp_ns == timebase.seconds_ns(t)
+                                    else timebase.ns_seconds(stamp_ns))
         msg.header.frame_id = self._settings.frame_id
         msg.child_frame_id = self._settings.child_frame_id
         msg.pose.pose.position.x, msg.pose.pose.position.y = f.x, f.y
@@ -712,7 +739,6 @@ class VesselPlant(Node):
         msg.twist.twist.linear.x, msg.twist.twist.linear.y = f.u, f.v
         msg.twist.twist.angular.z = f.r
         self.out.publish(c.ODOM, msg)
-        self.hull.on_odometry(self.plant.state, msg.header.stamp)
 
     def _maybe_diagnostics(self, t: float) -> None:
         if not 0.0 <= t - self._last_diag < self._settings.diagnostics_period:

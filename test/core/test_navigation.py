@@ -64,6 +64,18 @@ def test_the_rate_samples_on_its_own_grid_and_must_be_whole_steps() -> None:
         Navigation(NoiseParams(rate=3.0), STEP)
 
 
+def test_off_the_grid_every_step_samples_or_the_first_after_each_sample_instant() -> None:
+    ticks = [0, 19_900_000, 40_100_000, 59_000_000, 99_000_000, 101_000_000, 150_000_000,
+             210_000_000]
+    plain = Navigation(NoiseParams(), STEP)
+    assert [st for t in ticks for st, _ in plain.step(t, states(1)[0])] == ticks
+    gnss = Navigation(NoiseParams(rate=10.0), STEP)
+    assert [st for t in ticks for st, _ in gnss.step(t, states(1)[0])] == [
+        0, 101_000_000, 210_000_000]
+    # a clock that went back starts afresh
+    assert [st for st, _ in gnss.step(5_000_000, states(1)[0])] == [5_000_000]
+
+
 def test_latency_delivers_the_sample_later_with_its_own_stamp_and_state() -> None:
     nav = Navigation(NoiseParams(rate=10.0, latency=0.05), STEP)
     xs = states(30)
