@@ -5,7 +5,7 @@
 #   scripts/run_stack.sh [--duration SIM_SECONDS] [--rtf FACTOR] [--out DIR] [--no-record]
 #                        [--on-timeout stop|free_run] [--route FILE] [--bag DIR]
 #                        [--vessel NAME|FILE] [--noise POS_M HEADING_DEG SEED]
-#                        [--lockstep-timeout S]
+#                        [--lockstep-timeout S] [--params FILE]
 #
 #   --duration S   simulated seconds to run (default 100, the paper's experiment; with --route:
 #                  the route's length at the default u_d (0.2 m/s) + 60 s, as los_mpc_paper)
@@ -31,6 +31,9 @@
 #   --noise P H S  odometry noise (core/noise.py): position std P m, heading std H degrees,
 #                  seed S (an integer); plausibility.jump_tolerance becomes 8 P m if that is more
 #                  than config/guidance.yaml's. Seeded: a lockstep run still equals its twin
+#   --params FILE  one more parameter file (rcl's YAML), given to every node and to the twin
+#                  check after config/guidance.yaml and the run's overlay, so its values win;
+#                  e.g. the navigation's noise.* (docs/vessels.md) or odom_rate / control_rate
 #
 # Start barrier: the plant holds simulated time at 0 until the nodes in wait_for_ready (the
 # recorder first) announce on stack/ready that they are ready - the recorder once it has
@@ -98,6 +101,7 @@ bag_dir=""
 vessel=""
 noise=""
 ls_timeout=""
+params_file=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --duration) duration="${2:-}"; duration_given=1; shift 2 ;;
@@ -110,6 +114,7 @@ while [ $# -gt 0 ]; do
     --noise) noise="${2:-} ${3:-} ${4:-}"; shift $(( $# < 4 ? $# : 4 )) ;;
     --vessel) vessel="${2:-}"; [ -n "$vessel" ] || { echo "run_stack.sh: --vessel needs a name or a file" >&2; exit 2; }; shift 2 ;;
     --lockstep-timeout) ls_timeout="${2:-}"; shift 2 ;;
+    --params) params_file="${2:-}"; shift $(( $# < 2 ? $# : 2 )) ;;
     -h|--help) sed -n '2,/^set -euo/p' "$0" | sed '$d'; exit 0 ;;
     *) echo "run_stack.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
@@ -125,6 +130,11 @@ if [ -n "$route_file" ]; then
   [ -f "$route_file" ] && [ -r "$route_file" ] || {
     echo "run_stack.sh: --route $route_file: no such (readable) file" >&2; exit 2; }
   route_file=$(cd "$(dirname "$route_file")" && pwd)/$(basename "$route_file")
+fi
+if [ -n "$params_file" ]; then
+  [ -f "$params_file" ] && [ -r "$params_file" ] || {
+    echo "run_stack.sh: --params $params_file: no such (readable) file" >&2; exit 2; }
+  params_file=$(cd "$(dirname "$params_file")" && pwd)/$(basename "$params_file")
 fi
 noise_pos=""; noise_rad=""; noise_seed=""; noise_jump=""
 if [ -n "$noise" ]; then
@@ -432,6 +442,10 @@ route_args=()
 [ -n "$route_file" ] && route_args=(--params-file "$route_file")
 plant_args=(${route_args[@]+"${route_args[@]}"} --params-file "$overlay")
 sim_args+=(${route_args[@]+"${route_args[@]}"} --params-file "$overlay")
+if [ -n "$params_file" ]; then
+  plant_args+=(--params-file "$params_file")
+  sim_args+=(--params-file "$params_file")
+fi
 
 
 if [ "$lockstep" = 1 ]; then
@@ -559,6 +573,7 @@ if [ "$recording" = 1 ] && [ -z "$refused" ]; then
     twin_args=()
     if [ "$lockstep" = 1 ] && [ -z "$cut" ] && [ -z "$left" ] && [ "$status" = 0 ]; then
       twin_args=(--twin --params-file "$config" ${route_args[@]+"${route_args[@]}"} --params-file "$overlay")
+      [ -n "$params_file" ] && twin_args+=(--params-file "$params_file")
     fi
     set +e
     "$bag_tool" report "$bag_dir" --out "$out/report" ${twin_args[@]+"${twin_args[@]}"} 2>&1 | tee "$out/report.txt"
