@@ -28,7 +28,7 @@ mean over the seeds; None if a seed never settles), the overshoot past the path,
 and range and the mean |mu| (how much the MPC moves Delta).
 
 Prints the table (Markdown) and writes ``--out``: ``vessel_noise.png`` (per vessel: the band of
-each level, current and method, and |y|(t) of the ``gnss`` level with the largest current),
+each level, current and method, and |y|(t) of the ``gnss`` level without a current),
 ``study.json``.
 """
 
@@ -62,6 +62,8 @@ LEVELS: dict[str, dict[str, float] | None] = {
 }
 LABELS = {'mpc': 'MPC Delta(t)', 'constant': 'constant Delta = Delta(0)'}
 COLOURS = {'mpc': 'tab:blue', 'constant': 'tab:red'}
+#: the figure's lowest |y|, m (bars below it, perfect navigation without a current, are clipped)
+FLOOR_M = 1e-3
 #: the band: this percentile of |y| over the steady window
 BAND_PERCENTILE = 95.0
 
@@ -196,9 +198,9 @@ def table(rows: Sequence[dict[str, Any]], noise: NoiseParams, steady_from: float
 def write_figure(runs: Sequence[dict[str, Any]], rows: Sequence[dict[str, Any]], out: Path,
                  steady_from: float) -> Path:
     """``vessel_noise.png``: per vessel, left the band (bars) and the largest |y| (ticks) of each
-    navigation level and current, MPC against constant; right |y|(t) (true) of each method,
-    the first seed, at the noisiest level and the largest current, with the perfect-navigation
-    run at that current for reference."""
+    navigation level and current, MPC against constant (bars clipped at :data:`FLOOR_M`);
+    right |y|(t) (true) of each method, the first seed, at the noisiest level and the smallest
+    current, with the perfect-navigation run at that current for reference."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -222,19 +224,20 @@ def write_figure(runs: Sequence[dict[str, Any]], rows: Sequence[dict[str, Any]],
                     label='largest |y|' if i == 0 else None)
         bx.set_xticks(x, [f'{lv}\ncurrent {c:g} u_d' for lv, c in groups], fontsize=8)
         bx.set_yscale('log')
+        bx.set_ylim(FLOOR_M, 10.0)  # perfect navigation without a current: below 1 mm
         bx.set_ylabel(f'steady |y| true [m] (t >= {steady_from:g} s)')
         bx.set_title(f'{vessel}: steady cross-track band per navigation and current')
         bx.grid(True, axis='y', alpha=0.3, which='both')
         bx.legend(fontsize=7, loc='upper left')
         levels = [lv for lv in LEVELS if any(r['level'] == lv for r in vrows)]
         noisy = levels[-1] if levels else 'noise'
-        cmax = max(r['current_fraction'] for r in vrows)
+        cmin = min(r['current_fraction'] for r in vrows)
         for method in METHODS:
             for lv, style, lw in ((noisy, '-', 0.7), ('none', '--', 1.0)):
                 if lv == noisy and style == '--':
                     continue
                 sel = [r for r in runs if (r['vessel'], r.get('level'), r.get('current'),
-                                           r['method']) == (vessel, lv, cmax, method)]
+                                           r['method']) == (vessel, lv, cmin, method)]
                 if not sel or (lv == 'none' and noisy == 'none'):
                     continue
                 r = sel[0]
@@ -246,7 +249,7 @@ def write_figure(runs: Sequence[dict[str, Any]], rows: Sequence[dict[str, Any]],
         ax.set_ylim(1e-3, 10.0)
         ax.set_xlabel('t [s]')
         ax.set_ylabel('|y| true [m]')
-        ax.set_title(f'{vessel}: |y|(t), nav {noisy}, current {cmax:g} u_d')
+        ax.set_title(f'{vessel}: |y|(t), nav {noisy} against none, current {cmin:g} u_d')
         ax.grid(True, alpha=0.3, which='both')
         ax.legend(fontsize=7, loc='upper right')
     fig.tight_layout()
