@@ -167,3 +167,23 @@ def test_the_otter_converges_on_10_hz_late_lossy_noisy_fixes_and_repeats() -> No
     # no fix before the first one is delivered (0.1 s late): zero commands until then
     assert np.isnan(meas[a.t < 0.1]).all() and not np.isnan(meas[a.t >= 0.1]).any()
     assert (a.thrust_u[a.t < 0.1] == 0.0).all()
+
+
+def test_the_twin_carries_every_navigation_parameter(tmp_path) -> None:
+    import yaml
+
+    from los_mpc_guidance.tools.stack_bench import default_config
+    from los_mpc_guidance.tools.twin import twin_config
+    nav = {'position_std': 0.5, 'heading_std': 0.01, 'seed': 4, 'u_std': 0.05, 'v_std': 0.04,
+           'r_std': 0.003, 'rate': 10.0, 'latency': 0.1, 'dropout': 0.05}
+    f = tmp_path / 'nav.yaml'
+    f.write_text(yaml.safe_dump({
+        '/**': {'ros__parameters': {'plausibility': {'jump_tolerance': 4.0}}},
+        'vessel_plant': {'ros__parameters': {'noise': nav}}}))
+    cfg = twin_config([default_config(), f], 10.0)
+    assert cfg.noise == NoiseParams(**nav)
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(yaml.safe_dump({
+        'vessel_plant': {'ros__parameters': {'noise': {'rate': 5.0, 'latency': 0.35}}}}))
+    with pytest.raises(ParameterError, match=r'must be < sim.odom_timeout = 0.5 s'):
+        twin_config([default_config(), bad], 10.0)
