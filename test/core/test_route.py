@@ -201,9 +201,11 @@ def test_the_end_of_the_route(policy: str) -> None:
 # --- headless runs -------------------------------------------------------------------------
 @pytest.fixture(scope='module')
 def survey() -> SimResult:
+    """The whole survey headless, on the compiled engine (test_fast_engine.py holds it equal to
+    the reference on routes; the survey over DDS equals the reference to the bit)."""
     route = load_route(ROUTES / 'survey.yaml')
     return simulate(SimConfig(duration=sum(route.lengths) / 0.2 + 60.0, dt=0.02,
-                              control_rate=50.0, route=route))
+                              control_rate=50.0, route=route), engine='compiled')
 
 
 def test_a_survey_run_keeps_theorem1_constraints_through_every_switch(survey: SimResult) -> None:
