@@ -26,6 +26,10 @@ FAST = {'dt': 0.02, 'control_rate': 50.0}
 ILOS = GuidanceParams(mode='ilos')
 
 
+#: the long MPC runs' engine (test_fast_engine.py holds it equal to the reference with ILOS, in
+#: a cross current and on routes)
+COMPILED = 'compiled'
+
 def steady(res: SimResult, last_s: float = 50.0) -> float:
     """max |y| over the last ``last_s`` seconds, m."""
     return float(np.abs(res.cross_track[res.t >= res.t[-1] - last_s]).max())
@@ -116,19 +120,20 @@ def test_constant_delta_in_a_cross_current_ilos_removes_the_offset_los_keeps() -
 
 
 def test_mpc_in_a_cross_current_ilos_below_a_centimetre_without_violations() -> None:
-    ilos = simulate(SimConfig(duration=350.0, current_ned=CROSS, guidance=ILOS, **FAST))
+    ilos = simulate(SimConfig(duration=350.0, current_ned=CROSS, guidance=ILOS, **FAST),
+                    engine=COMPILED)
     assert steady(ilos) < 0.01
     assert ilos.violations_at_samples == 0 and ilos.violations_at_steps == 0
     p = ilos.config.stability
     assert p.delta1 - 1e-9 <= ilos.delta.min() and ilos.delta.max() <= p.delta2 + 1e-9
-    los = simulate(SimConfig(duration=150.0, current_ned=CROSS, **FAST))
+    los = simulate(SimConfig(duration=150.0, current_ned=CROSS, **FAST), engine=COMPILED)
     assert steady(los) > 0.5 and los.violations_at_samples == 0
 
 
 def test_still_water_ilos_converges_like_los() -> None:
     """From the paper's y(0) = 4 m: both reach the path; ILOS overshoots (the integral
     winds up on the approach: measured 0.62 m) and settles later (190 s against 58 s)."""
-    ilos = simulate(SimConfig(duration=250.0, guidance=ILOS, **FAST))
+    ilos = simulate(SimConfig(duration=250.0, guidance=ILOS, **FAST), engine=COMPILED)
     m = ilos.metrics()
     assert m['settling_time_0.05_s'] is not None and m['settling_time_0.05_s'] < 230.0
     assert m['overshoot_m'] < 0.7
