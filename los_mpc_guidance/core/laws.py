@@ -395,6 +395,11 @@ def admissible_interval(l1: Any, l2: Any, delta: Any, dt: Any, c: StabilityCoeff
     return low, high, l1, l2
 
 
+def delta_step(delta: Any, dt: Any, mu: Any) -> Any:
+    """The lookahead ``dt`` s on: ``Delta + dt mu``, m (22b, an Euler step of Delta' = mu)."""
+    return delta + dt * mu
+
+
 def choose_mu(mu_cmd: Any, low: Any, high: Any, delta_bar: Any, clamp: bool,
               ops: Any) -> Any:
     """The mu applied over the next step: ``mu_cmd`` clamped to [low, high] (``clamp``) or as

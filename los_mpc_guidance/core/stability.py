@@ -304,7 +304,7 @@ class DeltaIntegrator:
         Raises:
             InputError: ``dt`` is negative or the new Delta is not finite (Delta unchanged).
         """
-        new = self.delta + dt * mu
+        new = laws.delta_step(self.delta, dt, mu)
         if not (dt >= 0.0 and math.isfinite(new)):
             raise InputError(f'Delta + dt mu = {self.delta!r} + {dt!r} * {mu!r} is not a finite '
                              'step forward in time')
