@@ -198,11 +198,14 @@ def _signal_note(node: Node) -> None:
         print(f'[{node.get_name()}] {text}', file=sys.stderr, flush=True)
 
 
-def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = None) -> int:
+def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = None,
+             exit_code: Callable[[Exception], int | None] | None = None) -> int:
     """The Jazzy ``main()``: init, construct, spin until Ctrl-C/SIGTERM, destroy, shut down.
 
     A node that refuses its parameters (:class:`ParameterError`, or a parameter file rcl cannot
     parse) logs one clear error line and returns :data:`EXIT_BAD_PARAMETERS`, no traceback.
+    ``exit_code``: a node's own exit codes (the recorder's), asked first about an exception
+    raised at start-up or, after the kit's own cases, while spinning; None leaves it to the kit.
     """
     try:
         rclpy.init(args=args)
@@ -213,10 +216,14 @@ def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = No
     executor = gid_take.activate()
     try:
         node = factory()
-    except (ParameterError, RCLError) as err:
-        rclpy.logging.get_logger(name).error(f'refusing to start: {err}')
+    except Exception as err:
+        own = exit_code(err) if exit_code is not None else None
+        if own is None:
+            if not isinstance(err, (ParameterError, RCLError)):
+                raise
+            rclpy.logging.get_logger(name).error(f'refusing to start: {err}')
         rclpy.try_shutdown()
-        return EXIT_BAD_PARAMETERS
+        return EXIT_BAD_PARAMETERS if own is None else own
     code = 0
     try:
         rclpy.spin(node, executor=executor)
@@ -238,6 +245,11 @@ def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = No
     except RunFailed as err:
         node.get_logger().error(str(err))
         code = 1
+    except Exception as err:
+        own = exit_code(err) if exit_code is not None else None
+        if own is None:
+            raise
+        code = own
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

@@ -64,9 +64,16 @@ class Group:
     prefix: str
     cls: type
     meta: Mapping[str, Meta]
+    #: how a refusal names the parameters of bare names ('mcap_recorder': mcap_recorder.<field>)
+    label: str = ''
 
     def name(self, field: str) -> str:
         return f'{self.prefix}.{field}' if self.prefix else field
+
+    def shown(self, field: str) -> str:
+        """The parameter's name in a refusal (:attr:`label` before a bare name)."""
+        name = self.name(field)
+        return f'{self.label}.{name}' if self.label else name
 
 
 _M = Meta
@@ -205,6 +212,8 @@ def _param_type(value: Any) -> Parameter.Type:
         return Parameter.Type.DOUBLE
     if isinstance(value, str):
         return Parameter.Type.STRING
+    if isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value):
+        return Parameter.Type.STRING_ARRAY
     raise TypeError(f'no ROS parameter type for {value!r}')
 
 
@@ -243,8 +252,10 @@ def declare_group(node: Node, group: Group, fixed: Mapping[str, Any] | None = No
         meta = group.meta.get(f.name)
         if meta is None:  # a field the core added since: still declared, with its own default
             meta = Meta(f'{group.cls.__name__}.{f.name} (see the core docstring)')
-        name = group.name(f.name)
+        name, shown = group.name(f.name), group.shown(f.name)
         default = _field_default(f)
+        if isinstance(default, tuple):  # a list of strings (declared as a list)
+            default = list(default)
         desc = _descriptor(name, default, meta)
         try:
             if fixed is not None and name in fixed:
@@ -253,10 +264,10 @@ def declare_group(node: Node, group: Group, fixed: Mapping[str, Any] | None = No
                 continue
             node.declare_parameter(name, default, desc)
         except InvalidParameterTypeException as err:
-            raise ParameterError(f'{name} {type_rule(default)}: {err}') from err
+            raise ParameterError(f'{shown} {type_rule(default)}: {err}') from err
         except InvalidParameterValueException as err:
             raise ParameterError(
-                f'{name} is outside its range [{meta.low}, {meta.high}] ({meta.description}): '
+                f'{shown} is outside its range [{meta.low}, {meta.high}] ({meta.description}): '
                 f'{err}') from err
 
 
