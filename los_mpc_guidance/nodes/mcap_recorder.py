@@ -20,7 +20,6 @@ from typing import Any, Callable, Sequence
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
 from std_msgs.msg import Float64, String
 
 from .. import contract
@@ -60,7 +59,8 @@ class McapRecorder(Node):
             bool(self.get_parameter('use_sim_time').value),
             lambda: self.get_clock().now().nanoseconds, max(0.5, 2 * cfg.discovery_period_s),
             log.warning, lambda text: log.warning(text, throttle_duration_sec=2.0))
-        self._recorded, self._batch, self._late = self._rec.recorded, self._rec.batch, self._rec.late
+        self._recorded, self._batch = self._rec.recorded, self._rec.batch
+        self._late = self._rec.late
         self._progress_pub = self.create_publisher(Float64, contract.RECORDED_UP_TO, 10)
         self._subs = Subscriptions(self, self._writer, self._recorded, cfg.qos_depth,
                                    self._callback_for, self._lost_callback_for)
@@ -91,22 +91,7 @@ class McapRecorder(Node):
 
     # -- discovery ------------------------------------------------------------------------
     def _fingerprint(self) -> tuple[Any, ...]:
-        """What a change of the graph would change, from cheap queries (about 1 ms, against
-        10-40 ms for the endpoint information): the topic names and types (``all: true``),
-        each wanted topic's publisher count and its subscriptions' matched publishers."""
-        if self.config.all:
-            names = tuple((t, tuple(ty)) for t, ty in self.get_topic_names_and_types())
-            topics = sorted({t for t, _ in names if self._want(t)} | set(self._recorded))
-        else:
-            names, topics = (), sorted(self._wanted)
-        counts = []
-        for t in topics:
-            rec = self._recorded.get(t)
-            counts.append((self.count_publishers(t),
-                           -1 if rec is None else rec.sub.get_publisher_count(),
-                           -1 if rec is None or rec.old_sub is None
-                           else rec.old_sub.get_publisher_count()))
-        return names, tuple(counts)
+        return self._subs.fingerprint(self._want, self._wanted)
 
     def _discovery_tick(self) -> None:
         if self._closed:
@@ -130,7 +115,7 @@ class McapRecorder(Node):
             if action == 'several':
                 self._subs.skip(topic, f'not recording {topic}: several types {types}')
                 continue
-            infos = self._graph_publishers(topic)
+            infos = self._subs.publishers(topic)
             if not infos:
                 continue
             graph[topic] = infos
@@ -149,14 +134,6 @@ class McapRecorder(Node):
         self._late.run(self._recorded, time.monotonic())
         self._schedule.settled = self.ready and all(r.old_sub is None
                                                     for r in self._recorded.values())
-
-    def _graph_publishers(self, topic: str) -> list[Any]:
-        """The topic's publishers in the graph (this node excluded)."""
-        return [i for i in self.get_publishers_info_by_topic(topic)
-                if i.node_name != self.get_name() or i.node_namespace != self.get_namespace()]
-
-    def _offered(self, topic: str) -> list[QoSProfile]:
-        return [i.qos_profile for i in self._graph_publishers(topic)]
 
     def _update_ready(self, graph: dict[str, list[Any]]) -> None:
         """Announce on ``stack/ready`` when readiness or the matched nodes change."""
@@ -185,7 +162,7 @@ class McapRecorder(Node):
                 return
             rec = self._recorded[topic]
             if not rec.in_bag:   # first message before discovery saw the publisher
-                self._subs.add_to_bag(rec, self._offered(topic))
+                self._subs.add_to_bag(rec, self._subs.offered(topic))
             if self._rec.receive(rec, data, info if isinstance(info, dict) else {},
                                  time.monotonic()):
                 self._write_batch()

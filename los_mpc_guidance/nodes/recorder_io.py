@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import importlib
 import sys
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
@@ -21,7 +21,8 @@ from ..bag import types as bagtypes
 from ..bag.logtime import stamp_rule
 from ..bag.metadata import INFINITE_TIME, QosDict
 from ..bag.recording import (EXIT_BAD_PARAMETERS, EXIT_BAG_UNWRITABLE, READY_NAME, BagUnwritable,
-                             RecorderConfig, TopicState, resubscription, start_error_lines)
+                             RecorderConfig, TopicFilter, TopicState, resubscription,
+                             start_error_lines)
 from ..bag.writer import BagWriter
 from ..errors import BagError
 from .params import Group, Meta
@@ -220,6 +221,36 @@ class Subscriptions:
                 self._log().info(f're-subscribed {topic}'
                                  + (f' ({rec.duplicates} duplicates dropped)'
                                     if rec.duplicates else ''))
+
+    def fingerprint(self, want: TopicFilter, wanted: Iterable[str]) -> tuple[Any, ...]:
+        """What a change of the graph would change, from cheap queries (about 1 ms for the
+        stack's topics, against 10-40 ms for the publishers' endpoint information): the topic
+        names and types (``all: true``), each wanted topic's publisher count in the graph and
+        its subscriptions' matched publishers."""
+        node = self._node
+        if want.all:
+            names = tuple((t, tuple(ty)) for t, ty in node.get_topic_names_and_types())
+            topics = sorted({t for t, _ in names if want(t)} | set(self.recorded))
+        else:
+            names, topics = (), sorted(wanted)
+        counts = []
+        for t in topics:
+            rec = self.recorded.get(t)
+            counts.append((node.count_publishers(t),
+                           -1 if rec is None else rec.sub.get_publisher_count(),
+                           -1 if rec is None or rec.old_sub is None
+                           else rec.old_sub.get_publisher_count()))
+        return names, tuple(counts)
+
+    def publishers(self, topic: str) -> list[Any]:
+        """The topic's publishers in the graph (this node excluded)."""
+        node = self._node
+        return [i for i in node.get_publishers_info_by_topic(topic)
+                if i.node_name != node.get_name() or i.node_namespace != node.get_namespace()]
+
+    def offered(self, topic: str) -> list[QoSProfile]:
+        """QoS profiles of the topic's publishers (this node excluded)."""
+        return [i.qos_profile for i in self.publishers(topic)]
 
     def matched(self, topic: str) -> int | None:
         """Publishers the topic's subscription has matched (None: not recorded; -1: a
