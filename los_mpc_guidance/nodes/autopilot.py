@@ -45,8 +45,7 @@ from ..core.model import VesselModel
 from ..core.route import Route
 from ..errors import InputError
 from ..runend import PlantWatch
-from .autopilot_config import (GROUPS, AutopilotConfig, build_config, check_delta0,
-                               live_check, odom_check)
+from .autopilot_config import GROUPS, build_config, check_delta0, live_check, odom_check
 from .autopilot_io import (autopilot_outputs, log_events, point_msg, publish_setpoints,
                            publish_status, subscribe_inputs, subscribe_route, watch_plant)
 from .common import (DiagnosticsWatch, Trust, now_seconds, odometry_state, path_msg,
