@@ -1,6 +1,7 @@
-"""ROS glue of the recorder: QoS as rosbag2 stores it, the adaptive subscription QoS, message
-classes, and the raw subscriptions of the recorded topics with their re-subscription (the
-decisions: :mod:`los_mpc_guidance.bag.recording`)."""
+"""ROS glue of the recorder: its parameter group (:data:`RECORDER`) and exit codes
+(:func:`exit_code`, for :func:`~.common.run_node`), QoS as rosbag2 stores it, the adaptive
+subscription QoS, message classes, and the raw subscriptions of the recorded topics with their
+re-subscription and graph queries (the decisions: :mod:`los_mpc_guidance.bag.recording`)."""
 
 from __future__ import annotations
 
