@@ -11,7 +11,7 @@
 # mostly wait: a node stopped for lockstep.timeout wall s), which run in the first half, for
 # the same reason. Each test leases its own ROS domain, so the
 # two never meet. The exit code is the first failure's; no test in either half is fine, no test
-# at all fails.
+# at all fails. Each half ends with its 15 slowest tests (pytest --durations).
 #
 #   scripts/test.sh --serial [pytest args]
 # runs one pytest process for the whole suite instead (also chosen when the pytest args select
@@ -131,7 +131,7 @@ tmp_files+=("$other_log" "$LMG_CPU_HALF_LOCK")
 # group and flock, whose child is the pytest process), without pytest's cache (two pytest
 # processes, one cache)
 setsid flock -x "$LMG_CPU_HALF_LOCK" python -m pytest -m '(not dds or lockstep) and not dds_half' \
-  -p no:cacheprovider "$@" \
+  -p no:cacheprovider --durations=15 "$@" \
   > "$other_log" 2>&1 < /dev/null &
 other_pg=$!
 for _ in $(seq 100); do  # the lock taken before any dds test can look at it (bounded: 10 s)
@@ -141,7 +141,7 @@ done
 echo "scripts/test.sh: the tests not marked dds, and the lockstep ones but dds_half, run alongside" \
      "(pid $other_pg, output at the end; meanwhile in $other_log)" >&2
 set +e
-python -m pytest -m 'dds and (not lockstep or dds_half)' "$@"
+python -m pytest -m 'dds and (not lockstep or dds_half)' --durations=15 "$@"
 rc_dds=$?
 wait "$other_pg"
 rc_other=$?
