@@ -32,12 +32,12 @@ matches settle :data:`SETTLE_S` s before the first step.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Iterable, Union
+from typing import Any, Callable, Iterable, Sequence, Union
 
 from .. import contract as c
 from ..errors import ParameterError
-from ..runend import (FINISHED, barrier_verdict, cut_line, fmt_s, left_lockstep_line,
-                      refused_line, signalled_line)
+from ..runend import (FINISHED, PLANT_DONE_STATUS, barrier_verdict, cut_line, fmt_s,
+                      left_lockstep_line, refused_line, signalled_line)
 from . import timebase
 from .lockstep import StepGate, barrier_missing, on_grid
 
@@ -74,12 +74,22 @@ class Commands:
     t_u: float
     t_r: float
 
+    @classmethod
+    def of(cls, data: Sequence[float]) -> Commands | None:
+        """From the record ``[stamp, T_u, T_r, ...]`` (None if it is shorter)."""
+        return cls(float(data[0]), float(data[1]), float(data[2])) if len(data) >= 3 else None
+
 
 @dataclass(frozen=True)
 class Mu:
     """``guidance/mu_stamped``: the planner's tick stamped ``stamp`` (s)."""
 
     stamp: float
+
+    @classmethod
+    def of(cls, data: Sequence[float]) -> Mu | None:
+        """From the record ``[stamp, mu, ...]`` (None if it is shorter)."""
+        return cls(float(data[0])) if len(data) >= 2 else None
 
 
 @dataclass(frozen=True)
@@ -91,9 +101,10 @@ class Recorded:
 
 @dataclass(frozen=True)
 class Announced:
-    """A ``stack/ready`` announcement."""
+    """A ``stack/ready`` announcement (:func:`~los_mpc_guidance.contract.format_ready`; a text
+    of another shape is ignored)."""
 
-    ready: c.Ready
+    text: str
 
 
 @dataclass(frozen=True)
@@ -112,7 +123,7 @@ class Graph:
     with_gid: bool = False
 
 
-Event = Union[Tick, Commands, Mu, Recorded, Announced, Graph]
+Event = Union[Tick, Commands, Mu, Recorded, Announced, Graph, None]
 
 
 # --- actions --------------------------------------------------------------------------------
@@ -191,6 +202,30 @@ class Finish:
 Action = Union[Log, Integrate, Publish, Status, CheckImpostors, Refuse, Cut, FreeRun, Finish]
 
 
+#: the levels of a status (diagnostic_msgs/DiagnosticStatus)
+OK, WARN, ERROR = 0, 1, 2
+
+
+def plant_status(t: float, waiting: str = '', stale: Iterable[str] = (), stepped: bool = False,
+                 foreign: Iterable[str] = (), error: bool = False,
+                 done: bool = False) -> tuple[int, str]:
+    """The level and message of the plant's status at ``t`` (s): what it ``waiting`` for (WARN),
+    else the commands gone ``stale`` (WARN once it ``stepped``; they are used as 0), else
+    ``running``; after the run ``finished: simulated T s``; ``foreign`` publishers and impostors
+    first (ERROR), as is a timeout (``error``)."""
+    stale, foreign = list(stale), list(foreign)
+    lvl = ERROR if error or foreign else WARN if (stale and stepped) or waiting else OK
+    if done:
+        msg = f'{PLANT_DONE_STATUS}: simulated {fmt_s(t)} s'
+    elif waiting:
+        msg = f'lockstep: waiting for {waiting}'
+    elif stale:
+        msg = 'no fresh command on ' + ', '.join(f'cmd/{k}' for k in stale) + ' (using 0)'
+    else:
+        msg = 'running'
+    return lvl, '; '.join(foreign + [msg])
+
+
 def names(text: str) -> set[str]:
     """The names of a comma-separated list (blanks dropped)."""
     return {n.strip() for n in text.split(',') if n.strip()}
@@ -264,6 +299,20 @@ class Stepper:
         self._blamed = ''
         self._known_pubs: dict[str, list[str]] = {}
 
+    @classmethod
+    def of(cls, settings: Any, lockstep: Any, **kw: Any) -> Stepper:
+        """From the plant's settings (``nodes.plant_params.PlantSettings``) and its
+        ``lockstep.*`` (``nodes.params.LockstepParams``), read by attribute; ``kw``: the rest
+        (``own_name``, ``start``, ``publishers``)."""
+        s, ls = settings, lockstep
+        return cls(publish_clock=s.publish_clock, lockstep=ls.enabled, mu_period=ls.mu_period,
+                   with_planner=ls.with_planner, timeout=ls.timeout, on_timeout=ls.on_timeout,
+                   dt=s.dt, odom_rate=s.odom_rate, real_time_factor=s.real_time_factor,
+                   duration=s.duration, cmd_timeout=s.cmd_timeout,
+                   wait_for_subscribers=s.wait_for_subscribers,
+                   wait_for_nodes=names(s.wait_for_nodes), wait_for_ready=names(s.wait_for_ready),
+                   wait_timeout=s.wait_timeout, **kw)
+
     # --- state ----------------------------------------------------------------------------
     @property
     def sim_time(self) -> float:
@@ -298,17 +347,22 @@ class Stepper:
 
     # --- the entry points -------------------------------------------------------------------
     def poll(self, now: float, events: Iterable[Event] = ()) -> list[Action]:
-        """Take ``events`` at wall time ``now``; the actions to carry out, in order."""
+        """Take ``events`` at wall time ``now`` (None: no event); the actions to carry out, in
+        order."""
         out: list[Action] = []
         for e in events:
+            if self.finished:  # the run has ended: nothing more happens
+                break
+            if e is None:
+                continue
             if isinstance(e, Graph):
                 self._graph = e
             elif isinstance(e, Announced):
-                self._ready[e.ready.node] = e.ready
+                r = c.parse_ready(e.text)
+                if r is not None:
+                    self._ready[r.node] = r
             elif isinstance(e, Tick):
-                if self.finished:
-                    pass
-                elif self.lockstep_on:
+                if self.lockstep_on:
                     self._watch(now, out)
                 elif self.publish_clock:
                     self._free_tick(now, out)

@@ -1,25 +1,20 @@
 """``vessel_plant``: the simulated Cybership II, a thin node over the core's :class:`Plant`.
 
-The core's :class:`~los_mpc_guidance.core.plant.Plant` integrates the full 3-DOF model (1)-(2) at
-``dt`` (default the paper's 0.005 s, Euler); this node publishes ``odom`` (nav_msgs/Odometry,
-``odom`` -> ``base_link``, pose ENU, twist FLU, REP-103/105, core/frames.py) at ``odom_rate`` and
-takes ``cmd/surge`` (T_u, N) and ``cmd/rudder`` (T_r, N m, positive turns the bow to starboard)
-through the core's :class:`~los_mpc_guidance.core.plant.CommandHold` (older than ``cmd_timeout``
--> 0, NaN/inf dropped, saturated to ``vessel.max_thrust_u`` / ``max_thrust_r`` and counted;
-:class:`~los_mpc_guidance.core.plant.Plant` saturates every thrust it integrates, the lockstep
-``cmd/stamped`` path too). The twist is the velocity relative to the water (nu of the model).
-With ``noise.*`` (:mod:`~los_mpc_guidance.core.noise`) the published position and heading carry
-seeded measurement noise (the state stays exact); ``vessel.file`` selects the model from a
-vessel file (parameters: nodes/plant_params.py).
+:class:`~los_mpc_guidance.core.plant.Plant` integrates the 3-DOF model (1)-(2) at ``dt`` (paper:
+0.005 s, Euler); the node publishes ``odom`` (nav_msgs/Odometry, ``odom`` -> ``base_link``, pose
+ENU, twist FLU relative to the water, REP-103/105, core/frames.py) at ``odom_rate`` and takes
+``cmd/surge`` (T_u, N) and ``cmd/rudder`` (T_r, N m, positive turns the bow to starboard) through
+:class:`~los_mpc_guidance.core.plant.CommandHold` (older than ``cmd_timeout`` -> 0, NaN/inf
+dropped, saturated to ``vessel.max_thrust_u`` / ``max_thrust_r`` and counted, as is every thrust
+integrated). ``noise.*`` (:mod:`~los_mpc_guidance.core.noise`): seeded noise on the published
+position and heading (the state stays exact). Parameters: nodes/plant_params.py.
 
-Time. ``publish_clock: false``: the plant follows its node clock (honours ``use_sim_time``).
-``publish_clock: true``: the plant *is* the clock, free-running or in lockstep, behind a start
-barrier. When it steps, waits, names a node that does not answer, refuses, cuts or ends the run
-is decided by the ROS-free :class:`~los_mpc_guidance.core.stepper.Stepper` (its docstring has
-the rules); this node turns timer ticks, ``cmd/stamped``, ``guidance/mu_stamped``,
-``stack/recorded``, ``stack/ready`` and the graph into its events, and its actions into
-integration, publishes, statuses, log lines and exits (``run cut at ...``: 1, ``run refused:
-...``: 2; every end names the simulated time reached, :mod:`los_mpc_guidance.runend`).
+Time: with ``publish_clock: false`` the plant follows its node clock (``use_sim_time``); with
+``true`` it *is* the clock, free-running or in lockstep, behind a start barrier. When it steps,
+waits, names a node that does not answer, refuses, cuts or ends the run is the ROS-free
+:class:`~los_mpc_guidance.core.stepper.Stepper`'s (its docstring has the rules); this node
+turns timers, topics and the graph into its events, and its actions into integration,
+publishes, statuses, log lines and exits (:mod:`los_mpc_guidance.runend`).
 """
 
 from __future__ import annotations
@@ -33,7 +28,7 @@ from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
-from std_msgs.msg import Float64, Float64MultiArray, String
+from std_msgs.msg import Float64, Float64MultiArray
 
 from .. import contract as c
 from ..core import frames, timebase
@@ -41,13 +36,14 @@ from ..core import stepper as st
 from ..core.noise import OdometryNoise
 from ..core.plant import CommandHold
 from ..errors import InputError
-from ..runend import PLANT_DONE_STATUS, fmt_s
-from .common import (ERROR, LATEST_QOS, LOCKSTEP_PUB_QOS, LOCKSTEP_QOS, OK, PROGRESS_QOS, PUB_QOS,
-                     READY_SUB_QOS, WARN, DiagnosticsWatch, NodeFinished, Outputs, RunFailed,
+from ..runend import fmt_s
+from .common import (LATEST_QOS, LOCKSTEP_PUB_QOS, LOCKSTEP_QOS, PROGRESS_QOS, PUB_QOS,
+                     READY_SUB_QOS, DiagnosticsWatch, NodeFinished, Outputs, RunFailed,
                      RunRefused, Seconds, Trust, diagnostic_array, now_seconds, run_node, time_msg,
                      wait_for_acks)
 from .hull import HullOutput
 from .params import NodeParameters
+from .plant_io import mode_line, odometry_msg
 from .plant_params import GROUPS, build, current_ned, make_plant
 
 NODE_NAME = 'vessel_plant'
@@ -62,14 +58,9 @@ class VesselPlant(Node):
         cfg = self._params.config
         s, ls, tr = cfg.settings, cfg.lockstep, cfg.trusted
         self._settings = s
-        self.sched = st.Stepper(
-            publish_clock=s.publish_clock, lockstep=ls.enabled, mu_period=ls.mu_period,
-            with_planner=ls.with_planner, timeout=ls.timeout, on_timeout=ls.on_timeout, dt=s.dt,
-            odom_rate=s.odom_rate, real_time_factor=s.real_time_factor, duration=s.duration,
-            cmd_timeout=s.cmd_timeout, wait_for_subscribers=s.wait_for_subscribers,
-            wait_for_nodes=st.names(s.wait_for_nodes), wait_for_ready=st.names(s.wait_for_ready),
-            wait_timeout=s.wait_timeout, own_name=self.get_name(), start=time.monotonic(),
-            publishers=self._publishers)
+        self.sched = st.Stepper.of(s, ls, own_name=self.get_name(), start=time.monotonic(),
+                                   publishers=self._writers_of)
+        self.signal_note = self.sched.signal_note  # the end line after SIGINT/SIGTERM
         self.plant = make_plant(cfg)
         #: the measurement noise of the published odometry (none by default)
         self.noise = OdometryNoise(cfg.noise)
@@ -94,14 +85,15 @@ class VesselPlant(Node):
             self.out.add(c.CLOCK, ClockMsg)
             self.trust.clock(tr.plant, ls.enabled)
             if self.sched.wait_ready:
-                self.trust.subscribe_ready(self._on_ready, READY_SUB_QOS)
+                self.trust.subscribe_ready(lambda m: self._poll(st.Announced(m.data)),
+                                           READY_SUB_QOS)
             if ls.enabled:
                 self._cmd_sub = self.trust.subscribe(
-                    Float64MultiArray, c.CMD_STAMPED, self._on_cmd_stamped, LOCKSTEP_QOS,
-                    tr.autopilot)
+                    Float64MultiArray, c.CMD_STAMPED,
+                    lambda m: self._poll(st.Commands.of(m.data)), LOCKSTEP_QOS, tr.autopilot)
                 self._mu_sub = self.trust.subscribe(
-                    Float64MultiArray, c.MU_STAMPED, self._on_mu_stamped, LOCKSTEP_QOS,
-                    tr.planner)
+                    Float64MultiArray, c.MU_STAMPED, lambda m: self._poll(st.Mu.of(m.data)),
+                    LOCKSTEP_QOS, tr.planner)
                 if self.sched.records:
                     self.trust.subscribe(Float64, c.RECORDED_UP_TO,
                                          lambda m: self._poll(st.Recorded(float(m.data))),
@@ -114,57 +106,32 @@ class VesselPlant(Node):
         #: a status also while nothing steps (the start barrier, a lockstep wait, a stalled
         #: node clock)
         self.diag_watch = DiagnosticsWatch(self, s.diagnostics_period, self._idle_diagnostics)
-        self.get_logger().info(
-            f'plant: dt={s.dt} s ({s.integrator}), odom {s.odom_rate} Hz, '
-            + ('lockstep, publishing /clock' if ls.enabled else
-               f'publishing /clock at x{s.real_time_factor}' if s.publish_clock
-               else 'following the node clock'))
+        self.get_logger().info(mode_line(s, ls.enabled))
 
     # --- time ------------------------------------------------------------------------------
-    @property
-    def ticks(self) -> int:
-        return self.sched.ticks
-
     def sim_time(self) -> float:
         """Simulated time of the state, s (the node clock unless publishing /clock)."""
         return self.sched.sim_time if self._settings.publish_clock else now_seconds(self)
 
-    def signal_note(self) -> str | None:
-        """The end line after SIGINT/SIGTERM: the simulated time reached."""
-        return self.sched.signal_note()
-
     # --- ROS events -> the scheduler --------------------------------------------------------
-    def _publishers(self, topic: str) -> list[str]:
+    def _writers_of(self, topic: str) -> list[str]:
         return [i.node_name for i in
                 self.get_publishers_info_by_topic(self.resolve_topic_name(topic))]
 
     def _graph(self) -> st.Graph:
         """What the start barrier waits on, from the graph."""
         pub = self.out.publisher(c.ODOM)
-        subs = self.get_subscriptions_info_by_topic(pub.topic_name)
-        g = st.Graph(self.count_subscribers(pub.topic_name),
-                     frozenset(i.node_name for i in subs))
+        n, subs = (self.count_subscribers(pub.topic_name),
+                   self.get_subscriptions_info_by_topic(pub.topic_name))
+        present = frozenset(i.node_name for i in subs)
         if not self.sched.lockstep:
-            return g
-        return st.Graph(g.subscribers, g.present, pub.get_subscription_count(),
+            return st.Graph(n, present)
+        return st.Graph(n, present, pub.get_subscription_count(),
                         self._cmd_sub.get_publisher_count(), self._mu_sub.get_publisher_count(),
                         tuple(self.trust.unnamed_topics()), self.trust.with_gid)
 
     def _tick(self) -> None:
         self._poll(*([self._graph()] if self.sched.waiting else []), st.Tick())
-
-    def _on_ready(self, msg: String) -> None:
-        r = c.parse_ready(msg.data)
-        if r is not None:
-            self._poll(st.Announced(r))
-
-    def _on_cmd_stamped(self, msg: Float64MultiArray) -> None:
-        if len(d := msg.data) >= 3:
-            self._poll(st.Commands(float(d[0]), float(d[1]), float(d[2])))
-
-    def _on_mu_stamped(self, msg: Float64MultiArray) -> None:
-        if len(d := msg.data) >= 2:
-            self._poll(st.Mu(float(d[0])))
 
     def _tick_follow(self) -> None:
         self._do(self.sched.follow(self._follow, now_seconds(self)))
@@ -176,8 +143,12 @@ class VesselPlant(Node):
     def _do(self, actions: list[st.Action]) -> None:
         for a in actions:
             match a:
-                case st.Log(level, text):
-                    getattr(self.get_logger(), level)(text)
+                case st.Log('info', text):  # (rclpy: one severity per call site)
+                    self.get_logger().info(text)
+                case st.Log('warning', text):
+                    self.get_logger().warning(text)
+                case st.Log(_, text):
+                    self.get_logger().error(text)
                 case st.Integrate(thrust, t, steps):
                     thrust = self.hold.thrust(t)[0] if thrust is None else thrust
                     self._maybe_reconfigure()
@@ -186,10 +157,11 @@ class VesselPlant(Node):
                     if clock:
                         self.out.publish(c.CLOCK, ClockMsg(clock=time_msg(t)))
                     self._publish_odom(t)
-                    if status:
-                        self._maybe_diagnostics(t)
+                    if status and not (0.0 <= t - self._last_diag
+                                       < self._settings.diagnostics_period):
+                        self._diagnostics(t)  # (a clock jump back: a status at once)
                 case st.Status(t, waiting, error):
-                    self._diagnostics(t, waiting=waiting, level=ERROR if error else None)
+                    self._diagnostics(t, waiting, error)
                 case st.CheckImpostors():
                     self.trust.check_impostors()
                 case st.FreeRun(period):
@@ -205,9 +177,7 @@ class VesselPlant(Node):
         self._timer.cancel()
         self._diagnostics(self.sim_time(), done=True)  # the last status: the watch on the
         # plant (runend.PlantWatch) ends here
-        if not wait_for_acks([self.out.publisher(t) for t in (c.ODOM, c.CLOCK, c.DIAGNOSTICS,
-                                                              c.HULL) if t in self.out.topics],
-                             wait):
+        if not wait_for_acks([self.out.publisher(t) for t in self.out.topics], wait):
             self.get_logger().warning(f'a reader did not acknowledge the last samples within '
                                       f'{fmt_s(wait)} s (a reader that was killed?): '
                                       f'stopping anyway')
@@ -232,10 +202,6 @@ class VesselPlant(Node):
     def cmd_dropped(self) -> int:
         return self.hold.dropped
 
-    @property
-    def cmd_timeouts(self) -> int:
-        return self.hold.timeouts
-
     # --- output ----------------------------------------------------------------------------
     def state_ned(self) -> Any:
         """``[x, y, psi, u, v, r]`` NED/FRD (a copy)."""
@@ -244,21 +210,9 @@ class VesselPlant(Node):
     def _publish_odom(self, t: float) -> None:
         """The odometry of the state at ``t`` (s): the one place odometry is published."""
         f = frames.odometry_fields(self.noise.measure(self.plant.state, timebase.seconds_ns(t)))
-        msg = Odometry()
-        msg.header.stamp = time_msg(t)
-        msg.header.frame_id = self._settings.frame_id
-        msg.child_frame_id = self._settings.child_frame_id
-        msg.pose.pose.position.x, msg.pose.pose.position.y = f.x, f.y
-        o = msg.pose.pose.orientation
-        o.x, o.y, o.z, o.w = f.qx, f.qy, f.qz, f.qw
-        msg.twist.twist.linear.x, msg.twist.twist.linear.y = f.u, f.v
-        msg.twist.twist.angular.z = f.r
+        msg = odometry_msg(f, t, self._settings.frame_id, self._settings.child_frame_id)
         self.out.publish(c.ODOM, msg)
         self.hull.on_odometry(self.plant.state, msg.header.stamp)
-
-    def _maybe_diagnostics(self, t: float) -> None:
-        if not 0.0 <= t - self._last_diag < self._settings.diagnostics_period:
-            self._diagnostics(t)  # (a clock jump back: a status at once)
 
     def _idle_diagnostics(self) -> None:
         """The steady fallback: a status with what holds the plant, if anything."""
@@ -266,29 +220,16 @@ class VesselPlant(Node):
         if waiting is not None:
             self._diagnostics(self.sim_time(), waiting=waiting)
 
-    def _diagnostics(self, t: float, waiting: str = '',
-                     level: int | None = None, done: bool = False) -> None:
+    def _diagnostics(self, t: float, waiting: str = '', error: bool = False,
+                     done: bool = False) -> None:
         self._last_diag = t
         self.diag_watch.sent()
         stale = [] if self.sched.lockstep_on else self.hold.stale()
-        lvl = WARN if (stale and self.ticks > 0) or waiting else OK
-        if level is not None:
-            lvl = level
-        foreign = self.trust.problems()
-        if foreign:
-            lvl = ERROR
-        if waiting:
-            msg = f'lockstep: waiting for {waiting}'
-        elif stale:
-            msg = 'no fresh command on ' + ', '.join(f'cmd/{k}' for k in stale) + ' (using 0)'
-        else:
-            msg = 'running'
-        if done:
-            msg = f'{PLANT_DONE_STATUS}: simulated {fmt_s(t)} s'
-        if foreign:
-            msg = '; '.join(foreign + [msg])
+        lvl, msg = st.plant_status(t, waiting, stale, self.sched.ticks > 0,
+                                   self.trust.problems(), error, done)
         values: list[tuple[str, object]] = [
-            ('sim_time', Seconds(t)), ('ticks', self.ticks), ('cmd_timeouts', self.hold.timeouts),
+            ('sim_time', Seconds(t)), ('ticks', self.sched.ticks),
+            ('cmd_timeouts', self.hold.timeouts),
             ('cmd_dropped', self.hold.dropped + self.sched.gate.dropped),
             ('cmd_saturated', self.hold.saturated), ('thrust_saturated', self.plant.saturated),
             ('thrust_surge', self.hold.value('surge')),
