@@ -176,7 +176,7 @@ def test_a_planner_instant_waits_for_the_recorder_then_goes_on() -> None:
     assert kinds(answer(s, now)) == ['Integrate', 'Publish']  # 0.02: no planner instant
     # 0.04 is one: the recorder must have written up to 0.0, and has written nothing
     assert kinds(answer(s, now)) == ['Integrate']
-    assert s.poll(now + 0.5, [st.Recorded(-0.5)]) == []  # still behind
+    assert s.poll(now + 0.5, [st.Recorded(-0.01)]) == []  # still short of 0.0
     assert s.poll(now + 0.6, [st.Recorded(0.0)]) == [st.Publish(0.04)]
     assert s.gate.active and s.gate.stamp == pytest.approx(0.04)
 
@@ -328,6 +328,23 @@ def test_what_holds_the_plant_is_named_in_its_idle_status() -> None:
     assert s.idle_waiting() == 'commands'
     s.poll(0.4, [st.Commands(0.0, 0.0, 0.0)])
     assert s.idle_waiting() == 'mu'
+
+
+def test_the_status_says_what_holds_or_troubles_the_plant() -> None:
+    assert st.plant_status(1.0) == (st.OK, 'running')
+    # stale commands warn only once the plant has stepped (before, nobody has commanded yet)
+    assert st.plant_status(0.0, stale=['surge']) == (st.OK, 'no fresh command on cmd/surge '
+                                                            '(using 0)')
+    assert st.plant_status(2.0, stale=['surge', 'rudder'], stepped=True) == (
+        st.WARN, 'no fresh command on cmd/surge, cmd/rudder (using 0)')
+    assert st.plant_status(2.0, 'commands', stale=['surge']) == (
+        st.WARN, 'lockstep: waiting for commands')
+    assert st.plant_status(2.0, 'autopilot', error=True) == (
+        st.ERROR, 'lockstep: waiting for autopilot')
+    assert st.plant_status(69.98, stale=['surge'], stepped=True, done=True) == (
+        st.WARN, 'finished: simulated 69.98 s')
+    assert st.plant_status(3.0, foreign=['a foreign publisher of /cmd/surge']) == (
+        st.ERROR, 'a foreign publisher of /cmd/surge; running')
 
 
 def test_lockstep_needs_the_plant_to_be_the_clock() -> None:
