@@ -3,8 +3,9 @@
 A lockstep step ``k`` (README, "Two modes") is complete when the commands computed from the
 odometry stamped ``t_k`` have arrived and, if ``t_k`` is a multiple of the planner period, the
 planner's mu stamped ``t_k`` too. :class:`StepGate` keeps that bookkeeping, matched by stamp
-(no ordering between topics is assumed), and says what is still missing; the ``vessel_plant``
-node feeds it from ``cmd/stamped`` and ``guidance/mu_stamped``. Wall time is an argument.
+(no ordering between topics is assumed), and says what is still missing; the plant's scheduler
+(:class:`~.stepper.Stepper`) feeds it from ``cmd/stamped`` and ``guidance/mu_stamped``. Wall
+time is an argument.
 :func:`barrier_missing` is the start barrier's rule over the ``stack/ready`` announcements.
 """
 
