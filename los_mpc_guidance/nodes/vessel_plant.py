@@ -1,22 +1,18 @@
-"""``vessel_plant``: the simulated Cybership II, a thin node over the core's :class:`Plant`.
+"""``vessel_plant``: the simulated vessel, a thin node over the core's :class:`Plant`.
 
-:class:`~los_mpc_guidance.core.plant.Plant` integrates the 3-DOF model (1)-(2) at ``dt`` (paper:
-0.005 s, Euler); the node publishes ``odom`` (nav_msgs/Odometry, ``odom`` -> ``base_link``, pose
-ENU, twist FLU relative to the water, REP-103/105, core/frames.py) at ``odom_rate`` and takes
-``cmd/surge`` (T_u, N) and ``cmd/rudder`` (T_r, N m, positive turns the bow to starboard) through
-:class:`~los_mpc_guidance.core.plant.CommandHold` (older than ``cmd_timeout`` -> 0, NaN/inf
-dropped, saturated to ``vessel.max_thrust_u`` / ``max_thrust_r`` and counted, as is every thrust
-integrated). ``noise.*`` (:mod:`~los_mpc_guidance.core.noise`,
-:mod:`~los_mpc_guidance.core.navigation`): seeded noise on the published position, heading and
-velocities, at a rate of its own, late and with dropouts (the state stays exact; lockstep takes
-noise only). Parameters: nodes/plant_params.py.
+:class:`~los_mpc_guidance.core.plant.Plant` integrates the 3-DOF model (1)-(2) at ``dt``; the
+node publishes ``odom`` (nav_msgs/Odometry, pose ENU, twist FLU relative to the water,
+REP-103/105, core/frames.py) at ``odom_rate`` and takes ``cmd/surge`` (T_u, N) and
+``cmd/rudder`` (T_r, N m) through :class:`~los_mpc_guidance.core.plant.CommandHold` (stale -> 0,
+NaN/inf dropped, saturated and counted). ``noise.*`` (:mod:`~los_mpc_guidance.core.navigation`):
+seeded noise on the published odometry, a rate of its own, latency, dropouts (the state stays
+exact; lockstep takes noise only). Parameters: nodes/plant_params.py.
 
-Time: with ``publish_clock: false`` the plant follows its node clock (``use_sim_time``); with
-``true`` it *is* the clock, free-running or in lockstep, behind a start barrier. When it steps,
-waits, names a node that does not answer, refuses, cuts or ends the run is the ROS-free
-:class:`~los_mpc_guidance.core.stepper.Stepper`'s (its docstring has the rules); this node
-turns timers, topics and the graph into its events, and its actions into integration,
-publishes, statuses, log lines and exits (:mod:`los_mpc_guidance.runend`).
+Time: with ``publish_clock: false`` the plant follows its node clock; with ``true`` it *is* the
+clock, free-running or in lockstep, behind a start barrier. When it steps, waits, names a node
+that does not answer, refuses, cuts or ends the run is the ROS-free
+:class:`~los_mpc_guidance.core.stepper.Stepper`'s; this node turns timers, topics and the graph
+into its events, and its actions into integration, publishes, statuses, log lines and exits.
 """
 
 from __future__ import annotations
