@@ -107,7 +107,6 @@ class VesselPlant(Node):
         self.diag_watch = DiagnosticsWatch(self, s.diagnostics_period, self._idle_diagnostics)
         self.get_logger().info(mode_line(s, ls.enabled))
 
-    # --- time ------------------------------------------------------------------------------
     def sim_time(self) -> float:
         """Simulated time of the state, s (the node clock unless publishing /clock)."""
         return self.sched.sim_time if self._settings.publish_clock else now_seconds(self)
