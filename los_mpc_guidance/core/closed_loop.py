@@ -26,7 +26,6 @@ from types import ModuleType
 from typing import Any, Sequence
 
 import numpy as np
-from scipy.linalg import expm
 
 from .guidance import GuidanceParams, los_reference, wrap_angle
 from .laws import body_to_ned
@@ -88,6 +87,7 @@ def exp_rk4_step(s: Sequence[Any], mu: Any, h: float, c: ClosedLoopConstants,
     """
     y, v, delta = s[0], s[1], s[5]
     xi0 = [s[2], s[3], s[4]]
+    from scipy.linalg import expm  # here: a node that builds no MPC does not import scipy
     half, full = expm(xi_matrix(c) * (0.5 * h)), expm(xi_matrix(c) * h)
 
     def prop(m: np.ndarray) -> list[Any]:

@@ -39,8 +39,6 @@ from typing import Callable, Iterator, Protocol
 
 import casadi as ca
 import numpy as np
-import osqp
-import scipy.sparse as sp
 
 FloatArray = np.ndarray
 
@@ -292,6 +290,11 @@ class OsqpQp:
     and less accurate than qpOASES (see the README's benchmark)."""
 
     def __init__(self, n: int, m: int) -> None:
+        # imported here: the nodes' start-up does not pay for OSQP and scipy.sparse (about
+        # 0.3 s of CPU in each process) unless a solver of this kind is built
+        import osqp
+        import scipy.sparse as sp
+        self._ok = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
         self._p_rows, self._p_cols = _csc_pattern(np.triu(np.ones((n, n))))
         self._a_rows, self._a_cols = _csc_pattern(np.ones((m, n)))
         p_mat = sp.csc_matrix((np.ones(len(self._p_rows)), (self._p_rows, self._p_cols)),
@@ -308,8 +311,7 @@ class OsqpQp:
         self._qp.update(Px=h[self._p_rows, self._p_cols], Ax=a[self._a_rows, self._a_cols],
                         q=g, l=lo, u=hi)
         res = self._qp.solve()
-        if res.info.status_val not in (osqp.SolverStatus.OSQP_SOLVED,
-                                       osqp.SolverStatus.OSQP_SOLVED_INACCURATE):
+        if res.info.status_val not in self._ok:
             return None
         return np.asarray(res.x), np.asarray(res.y)[:n_dual]
 
