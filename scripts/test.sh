@@ -17,6 +17,12 @@
 # runs one pytest process for the whole suite instead (also chosen when the pytest args select
 # by marker, -m).
 #
+#   scripts/test.sh --benchmarks [pytest args]
+# runs only the tests marked `benchmark` (smoke runs of los_mpc_perf, los_mpc_recorder_bench and
+# los_mpc_stack_bench, which are commands of their own, not part of the CI suite), in one
+# process; the default run leaves them out (-m 'not benchmark'), unless the pytest args select
+# by marker themselves.
+#
 #   scripts/test.sh --under-load N [pytest args]
 # runs the same suite beside N busy loops (`sh -c 'while :; do :; done'`, each in its own process
 # group), the loaded-machine check of the README's "Tests". The loops (and the other half of the
@@ -35,6 +41,8 @@ here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 
 load=0
 serial=0
+benchmarks=0
+user_m=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --under-load)
@@ -44,12 +52,22 @@ while [ $# -gt 0 ]; do
       load=${1#--under-load=}; shift ;;
     --serial)
       serial=1; shift ;;
+    --benchmarks)
+      benchmarks=1; serial=1; shift ;;
     *) break ;;
   esac
 done
 for a in "$@"; do
-  case "$a" in -m|-m*|--markexpr|--markexpr=*) serial=1 ;; esac
+  case "$a" in -m|-m*|--markexpr|--markexpr=*) serial=1; user_m=1 ;; esac
 done
+# the benchmarks' smoke runs: only with --benchmarks (or a -m of the caller's that selects them)
+if [ "$benchmarks" -eq 1 ]; then
+  marks=(-m benchmark)
+elif [ "$user_m" -eq 1 ]; then
+  marks=()
+else
+  marks=(-m 'not benchmark')
+fi
 case "$load" in
   ''|*[!0-9]*) echo "scripts/test.sh: --under-load N: N must be a whole number, got '$load'" >&2; exit 2 ;;
 esac
@@ -109,7 +127,7 @@ fi
 
 if [ "$serial" -eq 1 ]; then
   set +e
-  python -m pytest "$@"
+  python -m pytest "${marks[@]}" "$@"
   rc=$?
   set -e
   stop_load
@@ -130,7 +148,7 @@ tmp_files+=("$other_log" "$LMG_CPU_HALF_LOCK")
 # its own session (setsid in the background job does not fork: $! is the session, its process
 # group and flock, whose child is the pytest process), without pytest's cache (two pytest
 # processes, one cache)
-setsid flock -x "$LMG_CPU_HALF_LOCK" python -m pytest -m '(not dds or lockstep) and not dds_half' \
+setsid flock -x "$LMG_CPU_HALF_LOCK" python -m pytest -m '(not dds or lockstep) and not dds_half and not benchmark' \
   -p no:cacheprovider --durations=15 "$@" \
   > "$other_log" 2>&1 < /dev/null &
 other_pg=$!
@@ -141,7 +159,7 @@ done
 echo "scripts/test.sh: the tests not marked dds, and the lockstep ones but dds_half, run alongside" \
      "(pid $other_pg, output at the end; meanwhile in $other_log)" >&2
 set +e
-python -m pytest -m 'dds and (not lockstep or dds_half)' --durations=15 "$@"
+python -m pytest -m 'dds and (not lockstep or dds_half) and not benchmark' --durations=15 "$@"
 rc_dds=$?
 wait "$other_pg"
 rc_other=$?

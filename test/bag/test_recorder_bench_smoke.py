@@ -10,7 +10,8 @@ from pathlib import Path
 import pytest
 from conftest import LIB
 
-pytestmark = pytest.mark.dds
+# a benchmark's run (scripts/test.sh --benchmarks), not part of the CI suite
+pytestmark = [pytest.mark.dds, pytest.mark.benchmark]
 
 
 def test_recorder_bench_smoke(ros_env: dict[str, str], tmp_path: Path) -> None:

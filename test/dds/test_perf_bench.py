@@ -64,6 +64,7 @@ def test_floor_summary_percentiles() -> None:
 
 @pytest.mark.dds
 @pytest.mark.lockstep
+@pytest.mark.benchmark  # a benchmark's run: scripts/test.sh --benchmarks
 @pytest.mark.timeout(1200)  # two 5-s lockstep runs and the main job on a loaded 2-core machine
 def test_quick_benchmark_prints_every_figure(tmp_path: Path) -> None:
     env = dict(os.environ)

@@ -14,7 +14,8 @@ import pytest
 
 from los_mpc_guidance.tools.stack_bench import node_command
 
-pytestmark = pytest.mark.dds
+# a benchmark's run (scripts/test.sh --benchmarks), not part of the CI suite
+pytestmark = [pytest.mark.dds, pytest.mark.benchmark]
 
 
 def test_stack_bench_prints_figures(ros_env: dict[str, str], ros_domain_id: int,
