@@ -17,8 +17,8 @@ from ..core.stability import StabilityParams, StabilitySet
 from ..errors import ParameterError
 from .common import OdomCheck
 from .params import (GUIDANCE, LOCKSTEP, PATH, PLAUSIBILITY, ROUTE, STABILITY, TRUSTED, VESSEL,
-                     Group, LockstepParams, Meta, TrustedParams, check_plausibility,
-                     check_theorem1, finite_positive)
+                     ODOM_CHECK_META, Group, LockstepParams, Meta, TrustedParams,
+                     check_plausibility, check_theorem1, finite_positive)
 
 #: ``output`` values: what the node publishes for the vessel
 OUTPUTS = ('commands', 'setpoints', 'both')
@@ -76,13 +76,7 @@ AUTOPILOT = Group('', AutopilotSettings, {
     'mu_timeout': _M('a mu older than this is replaced by mu = 0 (Delta held), s', 0.0, 3600.0),
     'odom_timeout': _M('with no good odometry for this long: zero commands, Delta held, s',
                        0.0, 3600.0),
-    'odom_max_age': _M('odometry stamped more than this before the node clock is dropped, s',
-                       0.0, 3600.0),
-    'odom_max_future': _M('odometry stamped more than this after the node clock is dropped, s '
-                          '(free-running; in lockstep the step odometry is paired by its stamp)',
-                          0.0, 3600.0),
-    'frame_id': _M('expected odometry header.frame_id', read_only=True),
-    'child_frame_id': _M("expected odometry child_frame_id ('' accepts any)", read_only=True),
+    **ODOM_CHECK_META,
     'diagnostics_period': _M('period of the /diagnostics status, s (node clock)', 0.01, 3600.0,
                              read_only=True),
     'trigger': _M("'timer': compute at control_rate on the node clock; 'odom': compute on each "

@@ -57,6 +57,19 @@ class Meta:
     read_only: bool = False
 
 
+#: the odometry checks of the autopilot's and the planner's settings (their fields of the same
+#: names: :class:`~.common.OdomCheck`), described once
+ODOM_CHECK_META: dict[str, Meta] = {
+    'odom_max_age': Meta('odometry stamped more than this before the node clock is dropped, s',
+                         0.0, 3600.0),
+    'odom_max_future': Meta('odometry stamped more than this after the node clock is dropped, s '
+                            '(free-running; in lockstep the step odometry is paired by its '
+                            'stamp)', 0.0, 3600.0),
+    'frame_id': Meta('expected odometry header.frame_id', read_only=True),
+    'child_frame_id': Meta("expected odometry child_frame_id ('' accepts any)", read_only=True),
+}
+
+
 @dataclass(frozen=True)
 class Group:
     """A dataclass exposed as parameters ``<prefix>.<field>`` (``prefix=''``: bare names)."""

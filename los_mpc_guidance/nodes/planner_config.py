@@ -22,8 +22,8 @@ from ..core.tick_policy import PLANNER_BACKENDS, PlannerSettings, TestSettings, 
 from ..errors import ParameterError, SolverError
 from .common import OdomCheck
 from .params import (GUIDANCE, LOCKSTEP, MPC, PATH, PLAUSIBILITY, STABILITY, TRUSTED, VESSEL,
-                     Group, LockstepParams, Meta, TrustedParams, check_plausibility,
-                     check_theorem1)
+                     ODOM_CHECK_META, Group, LockstepParams, Meta, TrustedParams,
+                     check_plausibility, check_theorem1)
 
 _M = Meta
 PLANNER = Group('', PlannerSettings, {
@@ -32,13 +32,7 @@ PLANNER = Group('', PlannerSettings, {
     'odom_timeout': _M('odometry older than this at a tick: publish mu = 0, s', 0.0, 3600.0),
     'delta_timeout': _M('guidance/state (Delta) older than this at a tick: publish mu = 0, s',
                         0.0, 3600.0),
-    'odom_max_age': _M('odometry stamped more than this before the node clock is dropped, s',
-                       0.0, 3600.0),
-    'odom_max_future': _M('odometry stamped more than this after the node clock is dropped, s '
-                          '(free-running; in lockstep the step odometry is paired by its stamp)',
-                          0.0, 3600.0),
-    'frame_id': _M('expected odometry header.frame_id', read_only=True),
-    'child_frame_id': _M("expected odometry child_frame_id ('' accepts any)", read_only=True),
+    **ODOM_CHECK_META,
     'tick_on_first_state': _M('also tick as soon as the first odometry and Delta have arrived '
                               '(so a run starting at t = 0 gets its first mu at once)',
                               read_only=True),
