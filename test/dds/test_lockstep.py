@@ -287,6 +287,7 @@ def test_killed_autopilot_is_named_and_the_outcome_follows(
         assert u[-1] < u[0] - 0.01, (u[0], u[-1])
 
 
+@pytest.mark.dds_half  # a recorder stopped for seconds: waiting, in the dds half
 def test_a_stalled_recorder_slows_the_run_and_loses_nothing(tmp_path: Path,
                                                             ros_env: dict[str, str],
                                                             ros_domain_id: int) -> None:

@@ -119,6 +119,7 @@ def test_a_foreign_path_changes_the_route_and_a_bad_one_is_rejected(
 # lockstep: the run's result does not depend on the machine's pace (scripts/test.sh runs it in
 # the CPU-bound half)
 @pytest.mark.lockstep
+@pytest.mark.dds_half  # balances the halves (the dds half mostly waits)
 def test_run_stack_follows_a_route_in_lockstep(ros_env: dict[str, str], tmp_path: Path) -> None:
     """run_stack.sh --route: a route file of the survey's form (odom waypoints, switch distance,
     end policy), short enough for the suite: 6 m east, then a 90-degree turn to port (the

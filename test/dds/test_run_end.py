@@ -177,6 +177,7 @@ def _umount(where: Path) -> None:
 
 
 @pytest.mark.lockstep
+@pytest.mark.dds_half  # balances the halves (the dds half mostly waits)
 def test_a_full_disk_under_the_bag_ends_the_run_with_its_code(ros_env: dict[str, str],
                                                               tmp_path: Path) -> None:
     """The bag on a 512-KB tmpfs and a run of 1000 simulated s (about 20 MB of bag): the recorder

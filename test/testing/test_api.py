@@ -46,6 +46,7 @@ def _leftovers(marker: str) -> list[str]:
 # lockstep: the run's result does not depend on the machine's pace (scripts/test.sh runs it in
 # the CPU-bound half)
 @pytest.mark.lockstep
+@pytest.mark.dds_half  # balances the halves (the dds half mostly waits)
 def test_lmg_stack_runs_a_complete_lockstep_run(lmg_stack, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     # 30 s: the API, not the convergence (settled at 57.92 s: the twin and engine tests, and
     # the example's monitor test, which runs 72 s through this same fixture)
