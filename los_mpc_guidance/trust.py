@@ -78,8 +78,11 @@ class TrustedSource:
     matched: int = 0
     foreign_dropped: int = 0
     #: foreign node -> messages dropped while it published (attributed to all foreign ones
-    #: when the message carries no GID)
-    dropped_by: Counter[str] = field(default_factory=Counter)
+    #: when the message carries no GID); see :attr:`dropped_by`
+    _dropped_named: Counter[str] = field(default_factory=Counter)
+    #: drops of writers (GID) the graph did not name yet: named by :attr:`dropped_by` once it
+    #: does (a writer's data can arrive before its node's graph entry)
+    _dropped_unnamed: Counter[bytes] = field(default_factory=Counter)
     #: foreign publishers already reported (the node logs each once)
     reported: set[str] = field(default_factory=set)
     #: since when (caller's clock, s) a writer has been unnamed, None while all are named
@@ -110,6 +113,17 @@ class TrustedSource:
         new = [n for n in self.reportable(now) if n not in self.reported]
         self.reported.update(new)
         return new
+
+    @property
+    def dropped_by(self) -> Counter[str]:
+        """Foreign node -> messages dropped from it, with the graph's names as they are now: a
+        writer dropped before the graph named it counts as :data:`UNNAMED` only while it still
+        has no name."""
+        out = Counter(self._dropped_named)
+        for gid, k in self._dropped_unnamed.items():
+            name = self.publishers.get(gid, UNNAMED)
+            out[f'{name} (not the pinned writer)' if name == self.trusted else name] += k
+        return out
 
     def trusted_writers(self) -> list[bytes]:
         """The GIDs of the writers on the topic whose node has the trusted name (sorted)."""
@@ -168,10 +182,13 @@ class TrustedSource:
             if self.pinned is None or self.pinned not in self.publishers:
                 if self.repin() and gid == self.pinned:
                     return True
-            name = self.publishers.get(gid, UNNAMED)
-            if name == self.trusted:
-                name = f'{name} (not the pinned writer)'
-            self._drop([name])
+            self.foreign_dropped += 1
+            if gid in self.publishers:
+                name = self.publishers[gid]
+                self._dropped_named[f'{name} (not the pinned writer)' if name == self.trusted
+                                    else name] += 1
+            else:
+                self._dropped_unnamed[gid] += 1
             return False
         foreign = self.foreign()
         if not foreign:
@@ -182,7 +199,7 @@ class TrustedSource:
     def _drop(self, names: list[str]) -> None:
         self.foreign_dropped += 1
         for name in names:
-            self.dropped_by[name] += 1
+            self._dropped_named[name] += 1
 
 
 def ready_writer_ok(announced: str, writer: str | None, namespace: str) -> bool:

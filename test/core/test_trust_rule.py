@@ -146,3 +146,16 @@ def test_a_node_announces_only_its_own_readiness() -> None:
     assert not ready_writer_ok('mcap_recorder', '/other/mcap_recorder', '/')
     assert not ready_writer_ok('mcap_recorder', None, '/')  # a writer the graph cannot name
     assert ready_writer_ok('autopilot', '/ship/autopilot', '/ship')
+
+
+def test_a_drop_before_the_graph_named_the_writer_is_named_once_it_does() -> None:
+    """A writer's data can arrive before its node's graph entry: the drop counts as unnamed
+    until the graph names the writer, then as its node's."""
+    src = TrustedSource('/guidance/route', '/route_writer', with_gid=True)
+    src.update([('/route_writer', A)], 2, now=0.0)  # the intruder matched, not yet named
+    assert not src.accept(C) and not src.accept(C)
+    assert src.dropped_by == {UNNAMED: 2} and src.foreign_dropped == 2
+    src.update([('/route_writer', A), ('/intruder', C)], 2, now=0.5)
+    assert src.dropped_by == {'/intruder': 2} and src.foreign_dropped == 2
+    assert not src.accept(C)
+    assert src.dropped_by == {'/intruder': 3}
