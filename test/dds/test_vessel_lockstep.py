@@ -24,7 +24,8 @@ from los_mpc_guidance.tools.stack_bench import default_config
 from los_mpc_guidance.tools.twin import twin_config
 from los_mpc_guidance.tools.twin_check import compare
 
-pytestmark = [pytest.mark.dds, pytest.mark.lockstep]
+# dds_half: balances the halves (scripts/test.sh; the dds half mostly waits)
+pytestmark = [pytest.mark.dds, pytest.mark.lockstep, pytest.mark.dds_half]
 
 REPO = Path(__file__).resolve().parents[2]
 SIM_S = 10.0  # s: 501 odometry messages, 10 planner ticks; the Otter settles in about 12 s
