@@ -67,7 +67,6 @@ def test_fuzz_short_run(tmp_path: Path, trusted: bool) -> None:
 
 
 @pytest.mark.lockstep
-@pytest.mark.dds_half  # balances the halves (scripts/test.sh; the dds half mostly waits)
 @pytest.mark.timeout(600)
 def test_fuzz_lockstep_run_equals_its_twin(tmp_path: Path) -> None:
     # 12 simulated s (601 steps): about 50 s of wall time here, 10 more for --same-name; (a
