@@ -158,9 +158,13 @@ def test_planner_drops_implausible_odometry_and_solves_from_the_good(
     ticked = [b for b in feed.bounds]
     assert ticked and all(b[0] == pytest.approx(want.low) and b[1] == pytest.approx(want.high)
                           for b in ticked)
-    assert planner.odom_dropped == planner.gate.dropped
     rule = 'jump' if extra[1] == 996.0 else 'position'
-    assert planner.gate.by_rule[rule] == planner.gate.dropped
+    # every drop counted by the node and by its rule: the counters are read while the node
+    # spins on its own thread, each message moving them one after the other, so they are
+    # compared between two messages (bounded wait)
+    wait_for(lambda: planner.odom_dropped == planner.gate.dropped == planner.gate.by_rule[rule],
+             10.0, lambda: f'the drop counters to agree: node {planner.odom_dropped}, gate '
+             f'{planner.gate.dropped}, {rule} {planner.gate.by_rule[rule]}')
     assert int(feed.status[-1]['odom_implausible']) > 0
     # (the deadline is wall time here: a loaded machine may end a tick at it, with 0)
     statuses = [s['status'] for s in feed.status]
